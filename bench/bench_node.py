@@ -301,6 +301,7 @@ def load_client(argv):
             due = i / args.rate - now if i < n else 0.02
             c.executor.spin_once(timeout_sec=min(0.02, max(0.0005, due)))
             if args.kind != 'get_plan':
+                c.drain()
                 answers.take(c)
             for k in list(pending):
                 item, start, sent = pending[k]

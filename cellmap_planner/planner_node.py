@@ -86,6 +86,7 @@ import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from std_msgs.msg import Float64MultiArray
@@ -653,9 +654,9 @@ class PlannerNode(Node):
             index = select_route(result.front, self._selection)
             response.plan = route_to_path(result.routes[index], served.composed.geometry,
                                           request.start.header.stamp)
-            self.get_logger().info(
-                f'get_plan: route {index} of {len(result.front)} ({self._selection_text()}), '
-                f'objectives {[int(v) for v in result.front[index]]}')
+            self._debug(lambda: f'get_plan: route {index} of {len(result.front)} '
+                        f'({self._selection_text()}), objectives '
+                        f'{[int(v) for v in result.front[index]]}')
         except PlannerError as exc:
             self._fail('get_plan', exc)
         except Exception as exc:  # never let a bug kill the service
@@ -1022,9 +1023,21 @@ class PlannerNode(Node):
             self._pub_paths.publish(path)
         self._pub_markers.publish(markers)
         self._pub_set.publish(coverage)
-        self.get_logger().info(
-            f'{req.source}: answered start cell {tuple(int(v) for v in result.start[0])} with '
-            f'{len(result.front)} Pareto-optimal routes')
+        self._debug(lambda: f'{req.source}: answered start cell '
+                    f'{tuple(int(v) for v in result.start[0])} with {len(result.front)} '
+                    'Pareto-optimal routes')
+
+    def _debug(self, message):
+        """
+        Log ``message()`` at debug level; the text is built only when it is shown.
+
+        One line per answer, as Nav2's planner server logs its plans: at tens of
+        requests per second, rclpy's logging (it inspects its caller) would cost
+        about a millisecond per answer at info level.
+        """
+        logger = self.get_logger()
+        if logger.is_enabled_for(LoggingSeverity.DEBUG):
+            logger.debug(message())
 
     def _deliver_error(self, req, exc, level='warn', trace=None, served=None):
         """

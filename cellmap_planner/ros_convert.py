@@ -23,6 +23,8 @@ message names the argument and the offending values.
 
 import array
 from dataclasses import dataclass
+import functools
+import itertools
 import math
 import struct
 
@@ -529,15 +531,43 @@ def _centres(cells, geometry):
     return xs.tolist(), ys.tolist()
 
 
-def _headings(xs, ys, yaw):
-    """Return ``(qz, qw)`` of each pose: towards the next one, the last keeping its heading."""
-    qz, qw = [], []
-    for i in range(len(xs)):
-        if i + 1 < len(xs):
-            yaw = math.atan2(ys[i + 1] - ys[i], xs[i + 1] - xs[i])
-        qz.append(math.sin(yaw / 2.0))
-        qw.append(math.cos(yaw / 2.0))
+@functools.lru_cache(maxsize=8)
+def _direction_quaternions(origin_yaw):
+    """
+    Return ``(qz, qw)``, float (9,): the heading of each step ``(drow, dcol)``.
+
+    Indexed ``3 * (drow + 1) + (dcol + 1)``.  A step's heading is the world
+    direction of the grid step (the grid's rotation applied to
+    ``(dcol, drow)``); a zero step faces along world x.
+    """
+    c, s = math.cos(origin_yaw), math.sin(origin_yaw)
+    qz, qw = np.empty(9), np.empty(9)
+    for k, (dr, dc) in enumerate(itertools.product((-1, 0, 1), repeat=2)):
+        yaw = math.atan2(s * dc + c * dr, c * dc - s * dr) if (dr, dc) != (0, 0) else 0.0
+        qz[k], qw[k] = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
     return qz, qw
+
+
+def _headings(cells, geometry):
+    """
+    Return ``(qz, qw)``, float (L,): each pose faces the next cell, the last as the one before.
+
+    ``cells`` is int (L, 2) of ``(row, col)``; a one-cell route faces along
+    the grid's x axis.
+    """
+    yaw = geometry.origin_yaw
+    table = _direction_quaternions(yaw)
+    if len(cells) < 2:
+        return np.full(len(cells), math.sin(yaw / 2.0)), np.full(len(cells), math.cos(yaw / 2.0))
+    d = np.diff(cells, axis=0)
+    if np.abs(d).max() <= 1:                    # the 8-connected steps of every route
+        k = 3 * (d[:, 0] + 1) + (d[:, 1] + 1)
+        k = np.append(k, k[-1])
+        return table[0][k], table[1][k]
+    c, s = math.cos(yaw), math.sin(yaw)         # any other sequence of cells
+    world = np.arctan2(s * d[:, 1] + c * d[:, 0], c * d[:, 1] - s * d[:, 0])
+    world = np.append(world, world[-1])
+    return np.sin(world / 2.0), np.cos(world / 2.0)
 
 
 def route_to_path(route, geometry, stamp=None):
@@ -554,8 +584,8 @@ def route_to_path(route, geometry, stamp=None):
     path.header.frame_id = geometry.frame_id
     path.header.stamp = _stamp(stamp)
     xs, ys = _centres(cells, geometry)
-    qz, qw = _headings(xs, ys, geometry.origin_yaw)
-    for x, y, z, w in zip(xs, ys, qz, qw):
+    qz, qw = _headings(cells, geometry)
+    for x, y, z, w in zip(xs, ys, qz.tolist(), qw.tolist()):
         pose = PoseStamped()
         pose.header = path.header
         pose.pose.position.x = x
@@ -595,7 +625,7 @@ def serialize_path(route, geometry, stamp=None):
     if n == 0:
         return _CDR_LE + bytes(head)
     xs, ys = _centres(cells, geometry)
-    qz, qw = _headings(xs, ys, geometry.origin_yaw)
+    qz, qw = _headings(cells, geometry)
     values = np.zeros((n, 7), dtype='<f8')      # position x y z, orientation x y z w
     values[:, 0], values[:, 1], values[:, 5], values[:, 6] = xs, ys, qz, qw
     # The first pose starts 4-aligned; after its 7 doubles every pose starts 8-aligned.
@@ -862,6 +892,89 @@ def _cdr_marker(w, stamp, frame_id, ns, ident, kind, action, pose, scale, rgba, 
     w.pack('?', 1, False)                    # mesh_use_embedded_materials
 
 
+@functools.lru_cache(maxsize=None)
+def _cdr_marker_tail(before_text, misalign):
+    """
+    Return the CDR of a Marker's fields before (or after) its ``text``, all empty.
+
+    They hold 4-byte values, strings and a bool only: their bytes depend on the
+    position they start at modulo 4 (``misalign``), never on the marker.
+    """
+    w = _Cdr()
+    w.buf += bytes(misalign)
+    if before_text:
+        w.pack('I', 4, 0)                        # colors
+        w.string('')                             # texture_resource
+        w.header(Header().stamp, '')             # texture: header, format, data
+        w.string('')
+        w.pack('I', 4, 0)
+        w.pack('I', 4, 0)                        # uv_coordinates
+    else:
+        w.string('')                             # mesh_resource
+        w.string('')                             # mesh_file: filename, data
+        w.pack('I', 4, 0)
+        w.pack('?', 1, False)                    # mesh_use_embedded_materials
+    return bytes(w.buf[misalign:])
+
+
+class _MarkerWriter:
+    """
+    Writes Markers of one answer that differ only in id, position, colour, points and text.
+
+    The fields up to the points are written once per start position modulo 8
+    (their alignment) and then copied, with the four varying values patched
+    in: the same bytes as :func:`_cdr_marker`, at a fraction of its cost.
+    """
+
+    def __init__(self, stamp, frame_id, ns, kind, action, scale):
+        self._fields = (stamp, frame_id, ns, kind, action, scale)
+        self._heads = {}
+
+    def _head(self, misalign):
+        stamp, frame_id, ns, kind, action, scale = self._fields
+        w = _Cdr()
+        w.buf += bytes(misalign)
+        w.header(stamp, frame_id)
+        w.string(ns)
+        w.align(4)
+        at_id = len(w.buf) - misalign
+        w.pack('iii', 4, 0, kind, action)
+        w.align(8)
+        at_pose = len(w.buf) - misalign
+        w.pack('10d', 8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, *scale)
+        at_rgba = len(w.buf) - misalign
+        w.pack('4f', 4, 0.0, 0.0, 0.0, 0.0)
+        w.pack('iI', 4, 0, 0)                    # lifetime
+        w.pack('?', 1, False)                    # frame_locked
+        w.align(4)
+        at_points = len(w.buf) - misalign
+        w.pack('I', 4, 0)
+        return bytes(w.buf[misalign:]), at_id, at_pose, at_rgba, at_points
+
+    def write(self, buf, ident, position, rgba, xs=(), ys=(), text=''):
+        """Append one marker to ``buf`` (a bytearray holding the CDR after its encapsulation)."""
+        misalign = len(buf) % 8
+        head = self._heads.get(misalign)
+        if head is None:
+            head = self._heads[misalign] = self._head(misalign)
+        data, at_id, at_pose, at_rgba, at_points = head
+        at = len(buf)
+        buf += data
+        struct.pack_into('<i', buf, at + at_id, ident)
+        struct.pack_into('<3d', buf, at + at_pose, *position)
+        struct.pack_into('<4f', buf, at + at_rgba, *rgba)
+        struct.pack_into('<I', buf, at + at_points, len(xs))
+        if len(xs):
+            buf += bytes(-len(buf) % 8)
+            points = np.zeros((len(xs), 3), dtype='<f8')
+            points[:, 0], points[:, 1] = xs, ys
+            buf += points.tobytes()
+        buf += _cdr_marker_tail(True, len(buf) % 4)
+        label = text.encode('utf-8') + b'\x00'
+        buf += bytes(-len(buf) % 4) + len(label).to_bytes(4, 'little') + label
+        buf += _cdr_marker_tail(False, len(buf) % 4)
+
+
 def serialize_markers(routes, front, counts, geometry, straight, stamp=None, ns='pareto',
                       database=''):
     """
@@ -878,13 +991,15 @@ def serialize_markers(routes, front, counts, geometry, straight, stamp=None, ns=
     still = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)     # Pose(): the identity orientation
     _cdr_marker(w, stamp, frame, '', 0, Marker.ARROW, Marker.DELETEALL, still,
                 (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), text=database)
+    lines = _MarkerWriter(stamp, frame, f'{ns}_routes', Marker.LINE_STRIP, Marker.ADD,
+                          (width, 0.0, 0.0))
+    labels = _MarkerWriter(stamp, frame, f'{ns}_labels', Marker.TEXT_VIEW_FACING, Marker.ADD,
+                           (0.0, 0.0, height))
+    above = 2.0 * geometry.resolution
     for i, xs, ys, rgba, label in _marker_parts(routes, front, counts, geometry, straight):
-        _cdr_marker(w, stamp, frame, f'{ns}_routes', i, Marker.LINE_STRIP, Marker.ADD, still,
-                    (width, 0.0, 0.0), rgba, xs, ys)
+        lines.write(w.buf, i, (0.0, 0.0, 0.0), rgba, xs, ys)
         mid = len(xs) // 2
-        _cdr_marker(w, stamp, frame, f'{ns}_labels', i, Marker.TEXT_VIEW_FACING, Marker.ADD,
-                    (xs[mid], ys[mid], 2.0 * geometry.resolution, 0.0, 0.0, 0.0, 1.0),
-                    (0.0, 0.0, height), rgba, text=label)
+        labels.write(w.buf, i, (xs[mid], ys[mid], above), rgba, text=label)
     return w.message()
 
 

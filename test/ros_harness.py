@@ -300,6 +300,7 @@ class GraphClient:
             self.node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics,
                                           reliable),
         ]
+        self._answer_sinks = [(self.subs[0], self.paths.append), (self.subs[1], on_markers)]
         # Deeper than the default 10: with several clients, every client's reader gets
         # every response, and a busy client would lose its own among them.
         self.get_plan = self.node.create_client(GetPlan, 'get_plan', qos_profile=QoSProfile(
@@ -307,6 +308,23 @@ class GraphClient:
         self._latched = latched
         self._msg = {'PoseStamped': PoseStamped, 'PoseArray': PoseArray,
                      'GetPlan': GetPlan}
+
+    def drain(self):
+        """
+        Take every path and marker array waiting in the readers, without the executor.
+
+        What rclpy's executor does for one message (``take_message``), repeated
+        until the reader is empty: a load client receiving thousands of paths per
+        second would otherwise spend most of its time rebuilding wait sets, one
+        per message, and measure itself instead of the planner.
+        """
+        for sub, sink in self._answer_sinks:
+            with sub.handle:
+                while True:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    sink(taken[0])
 
     # -- life cycle -------------------------------------------------------------------
 

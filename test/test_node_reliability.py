@@ -85,7 +85,7 @@ def test_serialized_answers_are_the_messages_rclpy_would_send(frame, yaw):
     # of every length mod 8 shift the alignment of what follows them.
     from visualization_msgs.msg import MarkerArray
     rng = np.random.default_rng([len(frame), int(yaw * 10) + 100])
-    for m in (0, 1, 4):
+    for m in (0, 1, 4, 11):
         g = GridGeometry(30, 20, 0.05 + rng.random(), float(rng.normal(0, 50)),
                          float(rng.normal(0, 50)), yaw, frame)
         routes = [rng.integers(0, 20, (int(rng.integers(1, 40)), 2)) for _ in range(m)]

@@ -298,6 +298,25 @@ def test_route_to_path_in_a_rotated_grid_faces_along_the_world_direction():
     assert path_to_cells(path, g).tolist() == [[0, 0], [0, 1]]
 
 
+@pytest.mark.parametrize('yaw', [0.0, 0.7, -2.5, math.pi])
+def test_every_pose_faces_the_world_direction_of_its_next_step(yaw):
+    # Every 8-connected step (a lookup table) and jumps between far cells (computed): the
+    # heading is the direction from this pose's position to the next one's.
+    g = geometry(width=40, height=40, resolution=0.3, yaw=yaw)
+    steps = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+    route = np.cumsum([[20, 20]] + steps + steps[::-1], axis=0)
+    jumps = np.array([[3, 4], [10, 30], [0, 0], [39, 1]])
+    for cells in (route, jumps):
+        path = route_to_path(cells, g)
+        xy = [(p.pose.position.x, p.pose.position.y) for p in path.poses]
+        for i, p in enumerate(path.poses):
+            a, b = (xy[i], xy[i + 1]) if i + 1 < len(xy) else (xy[i - 1], xy[i])
+            expected = math.atan2(b[1] - a[1], b[0] - a[0])
+            got = yaw_of(p.pose.orientation)
+            assert abs(math.remainder(got - expected, 2 * math.pi)) < 1e-9
+            assert math.isclose(p.pose.orientation.z ** 2 + p.pose.orientation.w ** 2, 1.0)
+
+
 def test_one_cell_route_has_one_pose():
     path = route_to_path([[1, 1]], geometry())
     assert len(path.poses) == 1
