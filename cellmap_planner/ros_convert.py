@@ -863,35 +863,6 @@ class _Cdr:
         return _CDR_LE + bytes(self.buf)
 
 
-def _cdr_marker(w, stamp, frame_id, ns, ident, kind, action, pose, scale, rgba, xs=(), ys=(),
-                text=''):
-    """Write one visualization_msgs/Marker (the fields in their message order)."""
-    w.header(stamp, frame_id)
-    w.string(ns)
-    w.pack('iii', 4, ident, kind, action)
-    w.pack('10d', 8, *pose, *scale)          # pose (position, orientation), scale
-    w.pack('4f', 4, *rgba)
-    w.pack('iI', 4, 0, 0)                    # lifetime
-    w.pack('?', 1, False)                    # frame_locked
-    w.pack('I', 4, len(xs))                  # points
-    if len(xs):
-        w.align(8)
-        points = np.zeros((len(xs), 3), dtype='<f8')
-        points[:, 0], points[:, 1] = xs, ys
-        w.buf += points.tobytes()
-    w.pack('I', 4, 0)                        # colors
-    w.string('')                             # texture_resource
-    w.header(Header().stamp, '')             # texture: header, format, data
-    w.string('')
-    w.pack('I', 4, 0)
-    w.pack('I', 4, 0)                        # uv_coordinates
-    w.string(text)
-    w.string('')                             # mesh_resource
-    w.string('')                             # mesh_file: filename, data
-    w.pack('I', 4, 0)
-    w.pack('?', 1, False)                    # mesh_use_embedded_materials
-
-
 @functools.lru_cache(maxsize=None)
 def _cdr_marker_tail(before_text, misalign):
     """
@@ -923,7 +894,8 @@ class _MarkerWriter:
 
     The fields up to the points are written once per start position modulo 8
     (their alignment) and then copied, with the four varying values patched
-    in: the same bytes as :func:`_cdr_marker`, at a fraction of its cost.
+    in; the orientation is the identity, the lifetime zero, nothing is
+    frame-locked and the fields after ``points`` are empty but ``text``.
     """
 
     def __init__(self, stamp, frame_id, ns, kind, action, scale):
@@ -988,16 +960,16 @@ def serialize_markers(routes, front, counts, geometry, straight, stamp=None, ns=
     width, height = _marker_scales(geometry)
     w = _Cdr()
     w.pack('I', 4, 1 + 2 * len(routes))
-    still = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)     # Pose(): the identity orientation
-    _cdr_marker(w, stamp, frame, '', 0, Marker.ARROW, Marker.DELETEALL, still,
-                (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), text=database)
+    origin = (0.0, 0.0, 0.0)
+    clear = _MarkerWriter(stamp, frame, '', Marker.ARROW, Marker.DELETEALL, (0.0, 0.0, 0.0))
+    clear.write(w.buf, 0, origin, (0.0, 0.0, 0.0, 0.0), text=database)
     lines = _MarkerWriter(stamp, frame, f'{ns}_routes', Marker.LINE_STRIP, Marker.ADD,
                           (width, 0.0, 0.0))
     labels = _MarkerWriter(stamp, frame, f'{ns}_labels', Marker.TEXT_VIEW_FACING, Marker.ADD,
                            (0.0, 0.0, height))
     above = 2.0 * geometry.resolution
     for i, xs, ys, rgba, label in _marker_parts(routes, front, counts, geometry, straight):
-        lines.write(w.buf, i, (0.0, 0.0, 0.0), rgba, xs, ys)
+        lines.write(w.buf, i, origin, rgba, xs, ys)
         mid = len(xs) // 2
         labels.write(w.buf, i, (xs[mid], ys[mid], above), rgba, text=label)
     return w.message()
