@@ -83,7 +83,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.logging import LoggingSeverity
@@ -349,8 +349,9 @@ class PlannerNode(Node):
         self.create_subscription(PoseArray, 'goal_poses',
                                  self._guard(self._on_goal_poses, 'goal_poses'), _REQUEST_QOS)
         # Request callbacks only hand the request to the answer thread; in a group of their
-        # own, a map being decoded does not hold them up.
-        requests = ReentrantCallbackGroup()
+        # own, a map being decoded does not hold them up.  Mutually exclusive: requests reach
+        # the answer thread in the order they arrived (reentrant callbacks race each other).
+        requests = MutuallyExclusiveCallbackGroup()
         self.create_subscription(PoseStamped, 'path_request',
                                  self._guard(self._on_path_request, 'path_request'),
                                  _REQUEST_QOS, callback_group=requests)

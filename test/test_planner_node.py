@@ -38,7 +38,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 from reference import walk_route
-from ros_harness import check_answer, claim_domain_id, GraphClient, PlannerProcess, ROOT, World
+from ros_harness import (check_answer, claim_domain_id, GraphClient, PlannerProcess, ROOT,
+                         terrain_world, World)
 import yaml
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -541,48 +542,36 @@ def test_map_file_cost_file_and_initial_goal(own_domain, tmp_path):
 
 def test_full_request_queue_drops_the_oldest(own_domain, tmp_path):
     """Requests during a build wait in a queue of max_queued_requests; the oldest go first."""
-    from cellmap_planner.demo_world import load_demo_world
-
-    demo = load_demo_world()
+    # 300 x 300 free terrain: about 4.6 M labels, a few tenths of a second to build, so that
+    # all six requests arrive while it runs (the demo world builds in 20 ms).
+    world = terrain_world(300, seed=541, obstacle_p=0.0)
+    first, goal, start = (150, 295), (150, 5), (140, 290)
     proc = PlannerProcess(own_domain, tmp_path, parameters={
-        'max_queued_requests': 2, 'diagnostics_period': 0.5}).start()
+        'map_yaml': '', 'max_queued_requests': 2, 'diagnostics_period': 0.5}).start()
     try:
         with GraphClient(own_domain) as c:
             c.wait_for_planner(proc)
-            g = _demo_geometry(demo)
-            c.wait_ready(database_fingerprint(demo.free, demo.cost, [demo.goal_cell]), 0,
-                         process=proc)
-            goal = (20, 100)
-            assert demo.free[goal]
+            publish_world(c, proc, world, [first])
             mark = c.status_mark()
-            c.publish_goal(*g.cell_centre(*goal))
+            c.publish_goal(*world.centre(goal))
             c.wait_for_status(lambda s, v: v.get('goal') == f'[{goal}]', mark, process=proc)
-            # The demo world takes a good fraction of a second to build: these all wait.
-            stamps = [c.send_request(*demo.start_xy)[0] for _ in range(6)]
+            stamps = [c.send_request(*world.centre(start))[0] for _ in range(6)]
             answers = [c.wait_answer(s, None, process=proc) for s in stamps]
-            db = build_database(demo.free, demo.cost, [goal])
-            start = tuple(demo.start_cell)
-            expected = [tuple(int(v) for v in row) for row in db.front(start)]
-            # Answers come in request order: the dropped (empty) ones first, then the
-            # newest, which the queue kept; all of those are for the new goal.
-            dropped = sum(1 for a in answers if not a.paths)
-            assert all(not a.paths for a in answers[:dropped])
-            for answer in answers[dropped:]:
-                cells = [path_to_cells(p, g) for p in answer.paths]
-                assert [walk_route(demo.free, demo.cost, [goal], r, start=start)
-                        for r in cells] == expected
-            for answer in answers[:dropped]:
+            # In request order: the four oldest dropped (empty answers, each reported), the
+            # two newest, which the queue kept, answered for the new goal.
+            assert [bool(a.paths) for a in answers] == [False] * 4 + [True] * 2
+            db = world.database([goal])
+            for answer in answers[4:]:
+                check_answer(world, [goal], start, answer, db=db)
+            for answer in answers[:4]:
                 check_empty(answer)
 
             def drop_reports():
                 return [s for s in c.statuses[mark:]
                         if any(kv.key == 'error_type' and kv.value == 'RequestDropped'
                                for kv in s.values)]
-            c.spin_until(lambda: len(drop_reports()) >= dropped, process=proc)
-            assert len(drop_reports()) == dropped
-            # With 6 requests during a build and room for 2, 4 are dropped (fewer only if
-            # the build finished while they were still arriving).
-            print(f'requests dropped: {dropped} of 6')
+            c.spin_until(lambda: len(drop_reports()) >= 4, process=proc)
+            assert len(drop_reports()) == 4
     finally:
         code = proc.stop()
     assert code == 0, proc.log()
