@@ -73,6 +73,15 @@ class _Progress:
             self.stream.flush()
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show ``(default: ...)`` only for real defaults: not None, not an off flag."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or '(default' in action.help:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def _add_plan_parser(subparsers):
     p = subparsers.add_parser(
         'plan', help='every Pareto-optimal route from a start to a goal set',
@@ -80,7 +89,7 @@ def _add_plan_parser(subparsers):
                     'start area), print the front and write front.json, routes.png and '
                     'front.png.  Without --map: the built-in demo world and its goal and '
                     'start.',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=_DefaultsFormatter)
     p.add_argument('--map', metavar='FILE',
                    help='map_server YAML map or MovingAI .map file (default: the demo world)')
     terrain = p.add_mutually_exclusive_group()
@@ -124,7 +133,7 @@ def _add_bench_parser(subparsers):
                     "goal areas, the paper's two scenes, scaling, MovingAI maps) and write "
                     'DIR/results.md and DIR/figures/*.png.  The full run takes about 10 to 12 '
                     'minutes on 2 cores; --quick runs a few small maps per section in seconds.',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=_DefaultsFormatter)
     p.add_argument('--sections', nargs='+', choices=SECTIONS + ('all',), default=['all'],
                    metavar='NAME', help=f'sections to run: all, or some of {", ".join(SECTIONS)}')
     p.add_argument('--quick', action='store_true',
