@@ -220,15 +220,7 @@ def multi_run(st, cost, offset, step, qof, qstep, receives, q_cell, q_vec, q_hea
                 slot_q[j] = q
                 slot_i[j] = i & mask
                 j += 1
-        order = np.arange(m)
-        keys = np.empty(m, dtype=np.int64)
-        for k in range(ncost - 1, -1, -1):
-            for i in range(m):
-                keys[i] = q_vec[slot_q[order[i]], slot_i[order[i]], k]
-            order = order[np.argsort(keys, kind='mergesort')]
-        for i in range(m):
-            keys[i] = q_cell[slot_q[order[i]], slot_i[order[i]]]
-        order = order[np.argsort(keys, kind='mergesort')]
+        order = _layer_order(q_cell, q_vec, slot_q, slot_i)
         # Pool rows the layer may take: a cell receiving j candidates doubles its block
         # (see _insert) until it could hold f_size + j vectors.
         need = pool_used[0]
@@ -288,6 +280,57 @@ def multi_run(st, cost, offset, step, qof, qstep, receives, q_cell, q_vec, q_hea
             break
     st[LABELS], st[LAYERS] = n, nl
     return code
+
+
+@numba.njit(cache=True, nogil=True)
+def _layer_order(q_cell, q_vec, slot_q, slot_i):
+    """
+    Return the order of a layer's slots by (cell, cost components), lexicographic.
+
+    Equal keys are equal candidates, so their order does not matter.  When the
+    cell and the components' ranges in the layer fit one int64 key, one sort
+    does it; otherwise one stable sort per component, then by cell.
+    """
+    m = slot_q.shape[0]
+    ncost = q_vec.shape[2]
+    keys = np.empty(m, dtype=np.int64)
+    if m == 0:
+        return np.arange(0)
+    lo = np.empty(ncost, dtype=np.int64)
+    hi = np.empty(ncost, dtype=np.int64)
+    for k in range(ncost):
+        lo[k] = q_vec[slot_q[0], slot_i[0], k]
+        hi[k] = lo[k]
+    top = 0
+    for i in range(m):
+        q, s = slot_q[i], slot_i[i]
+        if q_cell[q, s] > top:
+            top = q_cell[q, s]
+        for k in range(ncost):
+            v = q_vec[q, s, k]
+            if v < lo[k]:
+                lo[k] = v
+            elif v > hi[k]:
+                hi[k] = v
+    span = float(top) + 1.0
+    for k in range(ncost):
+        span *= float(hi[k] - lo[k] + 1)
+    if span < 4.0e18:
+        for i in range(m):
+            q, s = slot_q[i], slot_i[i]
+            key = np.int64(q_cell[q, s])
+            for k in range(ncost):
+                key = key * (hi[k] - lo[k] + 1) + (q_vec[q, s, k] - lo[k])
+            keys[i] = key
+        return np.argsort(keys)
+    order = np.arange(m)
+    for k in range(ncost - 1, -1, -1):
+        for i in range(m):
+            keys[i] = q_vec[slot_q[order[i]], slot_i[order[i]], k]
+        order = order[np.argsort(keys, kind='mergesort')]
+    for i in range(m):
+        keys[i] = q_cell[slot_q[order[i]], slot_i[order[i]]]
+    return order[np.argsort(keys, kind='mergesort')]
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
