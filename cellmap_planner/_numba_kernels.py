@@ -442,21 +442,26 @@ def count_cells(out_cell, flat_of_padded, counts):
 
 
 @numba.njit(cache=True, nogil=True)
-def scatter(out_cell, out_vec, base, layer_f1, layer_end, li, flat_of_padded, columns, fill):
+def scatter(out_cell, out_vec, base, layer_f1, layer_end, li, flat_of_padded, column, row,
+            fill):
     """
-    Move one output chunk from settle order to CSR by cell; return the layer reached.
+    Move row ``row`` of one output chunk from settle order to CSR by cell.
 
-    Within a cell labels arrive with increasing f1, so each cell ends sorted.
+    Row 0 is f1 (from the layer table), row ``k`` cost component ``k - 1``.
+    Return the layer reached.  Within a cell labels arrive with increasing f1,
+    so each cell ends sorted.  One row at a time keeps the write cursors of
+    all cells in cache.
     """
     for i in range(out_cell.shape[0]):
-        while base + i >= layer_end[li]:
-            li += 1
         c = flat_of_padded[out_cell[i]]
         p = fill[c]
         fill[c] = p + 1
-        columns[0, p] = layer_f1[li]
-        for k in range(out_vec.shape[0]):
-            columns[k + 1, p] = out_vec[k, i]
+        if row == 0:
+            while base + i >= layer_end[li]:
+                li += 1
+            column[p] = layer_f1[li]
+        else:
+            column[p] = out_vec[row - 1, i]
     return li
 
 

@@ -87,13 +87,12 @@ class _Buffers:
             _k.count_cells(cell, graph.flat_of_padded, counts)
         offsets = np.cumsum(counts)
         columns = np.empty((1 + self.ncost, n), dtype=label_dtype(top))
-        fill = offsets[:-1].copy()
-        li = 0
-        while chunks:
-            cell, vec, base = chunks.pop(0)
-            li = _k.scatter(cell, vec, base, self.layer_f1[:nl], self.layer_end[:nl], li,
-                            graph.flat_of_padded, columns, fill)
-            del cell, vec
+        for row in range(len(columns)):
+            fill = offsets[:-1].copy()
+            li = 0
+            for cell, vec, base in chunks:
+                li = _k.scatter(cell, vec, base, self.layer_f1[:nl], self.layer_end[:nl], li,
+                                graph.flat_of_padded, columns[row], row, fill)
         return offsets, columns
 
 
