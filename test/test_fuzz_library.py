@@ -179,7 +179,14 @@ def expect_cells(cells, free):
         if objects is None or any(isinstance(v, (bool, np.bool_)) for v in objects.flat):
             return 'invalid', None
     if a.dtype.kind == 'O':
-        if not all(isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in leaves):
+        # Integers beyond 64 bits, maybe beside integral floats: (2**64, 1.0) is a cell
+        # outside the grid.  numpy counts timedelta64 as an integer; it is no coordinate.
+        def coordinate(v):
+            if isinstance(v, (float, np.floating)):
+                return math.isfinite(v) and float(v).is_integer()
+            return isinstance(v, numbers.Integral) and not isinstance(
+                v, (bool, np.bool_, np.timedelta64, np.datetime64))
+        if not all(coordinate(v) for v in leaves):
             return 'invalid', None
     elif a.dtype.kind == 'f':
         if not all(math.isfinite(v) and v == int(v) for v in leaves):
