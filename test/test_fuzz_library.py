@@ -157,6 +157,15 @@ def expect_costs(costs, free):
     return out.astype(np.int64)
 
 
+def _is_coordinate(value):
+    """Return True for an integer or a finite integral float (not a bool, not a timedelta)."""
+    if isinstance(value, (float, np.floating)):
+        return math.isfinite(value) and float(value).is_integer()
+    # numpy counts timedelta64 as numbers.Integral; it is no coordinate.
+    return isinstance(value, numbers.Integral) and not isinstance(
+        value, (bool, np.bool_, np.timedelta64, np.datetime64))
+
+
 def expect_cells(cells, free):
     """
     Return ``(verdict, cells)`` for a start or goal argument on the map ``free``.
@@ -178,18 +187,10 @@ def expect_cells(cells, free):
         objects = _quiet_asarray(cells, dtype=object)
         if objects is None or any(isinstance(v, (bool, np.bool_)) for v in objects.flat):
             return 'invalid', None
-    if a.dtype.kind == 'O':
-        # Integers beyond 64 bits, maybe beside integral floats: (2**64, 1.0) is a cell
-        # outside the grid.  numpy counts timedelta64 as an integer; it is no coordinate.
-        def coordinate(v):
-            if isinstance(v, (float, np.floating)):
-                return math.isfinite(v) and float(v).is_integer()
-            return isinstance(v, numbers.Integral) and not isinstance(
-                v, (bool, np.bool_, np.timedelta64, np.datetime64))
-        if not all(coordinate(v) for v in leaves):
-            return 'invalid', None
-    elif a.dtype.kind == 'f':
-        if not all(math.isfinite(v) and v == int(v) for v in leaves):
+    if a.dtype.kind in 'Of':
+        # Object arrays hold integers beyond 64 bits, maybe beside integral floats:
+        # (2**64, 1.0) is a cell outside the grid.
+        if not all(_is_coordinate(v) for v in leaves):
             return 'invalid', None
     elif a.dtype.kind not in 'iu':
         return 'invalid', None
