@@ -293,9 +293,9 @@ def _layer_order(q_cell, q_vec, slot_q, slot_i):
     """
     m = slot_q.shape[0]
     ncost = q_vec.shape[2]
-    keys = np.empty(m, dtype=np.int64)
     if m == 0:
         return np.arange(0)
+    keys = np.empty(m, dtype=np.int64)
     lo = np.empty(ncost, dtype=np.int64)
     hi = np.empty(ncost, dtype=np.int64)
     for k in range(ncost):
