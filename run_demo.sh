@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Run the demo: create .venv if missing, install requirements.txt (skipped when unchanged)
 # and the package (always, non-editable), then start the planner node on the built-in demo
-# world with a demo client (python -m cellmap_planner.demo), on loopback DDS in a ROS domain
+# world with a demo client (python -m cellmap_planner.ros.demo), on loopback DDS in a ROS domain
 # of its own.  Extra arguments go to the demo:  ./run_demo.sh --help
 # Environment: PYTHON, CELLMAP_ROS_DOMAIN_ID as for run_tests.sh; CELLMAP_DEMO_TIMEOUT
 # (seconds, default 600) bounds the demo, whose processes are all stopped when it ends.
@@ -23,7 +23,7 @@ cellmap_shm_snapshot
 cellmap_log "ROS_DOMAIN_ID=$ROS_DOMAIN_ID, ROS logs in $ROS_LOG_DIR"
 cd "$CELLMAP_ROOT"
 rc=0
-cellmap_run_bounded "$demo_timeout" "$CELLMAP_VENV/bin/python" -m cellmap_planner.demo "$@" \
+cellmap_run_bounded "$demo_timeout" "$CELLMAP_VENV/bin/python" -m cellmap_planner.ros.demo "$@" \
     || rc=$?
 cellmap_shm_cleanup
 case "$rc" in

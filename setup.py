@@ -45,9 +45,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'planner_node = cellmap_planner.planner_node:main',
-            'demo_client = cellmap_planner.demo_client:main',
-            'cellmap = cellmap_planner.cli:main',
+            'planner_node = cellmap_planner.ros.node:main',
+            'demo_client = cellmap_planner.ros.demo_client:main',
+            'cellmap = cellmap_planner.tools.cli:main',
         ],
     },
 )

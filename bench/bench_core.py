@@ -14,7 +14,7 @@ Run:  python bench/bench_core.py [--sizes 117 200 300] [--repeat 5] [--no-namoa]
 import argparse
 
 from cellmap_planner import build_database, namoa_star
-from cellmap_planner.demo_world import smooth_terrain
+from cellmap_planner.io.demo_world import smooth_terrain
 from common import machine, peak_memory, timed
 import numpy as np
 
@@ -71,8 +71,8 @@ def main(argv=None):
         free, cost, goal, _ = instance(n)
         it_s, it = timed(lambda: build_database(free, cost, [goal], method='iterative'), 1)
         ls = build_database(free, cost, [goal])
-        same = (np.array_equal(it._offsets, ls._offsets)
-                and np.array_equal(it._columns, ls._columns))
+        same = (np.array_equal(it.offsets, ls.offsets)
+                and np.array_equal(it.columns, ls.columns))
         print(f"iterative (the paper's update) on {n} x {n}: {it_s:.2f} s, "
               f'{it.num_labels} labels, identical to label_setting: {"yes" if same else "NO"}')
 

@@ -58,7 +58,7 @@ LONG = 300.0
 
 def demo():
     """Return the demo world as a ``ros_harness.World``, its goal and start cells."""
-    from cellmap_planner.demo_world import load_demo_world
+    from cellmap_planner.io.demo_world import load_demo_world
     d = load_demo_world()
     g = d.grid
     world = World(np.asarray(g.occupancy, dtype=np.int8), np.asarray(d.cost), g.resolution,
@@ -257,7 +257,7 @@ def load_client(argv):
     ap.add_argument('--seed', type=int, required=True)
     ap.add_argument('--folder', required=True)
     args = ap.parse_args(argv)
-    from cellmap_planner.ros_convert import path_to_cells
+    from cellmap_planner.ros.convert import path_to_cells
     folder = Path(args.folder)
     world, goal, _ = demo()
     starts = [tuple(s) for s in json.loads((folder / 'starts.json').read_text())]

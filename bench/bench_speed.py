@@ -38,8 +38,9 @@ def child(spec):
     """Run one measurement described by ``spec`` and print its result as JSON."""
     import numpy as np
 
-    from cellmap_planner import build_database, compiled
-    from cellmap_planner.demo_world import smooth_terrain
+    from cellmap_planner import build_database
+    from cellmap_planner.engine import compiled
+    from cellmap_planner.io.demo_world import smooth_terrain
     n, kernel, layers = spec['n'], spec['kernel'], spec['layers']
     free = np.ones((n, n), bool)
     cost = smooth_terrain((n, n), seed=0)
@@ -87,7 +88,7 @@ def run_child(spec, env=None):
 
 def compile_times():
     """Return (cold, warm) seconds of ``compiled.warmup()`` in fresh processes."""
-    code = ('import time; t = time.perf_counter(); from cellmap_planner import compiled; '
+    code = ('import time; t = time.perf_counter(); from cellmap_planner.engine import compiled; '
             'w = compiled.warmup(); print(time.perf_counter() - t)')
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)

@@ -10,7 +10,7 @@ import time
 import tracemalloc
 
 # One description of the machine for every benchmark (the suite's own).
-from cellmap_planner.bench_suite import machine
+from cellmap_planner.tools.bench_suite import machine
 
 __all__ = ['machine', 'peak_memory', 'timed']
 

@@ -23,13 +23,13 @@ import time
 
 import numpy as np
 
-from . import compiled
+from .engine import compiled
+from .engine.iterative import iterative
+from .engine.label_setting import label_setting, resolve_kernel
 from .errors import (CorruptDatabase, DatabaseFileError, InvalidParameter, PlannerError,
                      StaleDatabase)
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
-from .iterative import iterative
-from .label_setting import label_setting, resolve_kernel
 from .pareto import lex_order, nondominated_mask
 
 __all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'build_database',
@@ -207,6 +207,32 @@ class ParetoDatabase:
     def nbytes(self):
         """Return the memory the labels and their index take [bytes]."""
         return int(self._columns.nbytes + self._offsets.nbytes)
+
+    @property
+    def offsets(self):
+        """Return the CSR index: int64 (H * W + 1,), labels of flat cell i at offsets[i:i+2]."""
+        view = self._offsets.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def columns(self):
+        """Return every stored label: (1 + K, n) int32 or int64, one row per objective."""
+        view = self._columns.view()
+        view.setflags(write=False)
+        return view
+
+    def same_labels(self, other):
+        """
+        Return True when ``other`` stores the same labels for the same inputs.
+
+        Same fingerprint, same CSR index and the same label values in the same
+        storage dtype: the identity every kernel and method must reach.
+        """
+        return (isinstance(other, ParetoDatabase) and self.fingerprint == other.fingerprint
+                and self._columns.dtype == other._columns.dtype
+                and np.array_equal(self._offsets, other._offsets)
+                and np.array_equal(self._columns, other._columns))
 
     @property
     def fingerprint(self):

@@ -1,7 +1,7 @@
-# The built-in demo world (written by cellmap_planner.demo_world).
+# The built-in demo world (written by cellmap_planner.io.demo_world).
 # Cells are (row, col) with row 0 at the lowest y; xy are cell centres [m].
 name: demo world (seed 6)
-generator: cellmap_planner.demo_world.generate_demo_world
+generator: cellmap_planner.io.demo_world.generate_demo_world
 map: demo_world.yaml
 cost: demo_cost.yaml
 cost_encoding: 'raw: pixel value = terrain cost 0..100'

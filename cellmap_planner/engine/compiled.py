@@ -1,0 +1,393 @@
+"""
+Drivers of the compiled (numba) kernels: the default build and query engine.
+
+``AVAILABLE`` tells whether numba imported; when it did not, the package
+uses its numpy kernels (``IMPORT_ERROR`` says why).  Kernels are compiled on
+first use and cached on disk (numba ``cache=True``); :func:`warmup` compiles
+them all on a tiny grid, so that a long-running process (the ROS node) pays
+the compile time at start-up rather than on its first goal.
+"""
+
+import time
+
+import numpy as np
+
+from ..conventions import label_dtype
+
+try:
+    from . import _numba_kernels as _k
+except Exception as exc:  # numba missing, or broken in this environment
+    _k = None
+    AVAILABLE = False
+    IMPORT_ERROR = f'{type(exc).__name__}: {exc}'
+else:
+    AVAILABLE = True
+    IMPORT_ERROR = None
+
+__all__ = ['AVAILABLE', 'IMPORT_ERROR', 'build', 'explore', 'routes', 'warmup']
+
+# Labels a build kernel settles between two returns to Python (about 0.02 s of work).
+_PAUSE_LABELS = 1 << 19
+# Labels per output chunk of a build (8 MB with two int32 objectives).
+_CHUNK_LABELS = 1 << 20
+
+
+def _index_dtype(graph):
+    return np.int32 if graph.size < 2 ** 31 else np.int64
+
+
+def build(graph, watch):
+    """Build with the compiled kernels; return ``(offsets, columns)`` like the numpy ones."""
+    if graph.cost.shape[0] == 1:
+        return _build_bi(graph, watch)
+    return _build_multi(graph, watch)
+
+
+class _Buffers:
+    """
+    Settle-order output of a build in fixed-size chunks, and the table of layers.
+
+    Chunks are never copied when the build grows; :meth:`to_csr` moves
+    them into the CSR database one after the other.
+    """
+
+    def __init__(self, graph, ncost, vt, first):
+        self.ct, self.vt, self.ncost = _index_dtype(graph), vt, ncost
+        self.chunks = []
+        self.cell = self.vec = None
+        self.base = 0
+        self._new_chunk(max(_CHUNK_LABELS, first))
+        self.layer_f1 = np.empty(1024, dtype=np.int64)
+        self.layer_end = np.empty(1024, dtype=np.int64)
+
+    def _new_chunk(self, size):
+        self.cell = np.empty(size, dtype=self.ct)
+        self.vec = np.empty((self.ncost, size), dtype=self.vt)
+
+    def grow(self, st):
+        """Start a new chunk (the next layer needs ``st[NEED]`` slots) or grow the layers."""
+        n, need = int(st[_k.LABELS]), int(st[_k.NEED])
+        if n - self.base + need > len(self.cell):
+            self.chunks.append((self.cell[:n - self.base], self.vec[:, :n - self.base],
+                                self.base))
+            self.base = n
+            self._new_chunk(max(_CHUNK_LABELS, need))
+        if int(st[_k.LAYERS]) >= len(self.layer_f1) - 1:
+            self.layer_f1 = np.concatenate([self.layer_f1, np.empty_like(self.layer_f1)])
+            self.layer_end = np.concatenate([self.layer_end, np.empty_like(self.layer_end)])
+
+    def to_csr(self, graph, st):
+        n, nl = int(st[_k.LABELS]), int(st[_k.LAYERS])
+        chunks = self.chunks + [(self.cell[:n - self.base], self.vec[:, :n - self.base],
+                                 self.base)]
+        self.chunks, self.cell, self.vec = [], None, None
+        top = max([int(self.layer_f1[nl - 1])] + [int(v.max()) for _, v, _ in chunks if v.size])
+        counts = np.zeros(graph.height * graph.width + 1, dtype=np.int64)
+        for cell, _, _ in chunks:
+            _k.count_cells(cell, graph.flat_of_padded, counts)
+        offsets = np.cumsum(counts)
+        columns = np.empty((1 + self.ncost, n), dtype=label_dtype(top))
+        for row in range(len(columns)):
+            fill = offsets[:-1].copy()
+            li = 0
+            for cell, vec, base in chunks:
+                li = _k.scatter(cell, vec, base, self.layer_f1[:nl], self.layer_end[:nl], li,
+                                graph.flat_of_padded, columns[row], row, fill)
+        return offsets, columns
+
+
+class _Queues:
+    """
+    FIFO queues of candidates, one per distinct step length (see _numba_kernels).
+
+    ``arrays`` are the ``(nq, cap, ...)`` fields of the entries, ``cap`` a
+    power of two; ``head``/``tail`` count the entries taken and pushed per
+    queue, and ``run_f1``/``run_end`` (``r_head``/``r_tail``) the runs of
+    entries sharing one f1.
+    """
+
+    def __init__(self, graph, fields, cap=1024, runs=64):
+        #: Step length of each queue, and the queue of each move of the motion table.
+        self.qstep = np.unique(graph.step).astype(np.int64)
+        self.qof = np.searchsorted(self.qstep, graph.step).astype(np.int64)
+        nq = len(self.qstep)
+        self.arrays = [np.empty((nq, cap) + tuple(shape), dtype=dtype)
+                       for dtype, shape in fields]
+        self.head = np.zeros(nq, dtype=np.int64)
+        self.tail = np.zeros(nq, dtype=np.int64)
+        self.run_f1 = np.empty((nq, runs), dtype=np.int64)
+        self.run_end = np.empty((nq, runs), dtype=np.int64)
+        self.r_head = np.zeros(nq, dtype=np.int64)
+        self.r_tail = np.zeros(nq, dtype=np.int64)
+
+    @property
+    def cap(self):
+        return self.arrays[0].shape[1]
+
+    def kernel_args(self):
+        """Return the arrays the kernels take, in their order."""
+        return (*self.arrays, self.head, self.tail, self.run_f1, self.run_end, self.r_head,
+                self.r_tail)
+
+    @staticmethod
+    def _linearised(arrays, heads, tails, new_cap):
+        """Return ``arrays`` copied into capacity ``new_cap``, each queue from slot 0."""
+        cap = arrays[0].shape[1]
+        grown = [np.empty((a.shape[0], new_cap) + a.shape[2:], dtype=a.dtype) for a in arrays]
+        for q in range(len(heads)):
+            idx = np.arange(heads[q], tails[q]) % cap
+            for old, new in zip(arrays, grown):
+                new[q, :len(idx)] = old[q, idx]
+        return grown
+
+    def grow(self, need):
+        """Give every queue room for ``need`` entries and one more run, keeping the order."""
+        if need > self.cap:
+            new_cap = max(2 * self.cap, 1 << (int(need) - 1).bit_length())
+            self.arrays = self._linearised(self.arrays, self.head, self.tail, new_cap)
+            # Runs end at absolute entry counts: rebase them on the moved heads.
+            self.run_end -= self.head[:, None]
+            self.tail -= self.head
+            self.head[:] = 0
+        runs = self.run_f1.shape[1]
+        if (self.r_tail - self.r_head + 1 > runs).any():
+            self.run_f1, self.run_end = self._linearised(
+                [self.run_f1, self.run_end], self.r_head, self.r_tail, 2 * runs)
+            self.r_tail -= self.r_head
+            self.r_head[:] = 0
+
+    def seed(self, move, values):
+        """Append entries to the queue of ``move`` (values: one array per field)."""
+        q = self.qof[move]
+        n = len(values[0])
+        if self.tail[q] - self.head[q] + n > self.cap:
+            self.grow(self.tail[q] - self.head[q] + n)
+        idx = np.arange(self.tail[q], self.tail[q] + n) % self.cap
+        for array, v in zip(self.arrays, values):
+            array[q, idx] = v
+        self.tail[q] += n
+
+    def close_seed(self, f1):
+        """Make the seeded entries of each queue one run, of f1 ``f1 + step``."""
+        for q in range(len(self.qstep)):
+            if self.tail[q] > self.head[q]:
+                self.run_f1[q, 0] = f1 + self.qstep[q]
+                self.run_end[q, 0] = self.tail[q]
+                self.r_tail[q] = 1
+
+
+def _seed(graph, queues, goal_vecs, keep):
+    """Queue the moves out of the goal cells (the labels of f1 = 0)."""
+    goals = graph.goals
+    for d in range(8):
+        to = goals + graph.offset[d]
+        vec = goal_vecs + graph.cost[:, to]
+        ok = keep(to, vec)
+        queues.seed(d, [to[ok], vec[0, ok] if queues.arrays[1].ndim == 2 else vec[:, ok].T])
+    queues.close_seed(0)
+
+
+def _drive(run, st, watch, grow):
+    """
+    Call a resumable build kernel until it is done.
+
+    ``run(pause)`` runs the kernel; ``grow(code)`` enlarges what a GROW_*
+    return asks for.  Every pause polls ``watch`` (cancel, progress,
+    ``max_labels``), and so does the start, so that a cancel request is
+    seen even by builds shorter than one pause.
+    """
+    watch.check(int(st[_k.LABELS]))
+    while True:
+        pause = max(1, min(_PAUSE_LABELS, watch.max_labels + 1 - int(st[_k.LABELS])))
+        code = run(pause)
+        if code in (_k.GROW_RING, _k.GROW_OUT, _k.GROW_POOL):
+            grow(code)
+        else:
+            watch.check(int(st[_k.LABELS]))
+            if code == _k.DONE:
+                return
+
+
+def _build_bi(graph, watch):
+    narrow = int(graph.cost[0].max()) * int(graph.free.sum()) < 2 ** 31 - 1
+    vt = np.int32 if narrow else np.int64
+    ct = _index_dtype(graph)
+    cost = graph.cost[0].astype(vt)
+    goals = graph.goals
+    buffers = _Buffers(graph, 1, vt, len(goals))
+    buffers.cell[:len(goals)] = goals
+    buffers.vec[0, :len(goals)] = cost[goals]
+    buffers.layer_f1[0], buffers.layer_end[0] = 0, len(goals)
+    # Working arrays, released before the CSR is assembled.
+    g2min = np.where(graph.receives, np.iinfo(vt).max, -1).astype(vt)
+    w = {
+        'g2min': g2min,
+        'queues': _Queues(graph, [(ct, ()), (vt, ())]),
+        'stamp': np.zeros(graph.size, dtype=np.int64),
+        'touched': np.empty(graph.size, dtype=ct),
+    }
+    _seed(graph, w['queues'], cost[goals][None, :].astype(np.int64),
+          lambda to, vec: vec[0] < g2min[to])
+    st = np.array([len(goals), 1, 0, 0], dtype=np.int64)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+
+    def run(pause):
+        q, b = w['queues'], buffers
+        return _k.bi_run(st, w['g2min'], cost, offset, step, q.qof, q.qstep, *q.kernel_args(),
+                         w['stamp'], w['touched'], b.cell, b.vec[0], b.base, b.layer_f1,
+                         b.layer_end, pause)
+
+    def grow(code):
+        if code == _k.GROW_RING:
+            w['queues'].grow(st[_k.NEED])
+        else:
+            buffers.grow(st)
+
+    _drive(run, st, watch, grow)
+    w.clear()
+    return buffers.to_csr(graph, st)
+
+
+def _build_multi(graph, watch):
+    ncost = graph.cost.shape[0]
+    n_free = int(graph.free.sum())
+    narrow = int(graph.cost.max()) * n_free < 2 ** 31 - 1
+    vt = np.int32 if narrow else np.int64
+    ct = _index_dtype(graph)
+    cost = graph.cost.astype(vt)
+    goals = graph.goals
+    buffers = _Buffers(graph, ncost, vt, len(goals))
+    buffers.cell[:len(goals)] = goals
+    buffers.vec[:, :len(goals)] = cost[:, goals]
+    buffers.layer_f1[0], buffers.layer_end[0] = 0, len(goals)
+    w = {
+        'queues': _Queues(graph, [(ct, ()), (vt, (ncost,))]),
+        'f_start': np.zeros(graph.size, dtype=np.int64),
+        'f_size': np.zeros(graph.size, dtype=np.int64),
+        'f_cap': np.zeros(graph.size, dtype=np.int64),
+        'pool': np.empty((max(1 << 16, 16 * n_free), ncost), dtype=vt),
+        'pool_used': np.zeros(1, dtype=np.int64),
+    }
+    _seed(graph, w['queues'], cost[:, goals].astype(np.int64),
+          lambda to, vec: graph.receives[to])
+    st = np.array([len(goals), 1, 0, 0], dtype=np.int64)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+
+    def run(pause):
+        q, b = w['queues'], buffers
+        return _k.multi_run(st, cost, offset, step, q.qof, q.qstep, graph.receives,
+                            *q.kernel_args(), w['f_start'], w['f_size'], w['f_cap'],
+                            w['pool'], w['pool_used'], b.cell, b.vec, b.base, b.layer_f1,
+                            b.layer_end, pause)
+
+    def grow(code):
+        if code == _k.GROW_RING:
+            w['queues'].grow(st[_k.NEED])
+            return
+        if code == _k.GROW_OUT:
+            buffers.grow(st)
+            return
+        pool = w['pool']
+        bigger = np.empty((max(2 * len(pool), int(st[_k.NEED])), ncost), dtype=vt)
+        used = int(w['pool_used'][0])
+        bigger[:used] = pool[:used]
+        w['pool'] = bigger
+
+    _drive(run, st, watch, grow)
+    w.clear()
+    return buffers.to_csr(graph, st)
+
+
+def explore(offsets, columns, graph, root_ids, root_cells):
+    """
+    Return the DAG of optimal labels below the roots, with path counts.
+
+    Returns ``(node_cells, edge_start, edge_dst, counts, root_local)``:
+    padded cells of the nodes (in topological order), their edges (first
+    edge = lowest motion index), exact path counts per node (a list of
+    Python ints) and the node of each root.
+    """
+    order = np.argsort(-columns[0, root_ids].astype(np.int64), kind='stable')
+    rid = root_ids[order].astype(np.int64)
+    rcell = root_cells[order].astype(np.int64)
+    queues = _Queues(graph, [(np.int64, ())] * 3, cap=64)
+    node_cell = np.empty(1024, dtype=np.int64)
+    edge_start = np.empty(1025, dtype=np.int64)
+    edge_dst = np.empty(4096, dtype=np.int64)
+    root_local = np.full(len(rid), -1, dtype=np.int64)
+    tcost = np.empty(graph.cost.shape[0], dtype=np.int64)
+    st = np.zeros(6, dtype=np.int64)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    while True:
+        # The gathering buffers hold every queued entry and every root.
+        tmp = [np.empty(queues.cap * len(queues.head) + len(rid), dtype=np.int64)
+               for _ in range(3)]
+        code = _k.explore_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost,
+                              offset, step, queues.qof, queues.qstep, graph.flat_of_padded,
+                              rid, rcell, *queues.kernel_args(), *tmp, node_cell, edge_start,
+                              edge_dst, root_local, tcost)
+        if code == _k.GROW_RING:
+            queues.grow(st[_k.Q_NEED_RING])
+        elif code == _k.GROW_OUT:
+            nodes = max(2 * len(node_cell), int(st[_k.Q_NEED_NODES]))
+            node_cell = _resized(node_cell, nodes)
+            edge_start = _resized(edge_start, nodes + 1)
+            edge_dst = _resized(edge_dst, max(2 * len(edge_dst), int(st[_k.Q_NEED_EDGES])))
+        else:
+            break
+    nn, ne = int(st[_k.Q_NODES]), int(st[_k.Q_EDGES])
+    node_cell, edge_start, edge_dst = node_cell[:nn], edge_start[:nn + 1], edge_dst[:ne]
+    counts = np.empty(nn, dtype=np.int64)
+    if _k.count_paths(node_cell, graph.is_goal, edge_start, edge_dst, counts):
+        counts = _exact_counts(graph.is_goal[node_cell].tolist(), edge_start.tolist(),
+                               edge_dst.tolist())
+    else:
+        counts = counts.tolist()
+    unsorted = np.empty_like(root_local)
+    unsorted[order] = root_local
+    return node_cell, edge_start, edge_dst, counts, unsorted
+
+
+def _resized(a, size):
+    b = np.empty(size, dtype=a.dtype)
+    b[:len(a)] = a
+    return b
+
+
+def routes(edge_start, edge_dst, node_cells, starts, graph):
+    """Return, from each start node, the route along first edges as (L, 2) cells."""
+    cells, ends = _k.walk(edge_start, edge_dst, node_cells, np.asarray(starts, dtype=np.int64))
+    flat = graph.flat_of_padded[cells]
+    rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
+    return np.split(rc, ends[:-1])
+
+
+def _exact_counts(at_goal, edge_start, edge_dst):
+    """Count paths with Python integers (the int64 count overflowed)."""
+    n = len(at_goal)
+    counts = [0] * n
+    for i in range(n - 1, -1, -1):
+        if at_goal[i]:
+            counts[i] = 1
+        else:
+            counts[i] = sum(counts[j] for j in edge_dst[edge_start[i]:edge_start[i + 1]])
+    return counts
+
+
+def warmup():
+    """
+    Compile every kernel on a tiny grid; return the seconds it took (0.0 without numba).
+
+    With numba's on-disk cache this is fast after the first run on a machine.
+    """
+    if not AVAILABLE:
+        return 0.0
+    from ..database import build_database  # late import: database imports this module
+    t0 = time.perf_counter()
+    free = np.ones((4, 5), dtype=bool)
+    for costs in (np.arange(20).reshape(4, 5) % 3, np.stack([np.arange(20).reshape(4, 5) % 3,
+                                                             np.arange(20).reshape(4, 5) % 2])):
+        for big in (1, 2 ** 33):
+            db = build_database(free, costs * big, [(0, 4)], kernel='numba')
+            db.query([(3, 0), (2, 0)])
+    return time.perf_counter() - t0

@@ -1,0 +1,77 @@
+"""
+The paper's stratified cell-mapping update, vectorised with numpy.
+
+``B_0`` holds the trivial path of every goal cell.  ``B_k`` is computed from
+``B_{k-1}``: every free non-goal cell ``n`` takes the vectors of its
+neighbours ``m``, adds the incremental vector ``dF(n -> m) = (step, cost(n))``
+and keeps the non-dominated ones (``dom_chk``), until ``B_k == B_{k-1}``.
+``B_k(n)`` is then the Pareto set of the paths of at most ``k`` moves.
+
+Only the vectors that entered ``B_{k-1}`` in the previous round can change a
+neighbour: any older vector ``w`` of ``m`` gave ``w + dF`` to ``n`` already,
+so that candidate is in ``B_{k-1}(n)`` or dominated by one of its vectors.
+Each round therefore merges the new vectors of the previous round into the
+sets of the cells next to them, which yields exactly the paper's ``B_k``.
+"""
+
+import numpy as np
+
+from .label_setting import _value_dtype, _Watch
+from ..graph import GridGraph
+from ..pareto import lex_order, nondominated_sorted_groups
+
+__all__ = ['iterative']
+
+
+def iterative(problem, *, max_labels, cancel=None, progress=None):
+    """
+    Build the database of ``problem`` by the stratified update; return ``(offsets, columns)``.
+
+    Same result format as :func:`cellmap_planner.engine.label_setting.label_setting`.
+    """
+    g = GridGraph(problem)
+    watch = _Watch(max_labels, cancel, progress)
+    num_obj = problem.num_objectives
+    cells = g.goals.copy()
+    vals = np.zeros((len(cells), num_obj), dtype=np.int64)
+    vals[:, 1:] = g.cost[:, cells].T
+    new_cells, new_vals = cells, vals
+    touched = np.zeros(g.size, dtype=bool)
+    while len(new_cells):
+        nb = new_cells[:, None] + g.offset
+        src, move = np.nonzero(g.receives[nb])
+        cand_cells = nb[src, move]
+        cand_vals = new_vals[src].copy()
+        cand_vals[:, 0] += g.step[move]
+        cand_vals[:, 1:] += g.cost[:, cand_cells].T
+        # dom_chk on the cells that received candidates: old and new vectors together.
+        touched[cand_cells] = True
+        old = touched[cells]
+        touched[cand_cells] = False
+        m_cells = np.concatenate([cells[old], cand_cells])
+        m_vals = np.concatenate([vals[old], cand_vals])
+        is_new = np.r_[np.zeros(int(old.sum()), dtype=bool), np.ones(len(cand_cells), dtype=bool)]
+        # Sorting old before new among equal vectors keeps the old copy of a duplicate.
+        order = np.lexsort([is_new] + [m_vals[:, k] for k in range(num_obj - 1, -1, -1)]
+                           + [m_cells])
+        m_cells, m_vals, is_new = m_cells[order], m_vals[order], is_new[order]
+        keep = nondominated_sorted_groups(m_cells, m_vals)
+        cells = np.concatenate([cells[~old], m_cells[keep]])
+        vals = np.concatenate([vals[~old], m_vals[keep]])
+        fresh = keep & is_new
+        new_cells, new_vals = m_cells[fresh], m_vals[fresh]
+        watch.check(len(cells))
+    if progress is not None:
+        progress(len(cells))
+    return _to_csr(g, cells, vals)
+
+
+def _to_csr(g, cells, vals):
+    flat = g.to_flat(cells)
+    order = lex_order(vals, flat)
+    flat, vals = flat[order], vals[order]
+    counts = np.bincount(flat, minlength=g.height * g.width)
+    offsets = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    dtype = _value_dtype(int(vals.max()) if len(vals) else 0, vals[:, 1:])
+    return offsets, np.ascontiguousarray(vals.T, dtype=dtype)

@@ -1,0 +1,312 @@
+"""
+Label-setting construction of the Pareto database (numpy kernels).
+
+The search runs backwards from the goal set and settles labels in
+lexicographic order of their objective vectors.  Every path length ``f1`` is
+an integer combination of the two step lengths, so all candidate labels of
+one ``f1`` value form a *layer*, processed as one numpy batch; pending
+layers are taken in increasing f1.
+
+Two objectives (one cost layer) use the BOA* idea: labels of a cell are
+settled with increasing ``f1``, so a candidate is dominated exactly when its
+``f2`` is not below the smallest ``f2`` settled at its cell, an O(1) check.
+Three or more objectives compare each candidate with the truncated Pareto
+front (the cost components) of the labels already settled at its cell.
+"""
+
+import heapq
+import time
+
+import numpy as np
+
+from . import compiled
+from ..conventions import label_dtype
+from ..errors import BuildCancelled, DatabaseTooLarge, InvalidParameter
+from ..graph import GridGraph
+from ..pareto import nondominated_sorted_groups
+
+__all__ = ['label_setting']
+
+_INF = np.iinfo(np.int64).max
+# Seconds between two calls of the progress callback.
+_PROGRESS_PERIOD = 0.25
+
+
+class _Settled:
+    """Labels in the order they are settled, turned into a CSR database at the end."""
+
+    def __init__(self, graph, num_objectives):
+        self.graph = graph
+        self.num_objectives = num_objectives
+        self.count = 0
+        self.per_cell = np.zeros(graph.size, dtype=np.int32)
+        self._f1, self._sizes, self._cells, self._rank, self._costs = [], [], [], [], []
+
+    def add(self, f1, cells, costs, distinct=False):
+        """
+        Record labels ``(f1, costs[..., i])`` at padded ``cells``.
+
+        Labels of one cell must be contiguous and in lexicographic order;
+        ``distinct`` says that every cell appears once.
+        """
+        rank = self.per_cell[cells]
+        if distinct:
+            self.per_cell[cells] = rank + 1
+        else:
+            run = np.ones(len(cells), dtype=bool)
+            run[1:] = cells[1:] != cells[:-1]
+            if not run.all():
+                first = np.maximum.accumulate(np.where(run, np.arange(len(cells)), 0))
+                rank = rank + (np.arange(len(cells)) - first).astype(np.int32)
+            np.add.at(self.per_cell, cells, 1)
+        self._f1.append(f1)
+        self._sizes.append(len(cells))
+        self._cells.append(cells)
+        self._rank.append(rank)
+        self._costs.append(costs)
+        self.count += len(cells)
+
+    def to_csr(self):
+        """Return ``(offsets, columns)``: per cell, labels sorted lexicographically."""
+        g = self.graph
+        flat = g.flat_of_padded[np.concatenate(self._cells)]
+        self._cells = None
+        counts = np.bincount(flat, minlength=g.height * g.width)
+        offsets = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        pos = offsets[flat]
+        del flat
+        pos += np.concatenate(self._rank)
+        self._rank = None
+        f1 = np.repeat(np.array(self._f1, dtype=np.int64), self._sizes)
+        costs = np.concatenate(self._costs, axis=-1).reshape(self.num_objectives - 1, -1)
+        self._costs = None
+        dtype = _value_dtype(int(f1.max()) if len(f1) else 0, costs)
+        columns = np.empty((self.num_objectives, len(pos)), dtype=dtype)
+        columns[0, pos] = f1
+        columns[1:, pos] = costs
+        return offsets, columns
+
+
+def _value_dtype(f1_max, costs):
+    return label_dtype(max(f1_max, int(costs.max()) if costs.size else 0))
+
+
+class _Watch:
+    """Polls the cancel callback, reports progress and enforces ``max_labels``."""
+
+    def __init__(self, max_labels, cancel, progress):
+        self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
+        self.next_report = time.monotonic() + _PROGRESS_PERIOD
+
+    def check(self, labels):
+        if labels > self.max_labels:
+            raise DatabaseTooLarge(
+                f'build stopped at {labels} labels, over max_labels={self.max_labels}; '
+                'the Pareto sets of this map, cost grid and goal are too large to store',
+                labels=labels, max_labels=self.max_labels)
+        if self.cancel is not None and self.cancel():
+            raise BuildCancelled(f'build cancelled after {labels} labels')
+        if self.progress is not None and time.monotonic() >= self.next_report:
+            self.progress(labels)
+            self.next_report = time.monotonic() + _PROGRESS_PERIOD
+
+
+def label_setting(problem, *, max_labels, cancel=None, progress=None, kernel='auto'):
+    """
+    Build the database of ``problem`` by label setting; return ``(offsets, columns)``.
+
+    ``offsets`` (int64, H * W + 1) delimits the labels of each flat cell in
+    ``columns`` (shape (1 + K, n)), where they are sorted lexicographically.
+    ``kernel`` is ``'numba'`` (compiled), ``'numpy'`` or ``'auto'`` (numba
+    when it is available).
+    """
+    graph = GridGraph(problem)
+    watch = _Watch(max_labels, cancel, progress)
+    if resolve_kernel(kernel) == 'numba':
+        offsets, columns = compiled.build(graph, watch)
+    elif problem.costs.shape[0] == 1:
+        offsets, columns = _bi_objective(graph, watch).to_csr()
+    else:
+        offsets, columns = _multi_objective(graph, watch).to_csr()
+    if progress is not None:
+        progress(columns.shape[1])
+    return offsets, columns
+
+
+def resolve_kernel(kernel):
+    """Return ``'numba'`` or ``'numpy'`` for a ``kernel`` argument, or raise InvalidParameter."""
+    if not isinstance(kernel, str) or kernel not in ('auto', 'numba', 'numpy'):
+        raise InvalidParameter(f"kernel: expected 'auto', 'numba' or 'numpy', got {kernel!r}")
+    if kernel == 'auto':
+        return 'numba' if compiled.AVAILABLE else 'numpy'
+    if kernel == 'numba' and not compiled.AVAILABLE:
+        raise InvalidParameter(f'kernel: numba is not available ({compiled.IMPORT_ERROR})')
+    return kernel
+
+
+class _Ring:
+    """
+    Candidate labels bucketed by f1: one list of batches per pending f1 value.
+
+    Layers come out in increasing f1 from a heap of the pending values, so
+    no time is spent on f1 values no path has, whatever the step lengths.
+    """
+
+    def __init__(self):
+        self._layers = {}
+        self._pending = []
+
+    def push(self, f1, cells, values):
+        """Add candidates of path length ``f1``: padded cells and their cost values."""
+        layer = self._layers.get(f1)
+        if layer is None:
+            self._layers[f1] = layer = []
+            heapq.heappush(self._pending, f1)
+        layer.append((cells, values))
+
+    def layers(self):
+        """Yield ``(f1, cells, values)`` per layer, f1 increasing (pushes included)."""
+        while self._pending:
+            f1 = heapq.heappop(self._pending)
+            bucket = self._layers.pop(f1)
+            if len(bucket) == 1:
+                yield (f1,) + bucket[0]
+            else:
+                yield (f1, np.concatenate([b[0] for b in bucket]),
+                       np.concatenate([b[1] for b in bucket]))
+
+
+def _step_groups(graph):
+    """Return ``[(step, motions)]``, one entry per distinct step length (a slice if it can)."""
+    groups = []
+    for s in np.unique(graph.step):
+        idx = np.flatnonzero(graph.step == s)
+        contiguous = idx[-1] - idx[0] + 1 == len(idx)
+        groups.append((int(s), slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx))
+    return groups
+
+
+def _bi_objective(graph, watch):
+    # int32 halves the memory traffic; it is used whenever no f2 can reach 2**31.
+    n_free = int(graph.free.sum())
+    narrow = int(graph.cost[0].max()) * n_free < 2 ** 31 - 1 and graph.size < 2 ** 31
+    vt = np.int32 if narrow else np.int64
+    cost = graph.cost[0].astype(vt)
+    offset = graph.offset.astype(np.int32 if graph.size < 2 ** 31 else np.int64)
+    # g2min: smallest f2 settled at each cell; -1 where a cell may never receive a label
+    # (obstacles, padding, goal cells), so that one comparison prunes all of those.
+    g2min = np.where(graph.receives, np.iinfo(vt).max, -1).astype(vt)
+    groups = _step_groups(graph)
+    ring = _Ring()
+    settled = _Settled(graph, 2)
+
+    def expand(f1, cells, f2):
+        nb = cells[:, None] + offset
+        nf2 = cost[nb]
+        nf2 += f2[:, None]
+        ok = nf2 < g2min[nb]
+        for step, motions in groups:
+            sub = ok[:, motions]
+            if sub.any():
+                ring.push(f1 + step, nb[:, motions][sub], nf2[:, motions][sub])
+
+    goals = graph.goals.astype(offset.dtype)
+    settled.add(0, goals, cost[goals], distinct=True)
+    watch.check(settled.count)
+    expand(0, goals, cost[goals])
+    for f1, cells, f2 in ring.layers():
+        # Candidates were pruned when pushed; labels settled since may dominate them.
+        live = f2 < g2min[cells]
+        cells, f2 = cells[live], f2[live]
+        if len(cells) == 0:
+            continue
+        if len(cells) > 1:
+            # Same f1: per cell only the smallest f2 survives (one copy of it).
+            if narrow:
+                key = np.sort((cells.astype(np.int64) << 32) | f2)
+                first = np.ones(len(key), dtype=bool)
+                first[1:] = (key[1:] >> 32) != (key[:-1] >> 32)
+                key = key[first]
+                cells = (key >> 32).astype(cells.dtype)
+                f2 = (key & 0xFFFFFFFF).astype(vt)
+            else:
+                order = np.lexsort((f2, cells))
+                cells, f2 = cells[order], f2[order]
+                first = np.ones(len(cells), dtype=bool)
+                first[1:] = cells[1:] != cells[:-1]
+                cells, f2 = cells[first], f2[first]
+        g2min[cells] = f2
+        settled.add(f1, cells, f2, distinct=True)
+        expand(f1, cells, f2)
+        watch.check(settled.count)
+    return settled
+
+
+def _multi_objective(graph, watch):
+    num_costs = graph.cost.shape[0]
+    receives, offset, cost = graph.receives, graph.offset, graph.cost
+    groups = _step_groups(graph)
+    ring = _Ring()
+    settled = _Settled(graph, 1 + num_costs)
+    # The truncated front (cost components) of the labels settled at each cell that may
+    # receive labels, minus the vectors weakly dominated by a later one (those can prune
+    # nothing more): row r of the slab holds fill[r] vectors of cell cell_of_row[r].
+    cell_of_row = np.flatnonzero(receives)
+    row_of = np.full(graph.size, -1, dtype=np.int64)
+    row_of[cell_of_row] = np.arange(len(cell_of_row))
+    cap = 8
+    slab = np.zeros((len(cell_of_row) * cap, num_costs), dtype=np.int64)
+    fill = np.zeros(len(cell_of_row), dtype=np.int64)
+
+    def expand(f1, cells, vecs):
+        nb = cells[:, None] + offset
+        ok = receives[nb]
+        for step, motions in groups:
+            sub = ok[:, motions]
+            if sub.any():
+                row, col = np.nonzero(sub)
+                to = nb[:, motions][row, col]
+                ring.push(f1 + step, to, vecs[row] + cost[:, to].T)
+
+    goals = graph.goals
+    settled.add(0, goals, cost[:, goals])
+    watch.check(settled.count)
+    expand(0, goals, cost[:, goals].T)
+    for f1, cells, vecs in ring.layers():
+        rows = row_of[cells]
+        # Merge the candidates into the fronts of their cells: old vectors (smaller f1)
+        # sort before equal candidates, so one dominance pass per cell decides both which
+        # candidates are settled and which old vectors become redundant.
+        touched = np.unique(rows)
+        old_n = fill[touched]
+        old_rows = np.repeat(touched, old_n)
+        within = np.arange(len(old_rows)) - np.repeat(np.cumsum(old_n) - old_n, old_n)
+        all_rows = np.concatenate([old_rows, rows])
+        all_vecs = np.concatenate([slab[old_rows * cap + within], vecs])
+        is_new = np.r_[np.zeros(len(old_rows), dtype=bool), np.ones(len(rows), dtype=bool)]
+        order = np.lexsort([is_new] + [all_vecs[:, k] for k in range(num_costs - 1, -1, -1)]
+                           + [all_rows])
+        all_rows, all_vecs, is_new = all_rows[order], all_vecs[order], is_new[order]
+        keep = nondominated_sorted_groups(all_rows, all_vecs)
+        k_rows, k_vecs = all_rows[keep], all_vecs[keep]
+        # Every touched cell keeps at least one vector: write the new fronts back.
+        first = np.flatnonzero(np.r_[True, k_rows[1:] != k_rows[:-1]])
+        sizes = np.diff(np.r_[first, len(k_rows)])
+        if sizes.max() > cap:
+            grown = 1 << int(sizes.max() - 1).bit_length()
+            wider = np.zeros((len(cell_of_row), grown, num_costs), dtype=np.int64)
+            wider[:, :cap] = slab.reshape(len(cell_of_row), cap, num_costs)
+            slab, cap = wider.reshape(-1, num_costs), grown
+        slot = np.arange(len(k_rows)) - np.repeat(first, sizes)
+        slab[k_rows * cap + slot] = k_vecs
+        fill[k_rows[first]] = sizes
+        new = keep & is_new
+        if not new.any():
+            continue
+        cells = cell_of_row[all_rows[new]]
+        vecs = all_vecs[new]
+        settled.add(f1, cells, vecs.T.copy())
+        expand(f1, cells, vecs)
+        watch.check(settled.count)
+    return settled

@@ -1,0 +1,1 @@
+"""Tools around the library: the ``cellmap`` CLI, the benchmark suite, DDS on loopback."""
