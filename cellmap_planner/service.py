@@ -1,0 +1,1411 @@
+"""
+The ROS-free planning service: what the node knows, decides and builds (issue 11).
+
+:class:`PlanningService` owns the state machine of the ROS node, without
+ROS: the latest valid message of each input (the map, each cost layer, the
+goal), their composition once their geometries agree, the build
+generations, the requests that wait for a database and what each answer was
+computed from.  The node (:mod:`cellmap_planner.ros.node`) only turns
+messages into the plain data taken here and answers into messages; tests
+drive this class directly, without DDS.
+
+What a client can rely on:
+
+* **Inputs are state, not events.**  Each input keeps its latest valid
+  message.  A malformed one (:class:`GridInput` of the wrong shape or values,
+  a goal outside the map or on an obstacle) is refused on arrival and never
+  replaces a good one.  A valid grid that does not match the others (another
+  size, resolution, origin or frame) is kept, not dropped, and used as soon
+  as the other inputs agree with it: map and cost grids may arrive in any
+  order, any number of times (latched re-deliveries of the same content
+  change nothing).
+* **Builds.**  Every new consistent input set (a *composition*: map, every
+  cost layer, goal) gets a generation number and is built in a worker
+  (:class:`BuildWorker`).  A change of the map or of the goal supersedes
+  (cancels) a build of the old ones; a cost-only change never cancels the
+  running build: the newest pending composition is built next (coalesced,
+  intermediate ones are skipped).
+* **Answers.**  A request is answered from the newest complete database of
+  the *current* map and goal (same geometry, frame and obstacles), even when
+  a newer cost grid is still being built; never from an older map or
+  another goal.  Otherwise it waits (bounded: ``max_queued`` requests, each
+  at most its timeout) and then fails with a typed error carrying Nav2's
+  code.  Every answer names its inputs (:class:`Provenance`: the stamps of
+  the map, cost and goal messages, the generation).
+"""
+
+import collections
+from dataclasses import dataclass, field, replace
+import itertools
+import math
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+
+import numpy as np
+
+from .database import build_database, database_fingerprint
+from .engine import compiled
+from .errors import (BuildCancelled, DatabaseTooLarge, InvalidGoal, InvalidGrid,
+                     InvalidParameter, NoValidPath, PlannerError)
+from .grid import as_cells
+
+__all__ = [
+    'BuildResult', 'BuildWorker', 'COST_FORMATS', 'Composition', 'DatabaseBuilder', 'Event',
+    'GridInput', 'GridRules', 'Goal', 'KernelWarmup', 'NAV2_COSTMAP_INSCRIBED',
+    'NAV2_COSTMAP_LETHAL', 'NotReady', 'Outcome', 'PlanningService', 'Provenance', 'Request',
+    'RequestDropped', 'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
+    'inputs_text', 'nav2_costmap_layer', 'parse_inputs', 'precompile', 'saturating_float',
+]
+
+#: Values of Nav2's costmap as an OccupancyGrid (``nav2_costmap_2d``'s translation table):
+#: 100 lethal, 99 inscribed, 1..98 inflation, 0 free, -1 unknown.
+NAV2_COSTMAP_LETHAL = 100
+NAV2_COSTMAP_INSCRIBED = 99
+#: Cost grid formats: ``occupancy`` = terrain cost 0..100 per cell; ``nav2_costmap`` = a Nav2
+#: costmap (lethal and inscribed cells are obstacles, 0..98 the terrain cost).
+COST_FORMATS = ('occupancy', 'nav2_costmap')
+
+_GRID_MIN, _GRID_MAX = -1, 100
+_MAX_GOALS_SHOWN = 4
+
+
+# Until errors.py holds every error class (issue 10), the two the service raises live here.
+class NotReady(PlannerError):
+    """A request could not be answered: no database of the current inputs (in time)."""
+
+
+class RequestDropped(PlannerError):
+    """A waiting request was dropped because the request queue was full."""
+
+
+# --------------------------------------------------------------------------- plain data
+
+class Stamp(collections.namedtuple('Stamp', 'sec nanosec')):
+    """The stamp of a message (``builtin_interfaces/Time``): seconds and nanoseconds."""
+
+    __slots__ = ()
+
+    def text(self):
+        """Return ``'<sec>.<nanosec, 9 digits>'``."""
+        return f'{int(self.sec)}.{int(self.nanosec):09d}'
+
+    @classmethod
+    def parse(cls, text):
+        """Return the Stamp of :meth:`text`'s output; raise ValueError for anything else."""
+        sec, dot, nsec = text.partition('.')
+        if not dot or len(nsec) != 9 or not nsec.isdigit() or not sec.lstrip('-').isdigit():
+            raise ValueError(f'not a stamp: {text!r}')
+        return cls(int(sec), int(nsec))
+
+
+_ZERO = Stamp(0, 0)
+
+
+@dataclass(frozen=True, eq=False)
+class GridInput:
+    """
+    A decoded grid as it arrived: where it lies, its cell values and its stamp.
+
+    Attributes
+    ----------
+    geometry : GridGeometry
+        Its placement (``width``, ``height``, ``resolution``, ``frame_id``,
+        ``shape``, ``same_as()``, ``describe()``), as
+        :class:`cellmap_planner.ros.convert.GridGeometry`.
+    data : ndarray of int, shape (height, width)
+        The values as in ``OccupancyGrid.data``: -1 (unknown) or 0..100.
+    stamp : Stamp
+        The stamp of the message.
+
+    """
+
+    geometry: object
+    data: np.ndarray
+    stamp: Stamp = _ZERO
+
+    def same_content(self, other):
+        """Return True when ``other`` holds the same cells: same geometry, same values."""
+        return (other is not None and self.geometry.same_as(other.geometry)
+                and np.array_equal(self.data, other.data))
+
+
+@dataclass(frozen=True)
+class GridRules:
+    """
+    What grid values mean (the node takes them from its parameters).
+
+    ``free(data)`` returns the cells of a map a path may use (bool (H, W));
+    ``cost(data)`` returns ``(costs, blocked)`` of a cost grid: int64 (H, W)
+    terrain costs and bool (H, W) cells it makes obstacles (unknown ones).
+    Both may raise :class:`PlannerError` for values they refuse.
+    """
+
+    free: object
+    cost: object
+
+
+def nav2_costmap_layer(data, allow_unknown=False, unknown_cost=100):
+    """
+    Turn a Nav2 costmap published as an OccupancyGrid into one terrain cost layer.
+
+    Nav2 translates its costmap for ``nav_msgs/OccupancyGrid`` as 100 =
+    lethal, 99 = inscribed (the robot would touch an obstacle), 1..98 =
+    inflation, 0 = free, -1 = unknown.  Returns ``(costs, blocked)`` like
+    :class:`GridRules` ``cost``: lethal and inscribed cells are obstacles
+    (``blocked``, cost 0), every other known cell costs its value; an
+    unknown cell costs ``unknown_cost`` and is an obstacle unless
+    ``allow_unknown``.
+    """
+    if isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, np.integer)) \
+            or not 0 <= unknown_cost <= 100:
+        raise InvalidParameter(f'unknown_cost: expected an integer in 0..100, got '
+                               f'{unknown_cost!r}')
+    data = np.asarray(data)
+    unknown = data < 0
+    lethal = data >= NAV2_COSTMAP_INSCRIBED
+    costs = np.where(unknown, int(unknown_cost), np.where(lethal, 0, data)).astype(np.int64)
+    blocked = lethal | (unknown if not allow_unknown else False)
+    return costs, np.asarray(blocked, dtype=bool)
+
+
+@dataclass(frozen=True, eq=False)
+class Goal:
+    """
+    A goal as it arrived, turned into goal cells against a map when there is one.
+
+    ``resolve(geometry, free)`` returns the goal cells (a sequence of
+    ``(row, col)``) in a map of that geometry whose free cells are ``free``,
+    or raises :class:`InvalidGoal` and its subclasses; ``key`` tells two
+    goals apart before any map arrived (equal keys, same goal).
+    :meth:`cells` makes the goal of fixed cells; the node makes goals of
+    world poses with its own ``resolve``.
+    """
+
+    resolve: object
+    key: object
+    source: str = 'goal'
+    stamp: Stamp = _ZERO
+
+    @classmethod
+    def cells(cls, cells, source='goal', stamp=_ZERO):
+        """Return a goal of fixed ``(row, col)``: each map checks them (inside, free)."""
+        cells = tuple(sorted({(int(r), int(c)) for r, c in np.asarray(cells).reshape(-1, 2)}))
+        if not cells:
+            raise InvalidGoal(f'{source}: no cell given (empty goal set)')
+
+        def resolve(geometry, free):
+            flat = as_cells(list(cells), free, 'goal', source)
+            return [(int(i // free.shape[1]), int(i % free.shape[1])) for i in flat]
+        return cls(resolve, ('cells', cells), source, stamp)
+
+
+class Request:
+    """
+    One start to answer.
+
+    ``start`` is a cell ``(row, col)`` or a callable ``(geometry, free) ->
+    (row, col)`` (the node's pose conversion; it raises the typed start
+    errors).  ``timeout`` [s] bounds its wait for a database (None: the
+    service's ``request_timeout``).  ``payload`` is the caller's (the node
+    keeps its message stamp and the get_plan future there).  A request given
+    a goal in :meth:`PlanningService.submit` is answered only from a
+    database of that goal.
+    """
+
+    __slots__ = ('start', 'source', 'stamp', 'timeout', 'payload', 'goal_version', 'deadline',
+                 'outcome')
+
+    def __init__(self, start, source='path_request', stamp=_ZERO, timeout=None, payload=None):
+        self.start = start
+        self.source = source
+        self.stamp = stamp
+        self.timeout = timeout
+        self.payload = payload
+        self.goal_version = None
+        self.deadline = None
+        self.outcome = None     # the Outcome, once delivered
+
+    def start_cell(self, geometry, free):
+        """Return the start cell in a map of ``geometry`` and ``free`` cells."""
+        if callable(self.start):
+            return self.start(geometry, free)
+        return self.start
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """
+    What a database (and every answer from it) was computed from.
+
+    ``map_stamp`` and ``goal`` are the stamps of those messages, ``costs`` the
+    ``(layer name, stamp)`` of each cost layer in objective order.  A
+    re-delivery of identical content (a latched map again, a costmap
+    republished unchanged) updates the stamp: the answer says it used that
+    message.
+    """
+
+    map_stamp: Stamp = _ZERO
+    costs: tuple = ()
+    goal: Stamp = _ZERO
+
+
+def inputs_text(provenance):
+    """Return ``'map <stamp> <layer> <stamp>... goal <stamp>'`` (see :func:`parse_inputs`)."""
+    words = ['map', provenance.map_stamp.text()]
+    for name, stamp in provenance.costs:
+        words += [name, stamp.text()]
+    words += ['goal', provenance.goal.text()]
+    return ' '.join(words)
+
+
+def parse_inputs(text):
+    """
+    Return ``{input name: Stamp}`` read from a text holding :func:`inputs_text`.
+
+    Words are read in pairs (name, stamp) after an optional leading
+    ``database <fingerprint> generation <n>``; what is not a pair of a name
+    and a stamp ends the reading.  Returns ``{}`` for a text naming no inputs.
+    """
+    words = text.split()
+    if len(words) >= 4 and words[0] == 'database' and words[2] == 'generation':
+        words = words[4:]
+    out = {}
+    for name, value in zip(words[::2], words[1::2]):
+        try:
+            out[name] = Stamp.parse(value)
+        except ValueError:
+            break
+    return out
+
+
+def saturating_float(value):
+    """Return ``float(value)`` of an int, ``inf`` (with its sign) beyond float64's range."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
+def exact_decimal(value):
+    """
+    Return the decimal digits of an int of any size.
+
+    ``str()`` refuses ints of more than ``sys.get_int_max_str_digits()``
+    digits (4300 by default); this converts such ints in chunks.
+    """
+    value = int(value)
+    try:
+        return str(value)
+    except ValueError:
+        pass
+    sign = '-' if value < 0 else ''
+    value = abs(value)
+    chunk = 10 ** 1000
+    parts = []
+    while value:
+        value, low = divmod(value, chunk)
+        parts.append(low)
+    text = str(parts[-1]) + ''.join(f'{p:01000d}' for p in reversed(parts[:-1]))
+    return sign + text
+
+
+# --------------------------------------------------------------------------- configuration
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """
+    Settings of a :class:`PlanningService`.
+
+    Attributes
+    ----------
+    cost_layers : tuple of str
+        Names of the cost grid inputs, in objective order (the node: ``cost_map``
+        and each of ``extra_cost_topics``).
+    map_costs : bool
+        The first cost layer is the map's own values (``cost_source: occupancy``);
+        ``cost_layers`` are the ones after it.
+    max_queued : int
+        Requests that may wait for a database; when full, the oldest is dropped.
+    max_ready : int
+        Requests that may wait for an answer thread (a burst); when full, the oldest
+        is dropped.
+    request_timeout : float
+        Seconds a request waits for a database of the current inputs by default.
+    max_cells : int or None
+        Grids with more cells are refused.
+
+    """
+
+    cost_layers: tuple = ('cost_map',)
+    map_costs: bool = False
+    max_queued: int = 16
+    max_ready: int = 50
+    request_timeout: float = 30.0
+    max_cells: int = None
+
+    def __post_init__(self):
+        names = tuple(self.cost_layers)
+        bad = [n for n in names if not n or ' ' in n or n in ('map', 'goal')]
+        if len(set(names)) != len(names) or bad:
+            raise InvalidParameter(f'cost_layers: expected distinct names (no spaces, not '
+                                   f"'map' or 'goal'), got {names!r}")
+        if not names and not self.map_costs:
+            raise InvalidParameter('cost_layers: at least one cost layer is needed')
+        object.__setattr__(self, 'cost_layers', names)
+        for name in ('max_queued', 'max_ready'):
+            if int(getattr(self, name)) < 1:
+                raise InvalidParameter(f'{name}: expected a positive integer, got '
+                                       f'{getattr(self, name)!r}')
+        if not (self.request_timeout >= 0.0):
+            raise InvalidParameter(f'request_timeout: expected seconds >= 0, got '
+                                   f'{self.request_timeout!r}')
+
+    @property
+    def num_costs(self):
+        """Return the number of cost layers (objectives after the length)."""
+        return len(self.cost_layers) + int(self.map_costs)
+
+
+# --------------------------------------------------------------------------- internal state
+
+@dataclass(eq=False)
+class _Slot:
+    """The latest valid grid of one input, its version and what it means."""
+
+    grid: GridInput
+    version: int
+    free: np.ndarray = None         # map: its free cells
+    costs: np.ndarray = None        # cost layer (or a map with map_costs): int64 (H, W)
+    blocked: np.ndarray = None      # cells the layer makes obstacles
+
+
+@dataclass(eq=False)
+class _GoalSlot:
+    goal: Goal
+    version: int
+
+
+@dataclass(frozen=True, eq=False)
+class Composition:
+    """
+    One consistent input set, turned into the core's arrays.
+
+    ``key`` is ``(map version, (cost layer versions...), goal version)``:
+    equal keys are the same inputs.  ``world`` is ``(map version, goal
+    version)``: what a database must have to answer a request now.
+    """
+
+    free: np.ndarray
+    costs: np.ndarray
+    goals: tuple
+    geometry: object
+    key: tuple
+    #: ``{input name: _Slot}`` of the map and each cost layer, and the goal's ``_GoalSlot``.
+    slots: dict = field(default=None, repr=False)
+    goal: object = field(default=None, repr=False)
+
+    @property
+    def world(self):
+        """Return ``(map version, goal version)``."""
+        return (self.key[0], self.key[2])
+
+
+class Job:
+    """A composition handed to a builder; ``cancelled()`` turns True once it is superseded."""
+
+    def __init__(self, service, composition, generation):
+        self._service = service
+        self.composition = composition
+        self.generation = generation
+        self.labels = 0             # progress: labels settled so far
+        self._cancel = False
+
+    def cancelled(self):
+        """Return True when the build should stop (superseded, or the service stopped)."""
+        return self._cancel or self._service._stopped
+
+    def progress(self, labels):
+        """Record the labels settled so far (the core's ``progress`` callback)."""
+        self.labels = int(labels)
+
+
+@dataclass(frozen=True, eq=False)
+class Served:
+    """A complete database, the composition it was built from and its generation."""
+
+    db: object
+    composition: Composition
+    generation: int
+    source: str = 'build'       # build or cache
+    seconds: float = 0.0        # wall-clock time the builder took
+
+    @property
+    def geometry(self):
+        """Return the geometry of the map it was built on."""
+        return self.composition.geometry
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """
+    What became of a request: an answer or an error.
+
+    ``served`` is the database it was computed from (None when none was
+    involved: dropped, timed out, a bad goal); ``result`` the
+    :class:`~cellmap_planner.database.ParetoQuery`; ``payload`` what the
+    caller's ``render`` made of it (messages, for the node); ``error`` a
+    :class:`PlannerError` (or another exception, then ``trace`` tells where).
+    """
+
+    request: Request
+    served: Served = None
+    result: object = None
+    payload: object = None
+    error: BaseException = None
+    trace: str = None
+
+    @property
+    def ok(self):
+        """Return True for an answer (no error)."""
+        return self.error is None
+
+
+@dataclass(frozen=True)
+class Event:
+    """
+    Something the owner should report: ``level`` is ``info``, ``warn`` or ``error``.
+
+    ``where`` names the input or activity (``map``, a cost layer, ``goal``,
+    ``build``, ``cache``...), ``error`` the exception behind a warning or an
+    error (None for news), ``values`` extra diagnostics.
+    """
+
+    where: str
+    message: str
+    level: str = 'info'
+    error: BaseException = None
+    values: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ServiceStatus:
+    """A snapshot of the service for diagnostics (see :meth:`PlanningService.status`)."""
+
+    state: str                  # empty, building, ready, failed, stopped
+    reason: str                 # why not ready ('' when ready)
+    generation: int             # of the newest composition
+    map_text: str               # the latest map, described ('none')
+    goal: tuple                 # goal cells of the newest composition (() before one)
+    served: Served              # the database that answers now, or None
+    answers_from: str           # inputs_text of ``served``'s provenance ('' without)
+    inputs: str                 # inputs_text of the latest inputs ('' before a composition)
+    building: int               # generation being built, or -1
+    pending: int                # generation waiting to be built, or -1
+    labels: int                 # progress of the running build
+    queued: int                 # requests waiting for a database
+    ready: int                  # requests waiting for an answer thread
+    counters: dict              # answered, failed_requests, builds, ...
+
+
+def _goal_text(cells):
+    shown = ', '.join(f'({r}, {c})' for r, c in cells[:_MAX_GOALS_SHOWN])
+    more = f' and {len(cells) - _MAX_GOALS_SHOWN} more' if len(cells) > _MAX_GOALS_SHOWN else ''
+    return f'[{shown}{more}]' if cells else 'none'
+
+
+def _check_grid(grid, name, max_cells):
+    """Return ``grid`` with read-only int8 data, or raise InvalidGrid (nothing changes)."""
+    g = grid.geometry
+    try:
+        width, height, res = int(g.width), int(g.height), float(g.resolution)
+        origin = (float(g.origin_x), float(g.origin_y), float(g.origin_yaw))
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise InvalidGrid(f'{name}: not a grid geometry ({exc})') from None
+    if width < 1 or height < 1:
+        raise InvalidGrid(f'{name}: the grid is empty ({width} x {height} cells)')
+    if max_cells is not None and width * height > max_cells:
+        raise InvalidGrid(f'{name}: {width} x {height} = {width * height} cells exceed the '
+                          f'max_cells limit of {max_cells}')
+    if not (math.isfinite(res) and res > 0.0):
+        raise InvalidGrid(f'{name}: resolution must be a positive number [m], got {res}')
+    if not all(math.isfinite(v) for v in origin):
+        raise InvalidGrid(f'{name}: origin {origin} is not finite')
+    data = np.asarray(grid.data)
+    if data.shape != (height, width):
+        raise InvalidGrid(f'{name}: data of shape {data.shape} for a grid of {height} x '
+                          f'{width} cells (H, W)')
+    if data.dtype.kind not in 'iu':
+        raise InvalidGrid(f'{name}: expected integer cell values, got dtype {data.dtype}')
+    bad = (data < _GRID_MIN) | (data > _GRID_MAX)
+    if bad.any():
+        row, col = (int(v) for v in np.argwhere(bad)[0])
+        raise InvalidGrid(f'{name}: cell values must be -1 (unknown) or 0..100; cell '
+                          f'({row}, {col}) holds {int(data[row, col])}')
+    if data.dtype != np.int8 or data.flags.writeable:
+        data = np.array(data, dtype=np.int8)
+        data.setflags(write=False)
+    stamp = grid.stamp if isinstance(grid.stamp, Stamp) else Stamp(*grid.stamp)
+    return GridInput(g, data, stamp)
+
+
+def _readonly(array, dtype):
+    out = np.array(array, dtype=dtype)
+    out.setflags(write=False)
+    return out
+
+
+# --------------------------------------------------------------------------- the service
+
+class PlanningService:
+    """
+    The planning service: inputs in, builds out to a worker, answers to requests.
+
+    Parameters
+    ----------
+    config : ServiceConfig
+        The inputs it takes and its bounds.
+    rules : GridRules
+        What grid values mean.
+    deliver : callable(Outcome), optional
+        Called once per request with its outcome, with the service's lock held
+        (publish there: no newer map can be taken in between).
+    notify : callable(Event), optional
+        Called for what the owner should log and report (lock held).
+    clock : callable() -> float, optional
+        Seconds, for request timeouts (``time.monotonic``; tests pass a fake one).
+
+    Every method is thread-safe.  Input methods raise :class:`PlannerError`
+    for a refused message (and nothing changes).
+
+    """
+
+    def __init__(self, config, rules, deliver=None, notify=None, clock=time.monotonic):
+        self.config = config
+        self._rules = rules
+        self._deliver_cb = deliver or (lambda outcome: None)
+        self._notify_cb = notify or (lambda event: None)
+        self._clock = clock
+        self._cond = threading.Condition(threading.RLock())
+        self._versions = itertools.count(1)
+        self._map = None
+        self._layers = dict.fromkeys(config.cost_layers)
+        self._goal = None
+        self._generation = 0
+        self._latest = None         # the newest Composition (None while inputs are missing)
+        self._reason = 'waiting for a map'
+        self._served = None
+        self._building = None
+        self._pending = None
+        self._failed = None         # (composition key, error) of the last failed build
+        self._waiting = collections.deque()
+        self._ready = collections.deque()
+        self._counters = collections.Counter()
+        self._stopped = False
+
+    # -- inputs ----------------------------------------------------------------------
+
+    def set_map(self, grid):
+        """
+        Take a map (:class:`GridInput`); return True when it changed the inputs.
+
+        Raises InvalidGrid (or what the rules raise) for a malformed grid.
+        """
+        grid = _check_grid(grid, 'map', self.config.max_cells)
+        with self._cond:
+            if self._relabel(self._map, grid):
+                return False
+            reuse = self._known_slot('map', grid)
+        if reuse is not None:
+            slot = replace(reuse, grid=grid)
+        else:
+            free = _readonly(self._rules.free(grid.data), bool)
+            costs = blocked = None
+            if self.config.map_costs:
+                costs, blocked = self._rules.cost(grid.data)
+                costs, blocked = _readonly(costs, np.int64), _readonly(blocked, bool)
+            slot = _Slot(grid, next(self._versions), free, costs, blocked)
+        with self._cond:
+            self._map = slot
+            self._notify(Event('map', f'map received: {grid.geometry.describe()}'))
+            stale = [n for n, s in self._layers.items()
+                     if s is not None and not s.grid.geometry.same_as(grid.geometry)]
+            if stale:
+                self._notify(Event('map', f'{", ".join(stale)}: kept, geometry differs from '
+                                   f'the new map ({grid.geometry.describe()}); waiting for '
+                                   'matching grids', 'info'))
+            self._refresh()
+            return True
+
+    def set_cost(self, name, grid):
+        """
+        Take the cost grid of layer ``name``; return True when it changed the inputs.
+
+        A valid grid of another geometry than the map is kept (and reported, a
+        warning): it is used once a map of its geometry arrives.
+        """
+        if name not in self._layers:
+            raise InvalidParameter(f'{name}: not a cost layer of this service '
+                                   f'({", ".join(self._layers) or "none"})')
+        grid = _check_grid(grid, name, self.config.max_cells)
+        with self._cond:
+            if self._relabel(self._layers[name], grid):
+                return False
+            reuse = self._known_slot(name, grid)
+        if reuse is not None:
+            slot = replace(reuse, grid=grid)
+        else:
+            costs, blocked = self._rules.cost(grid.data)
+            slot = _Slot(grid, next(self._versions), None, _readonly(costs, np.int64),
+                         _readonly(blocked, bool))
+        with self._cond:
+            self._layers[name] = slot
+            m = self._map
+            if m is not None and not grid.geometry.same_as(m.grid.geometry):
+                self._notify(Event(name, f'{name}: InvalidGrid: geometry '
+                                   f'{grid.geometry.describe()} differs from the map '
+                                   f'({m.grid.geometry.describe()}); kept until a map of '
+                                   'that geometry arrives', 'warn',
+                                   InvalidGrid('geometry differs from the map')))
+            self._refresh()
+            return True
+
+    def set_goal(self, goal):
+        """
+        Take a goal (:class:`Goal`); return its version (the current one if unchanged).
+
+        With a map, the goal must resolve in it (InvalidGoal and subclasses
+        otherwise: refused, nothing changes); before any map it is kept as it
+        is.  The same goal cells again change nothing.
+        """
+        with self._cond:
+            cells = None
+            if self._map is not None:
+                geometry, free = self._map.grid.geometry, self._goal_free()
+                cells = tuple(tuple(int(v) for v in c) for c in goal.resolve(geometry, free))
+                if not cells:
+                    raise InvalidGoal(f'{goal.source}: no goal cell')
+                cur = self._goal
+                if cur is not None:
+                    try:
+                        now = tuple(tuple(int(v) for v in c)
+                                    for c in cur.goal.resolve(geometry, free))
+                    except PlannerError:
+                        now = None
+                    if now == cells:
+                        self._goal = _GoalSlot(replace(cur.goal, stamp=goal.stamp), cur.version)
+                        return cur.version
+            elif self._goal is not None and self._goal.goal.key == goal.key:
+                self._goal = _GoalSlot(replace(self._goal.goal, stamp=goal.stamp),
+                                       self._goal.version)
+                return self._goal.version
+            self._goal = _GoalSlot(goal, next(self._versions))
+            self._refresh()
+            return self._goal.version
+
+    def _relabel(self, slot, grid):
+        """Note a re-delivery of the content ``slot`` holds (new stamp); return True if so."""
+        if slot is None or not slot.grid.same_content(grid):
+            return False
+        slot.grid = grid
+        return True
+
+    def _known_slot(self, name, grid):
+        """Return the slot of a composition in use that holds ``grid``'s content, or None."""
+        for comp in self._compositions():
+            slot = comp.slots.get(name)
+            if slot is not None and slot.grid.same_content(grid):
+                return slot
+        return None
+
+    def _compositions(self):
+        out = []
+        for holder in (self._served, self._building, self._pending):
+            if holder is not None:
+                out.append(holder.composition)
+        return out
+
+    def _goal_free(self):
+        """Return the free cells goals are checked against: the map and matching layers."""
+        m = self._map
+        free = m.free.copy()
+        if m.blocked is not None:
+            free &= ~m.blocked
+        for slot in self._layers.values():
+            if slot is not None and slot.grid.geometry.same_as(m.grid.geometry):
+                free &= ~slot.blocked
+        return free
+
+    # -- composition -----------------------------------------------------------------
+
+    def _compose(self):
+        """Return the Composition of the latest inputs, or a text saying what is missing."""
+        m = self._map
+        if m is None:
+            return 'waiting for a map'
+        geometry = m.grid.geometry
+        layers = []
+        if self.config.map_costs:
+            layers.append(('map', m))
+        for name, slot in self._layers.items():
+            if slot is None:
+                return f'waiting for a cost grid on {name}'
+            if not slot.grid.geometry.same_as(geometry):
+                return (f'waiting for grids of one geometry: {name} is '
+                        f'{slot.grid.geometry.describe()}, the map {geometry.describe()}')
+            layers.append((name, slot))
+        if self._goal is None:
+            return 'waiting for a goal'
+        free = m.free.copy()
+        for _, slot in layers:
+            free &= ~slot.blocked
+        try:
+            goals = tuple(sorted({tuple(int(v) for v in c)
+                                  for c in self._goal.goal.resolve(geometry, free)}))
+        except PlannerError as exc:
+            return f'waiting for a goal: {self._goal.goal.source}: {type(exc).__name__}: {exc}'
+        if not goals:
+            return 'waiting for a goal: no goal cell'
+        free.setflags(write=False)
+        costs = np.stack([slot.costs for _, slot in layers])
+        costs.setflags(write=False)
+        key = (m.version, tuple(s.version for _, s in layers), self._goal.version)
+        return Composition(free, costs, goals, geometry, key,
+                           dict([('map', m)] + [(n, s) for n, s in layers]), self._goal)
+
+    def _provenance(self, comp):
+        """
+        Return what ``comp`` was built from.
+
+        The stamp of each input is that of the latest message of the same content
+        (a re-delivery of a grid in use updates it).
+        """
+        now = {'map': self._map, **self._layers}
+
+        def stamp(name, slot):
+            cur = now.get(name)
+            return (cur if cur is not None and cur.version == slot.version else slot).grid.stamp
+        names = (['map'] if self.config.map_costs else []) + list(self._layers)
+        goal = self._goal if self._goal is not None and \
+            self._goal.version == comp.goal.version else comp.goal
+        return Provenance(stamp('map', comp.slots['map']),
+                          tuple((n, stamp(n, comp.slots[n])) for n in names), goal.goal.stamp)
+
+    def _world(self):
+        return (self._map.version if self._map is not None else None,
+                self._goal.version if self._goal is not None else None)
+
+    def _refresh(self):
+        """React to an input change: supersede, queue the newest build, serve requests."""
+        world = self._world()
+        comp = self._compose()
+        if isinstance(comp, str):
+            self._latest, self._reason = None, comp
+        else:
+            self._latest, self._reason = comp, ''
+        building = self._building
+        if building is not None and building.composition.world != world \
+                and not building._cancel:
+            building._cancel = True     # a map or goal change supersedes its build
+        if self._pending is not None and self._pending.composition.world != world:
+            self._pending = None
+        if self._latest is not None:
+            key = self._latest.key
+            known = [h.composition.key for h in (self._served, self._building, self._pending)
+                     if h is not None and not (h is self._building and h._cancel)]
+            failed = self._failed is not None and self._failed[0] == key
+            if key not in known and not failed:
+                self._generation += 1
+                self._pending = Job(self, self._latest, self._generation)
+        self._dispatch()
+        self._cond.notify_all()
+
+    # -- requests --------------------------------------------------------------------
+
+    def submit(self, request, goal=None):
+        """
+        Take a request; it is answered (or fails) through ``deliver``.
+
+        With ``goal`` (a :class:`Goal`), the goal is taken first and the
+        request answered only from a database of it; a goal refused fails
+        the request with the goal's error.
+        """
+        with self._cond:
+            if self._stopped:
+                self._finish(Outcome(request, error=NotReady(
+                    f'{request.source}: the planner is shutting down')))
+                return
+            if goal is not None:
+                try:
+                    request.goal_version = self.set_goal(goal)
+                except PlannerError as exc:
+                    self._finish(Outcome(request, error=exc))
+                    return
+            timeout = self.config.request_timeout if request.timeout is None \
+                else request.timeout
+            request.deadline = self._clock() + timeout
+            if len(self._waiting) >= self.config.max_queued:
+                old = self._waiting.popleft()
+                self._finish(Outcome(old, error=RequestDropped(
+                    f'{old.source}: dropped from the full request queue (max_queued_requests '
+                    f'{self.config.max_queued})')))
+            self._waiting.append(request)
+            self._dispatch()
+
+    def withdraw(self, request, error):
+        """Fail ``request`` with ``error`` if it still waits (get_plan's own timeout)."""
+        with self._cond:
+            for queue in (self._waiting, self._ready):
+                if request in queue:
+                    queue.remove(request)
+                    self._finish(Outcome(request, error=error))
+                    return True
+            return False
+
+    def _answers(self, served, request=None):
+        """Return True when ``served`` may answer now (current map and goal; the request's)."""
+        if served is None or self._stopped:
+            return False
+        world = served.composition.world
+        if world != self._world():
+            return False
+        return request is None or request.goal_version in (None, world[1])
+
+    def _dispatch(self):
+        """Move answerable requests to the answer threads, fail hopeless ones."""
+        if not self._waiting:
+            return
+        served = self._served
+        world = self._world()
+        hopeless = None
+        if not self._answers(served) and not any(
+                h is not None and h.composition.world == world and not h._cancel
+                for h in (self._building, self._pending)):
+            if self._failed is not None and self._latest is not None \
+                    and self._failed[0] == self._latest.key:
+                err = self._failed[1]
+                hopeless = f'the build of the current inputs failed: {type(err).__name__}: {err}'
+        keep = collections.deque()
+        while self._waiting:
+            req = self._waiting.popleft()
+            if req.goal_version is not None and req.goal_version != world[1]:
+                self._finish(Outcome(req, error=NotReady(
+                    f'{req.source}: its goal was replaced by a newer one before a database '
+                    'of it was ready')))
+            elif self._answers(served, req):
+                self._to_ready(req)
+            elif hopeless is not None:
+                self._finish(Outcome(req, error=NotReady(f'{req.source}: no database '
+                                                         f'({hopeless})')))
+            else:
+                keep.append(req)
+        self._waiting = keep
+        self._cond.notify_all()
+
+    def _to_ready(self, req):
+        if len(self._ready) >= self.config.max_ready:
+            old = self._ready.popleft()
+            self._finish(Outcome(old, error=RequestDropped(
+                f'{old.source}: dropped, {self.config.max_ready} newer requests wait to be '
+                'answered')))
+        self._ready.append(req)
+
+    def expire(self):
+        """Fail the waiting requests whose timeout passed; return how many."""
+        with self._cond:
+            now = self._clock()
+            late = [r for r in self._waiting if r.deadline is not None and r.deadline <= now]
+            for req in late:
+                self._waiting.remove(req)
+                why = self._reason or ('building' if self._pending or self._building
+                                       else 'no database')
+                self._finish(Outcome(req, error=NotReady(
+                    f'{req.source}: no database of the current map and goal within '
+                    f'{req.timeout if req.timeout is not None else self.config.request_timeout:g}'
+                    f' s ({why})')))
+            return len(late)
+
+    def serve_next(self, render=None, timeout=0.0):
+        """
+        Answer one request that a database can answer now; return False if none came.
+
+        Waits up to ``timeout`` seconds for one (and fails expired requests
+        meanwhile).  The query (and ``render(request, served, result)``, the
+        owner's conversion of the answer) runs without the lock; the outcome
+        is delivered only if the database still answers the current map and
+        goal, else the request waits for the next database.
+        """
+        end = self._clock() + timeout if timeout else None
+        with self._cond:
+            while True:
+                self.expire()
+                if self._ready or self._stopped:
+                    break
+                left = None if end is None else end - self._clock()
+                if left is None or left <= 0.0:
+                    return False
+                self._cond.wait(min(left, 0.1))
+            if self._stopped or not self._ready:
+                return False
+            req = self._ready.popleft()
+            served = self._served
+            if not self._answers(served, req):
+                self._waiting.appendleft(req)
+                self._dispatch()
+                return True
+        outcome = self._compute(req, served, render)
+        with self._cond:
+            if self._answers(served, req):
+                self._finish(outcome)
+            elif not self._stopped:
+                self._waiting.appendleft(req)    # the inputs changed meanwhile: the next one
+                self._dispatch()
+        return True
+
+    def _compute(self, req, served, render):
+        comp = served.composition
+        try:
+            start = req.start_cell(comp.geometry, comp.free)
+            result = served.db.query(start)
+            if len(result.front) == 0:
+                cell = tuple(int(v) for v in result.start[0]) if len(result.start) == 1 \
+                    else [tuple(int(v) for v in c) for c in result.start]
+                raise NoValidPath(f'{req.source}: no path from cell {cell} to the goal '
+                                  f'{_goal_text(comp.goals)}')
+            payload = render(req, served, result) if render is not None else None
+            return Outcome(req, served, result, payload)
+        except PlannerError as exc:
+            return Outcome(req, served, error=exc)
+        except Exception as exc:  # a bug must not lose the request: it fails, with the trace
+            return Outcome(req, served, error=exc, trace=traceback.format_exc())
+
+    def _finish(self, outcome):
+        req = outcome.request
+        req.outcome = outcome
+        self._counters['answered' if outcome.ok else 'failed_requests'] += 1
+        self._deliver_cb(outcome)
+
+    # -- builds ----------------------------------------------------------------------
+
+    def take_job(self, timeout=None):
+        """
+        Return the next :class:`Job` to build (it is then building), or None.
+
+        Waits up to ``timeout`` seconds (None: until one comes or the service stops).
+        """
+        end = None if timeout is None else time.monotonic() + timeout
+        with self._cond:
+            while self._pending is None and not self._stopped:
+                left = None if end is None else end - time.monotonic()
+                if left is not None and left <= 0.0:
+                    return None
+                self._cond.wait(left)
+            if self._stopped:
+                return None
+            job, self._pending = self._pending, None
+            self._building = job
+            return job
+
+    def finish_job(self, job, db=None, error=None, source='build', seconds=0.0):
+        """
+        Take the outcome of a job: its database, or the error that stopped it.
+
+        A database of the current map and goal becomes the one that answers
+        (also when a newer cost grid waits to be built); one of older inputs is
+        dropped.  ``BuildCancelled`` is a supersede, not a failure.
+        """
+        with self._cond:
+            if self._building is job:
+                self._building = None
+            world = self._world()
+            current = job.composition.world == world
+            if isinstance(error, BuildCancelled):
+                self._counters['cancelled_builds'] += 1
+            elif error is not None:
+                self._counters['failed_builds'] += 1
+                if current:
+                    self._failed = (job.composition.key, error)
+                keeps = self._answers(self._served)
+                extra = ' (keeping the previous database)' if keeps else ''
+                self._notify(Event('build', f'build: {type(error).__name__}: {error}{extra}',
+                                   'error', error))
+            elif current and not self._stopped:
+                self._served = Served(db, job.composition, job.generation, source, seconds)
+                self._counters['builds' if source == 'build' else 'cache_hits'] += 1
+                if self._failed is not None and self._failed[0] == job.composition.key:
+                    self._failed = None
+                how = (f'built in {db.build_seconds:.2f} s' if source == 'build' else
+                       f'loaded from the cache in {seconds:.3f} s (built in '
+                       f'{db.build_seconds:.2f} s)')
+                self._notify(Event('ready', f'database ready: {db.num_labels} labels {how}, '
+                                   f'goal {_goal_text(job.composition.goals)}, generation '
+                                   f'{job.generation}'))
+            else:
+                self._counters['superseded_builds'] += 1
+            self._dispatch()
+            self._cond.notify_all()
+
+    def newest_for(self, job):
+        """Return True when ``job``'s database answers now and no newer build waits."""
+        with self._cond:
+            s = self._served
+            return (s is not None and s.generation == job.generation and self._answers(s)
+                    and self._pending is None)
+
+    # -- reporting -------------------------------------------------------------------
+
+    def report(self, event):
+        """Pass an event of the owner's helpers (builder, cache) to ``notify``."""
+        with self._cond:
+            self._notify(event)
+
+    def _notify(self, event):
+        if event.level != 'info':
+            self._counters['errors'] += 1
+        self._notify_cb(event)
+
+    def provenance(self, served):
+        """Return what ``served`` was computed from (:class:`Provenance`)."""
+        with self._cond:
+            return self._provenance(served.composition)
+
+    def status(self):
+        """Return a :class:`ServiceStatus` snapshot."""
+        with self._cond:
+            served = self._served if self._answers(self._served) else None
+            world = self._world()
+            building = self._building if self._building is not None \
+                and not self._building._cancel else None
+            current = [h for h in (building, self._pending)
+                       if h is not None and h.composition.world == world]
+            if self._stopped:
+                state = 'stopped'
+            elif served is not None:
+                state = 'ready'
+            elif current:
+                state = 'building'
+            elif self._failed is not None and self._latest is not None \
+                    and self._failed[0] == self._latest.key:
+                state = 'failed'
+            else:
+                state = 'empty'
+            if state == 'failed':
+                reason = f'build failed: {type(self._failed[1]).__name__}: {self._failed[1]}'
+            elif state in ('ready', 'stopped'):
+                reason = ''
+            else:
+                reason = self._reason or 'building the database'
+            latest = self._latest
+            return ServiceStatus(
+                state=state, reason=reason, generation=self._generation,
+                map_text=self._map.grid.geometry.describe() if self._map is not None
+                else 'none',
+                goal=latest.goals if latest is not None else (),
+                served=served,
+                answers_from=inputs_text(self._provenance(served.composition))
+                if served is not None else '',
+                inputs=inputs_text(self._provenance(latest)) if latest is not None else '',
+                building=building.generation if building is not None else -1,
+                pending=self._pending.generation if self._pending is not None else -1,
+                labels=building.labels if building is not None else 0,
+                queued=len(self._waiting), ready=len(self._ready),
+                counters=dict(self._counters))
+
+    def describe_goal(self, cells):
+        """Return goal cells as the text of log lines and diagnostics."""
+        return _goal_text(tuple(cells))
+
+    # -- life ------------------------------------------------------------------------
+
+    @property
+    def stopped(self):
+        """Return True once :meth:`stop` was called."""
+        return self._stopped
+
+    def stop(self, error=None):
+        """
+        Stop: cancel builds, fail every waiting request (``error`` or NotReady); idempotent.
+
+        Outcomes of the failed requests are delivered (with the lock held) for
+        the owner to release its callers; nothing else happens afterwards.
+        """
+        with self._cond:
+            if self._stopped:
+                return
+            self._stopped = True
+            for job in (self._building, self._pending):
+                if job is not None:
+                    job._cancel = True
+            self._pending = None
+            pending = list(self._waiting) + list(self._ready)
+            self._waiting.clear()
+            self._ready.clear()
+            for req in pending:
+                self._finish(Outcome(req, error=error or NotReady(
+                    f'{req.source}: the planner is shutting down')))
+            self._cond.notify_all()
+
+
+# --------------------------------------------------------------------------- building
+
+@dataclass(frozen=True, eq=False)
+class BuildResult:
+    """A database a builder obtained, where from (build or cache) and how long it took [s]."""
+
+    db: object
+    source: str
+    seconds: float
+
+
+class DatabaseBuilder:
+    """
+    Obtain the database of a job: from the cache when it holds it, else built.
+
+    ``kernel`` (``'numba'`` or ``'numpy'``) may change between builds (the
+    warm-up switches it to numba once the kernels are compiled).  ``cache``
+    is a :class:`~cellmap_planner.db_cache.DatabaseCache` or None.
+    """
+
+    def __init__(self, service, straight=10, diagonal=14, method='label_setting',
+                 max_labels=20_000_000, kernel='numpy', cache=None):
+        self.service = service
+        self.straight, self.diagonal = straight, diagonal
+        self.method = method
+        self.max_labels = max_labels
+        self.kernel = kernel
+        self.cache = cache
+        self.counters = collections.Counter()
+        self.cache_bytes = cache.total_bytes() if cache is not None else 0
+
+    def obtain(self, job):
+        """Return a :class:`BuildResult`; raise BuildCancelled, DatabaseTooLarge..."""
+        comp = job.composition
+        t0 = time.perf_counter()
+        goals = list(comp.goals)
+        if self.cache is not None:
+            found = self._lookup(comp, goals)
+            if found is not None:
+                return BuildResult(found, 'cache', time.perf_counter() - t0)
+        db = build_database(comp.free, comp.costs, goals, straight=self.straight,
+                            diagonal=self.diagonal, method=self.method,
+                            max_labels=self.max_labels, cancel=job.cancelled,
+                            progress=job.progress, kernel=self.kernel)
+        db.fingerprint      # computed (and kept) here, in the worker
+        return BuildResult(db, 'build', time.perf_counter() - t0)
+
+    def _lookup(self, comp, goals):
+        fingerprint = database_fingerprint(comp.free, comp.costs, goals, self.straight,
+                                           self.diagonal)
+        self.cache.kernel = self.kernel
+        try:
+            found = self.cache.load(fingerprint, max_labels=self.max_labels)
+        except DatabaseTooLarge:
+            raise       # as a build over max_labels would
+        except Exception as exc:  # a cache that fails must not stop the build
+            self.service.report(Event('cache', f'cache: {type(exc).__name__}: {exc} '
+                                      '(building instead)', 'warn', exc))
+            return None
+        if found.rejected is not None:
+            self.counters['cache_rejected'] += 1
+            self.cache_bytes = self.cache.total_bytes()
+            self.service.report(Event('cache', f'cache: {type(found.rejected).__name__}: '
+                                      f'{found.rejected} (rebuilding it)', 'warn',
+                                      found.rejected))
+        return found.database
+
+    def save(self, db):
+        """Save a database just built to the cache (when there is one)."""
+        if self.cache is None:
+            return
+        try:
+            stored = self.cache.store(db)
+        except PlannerError as exc:
+            self.service.report(Event('cache', f'cache: {type(exc).__name__}: {exc} (the '
+                                      'database is served, not saved)', 'warn', exc))
+            return
+        self.cache_bytes = self.cache.total_bytes()
+        if stored.path is None:
+            self.counters['cache_skipped'] += 1
+            self.service.report(Event('cache', f'database not saved: {db.num_labels} labels '
+                                      'do not fit in database_cache_max_mb', 'info'))
+            return
+        self.counters['cache_saves'] += 1
+        self.counters['cache_evicted'] += len(stored.evicted)
+        self.service.report(Event('cache', f'database saved: {stored.path} '
+                                  f'({stored.nbytes / 2 ** 20:.2f} MiB in {stored.seconds:.3f} '
+                                  f's, {len(stored.evicted)} older files removed)'))
+
+
+def precompile(num_costs):
+    """
+    Compile (or load from numba's disk cache) what a node's builds and queries need.
+
+    Only the kernels of ``num_costs`` cost layers with 32-bit label values
+    (what maps of 0..100 costs use) on a tiny grid: a fraction of
+    :func:`cellmap_planner.engine.compiled.warmup`, which compiles every
+    variant.  Returns the seconds it took.
+    """
+    t0 = time.perf_counter()
+    free = np.ones((4, 5), dtype=bool)
+    base = np.arange(20).reshape(4, 5) % 3
+    costs = np.stack([(base + k) % 3 for k in range(max(1, int(num_costs)))])
+    db = build_database(free, costs, [(0, 4)], kernel='numba')
+    db.query([(3, 0), (2, 0)])
+    return time.perf_counter() - t0
+
+
+_PRECOMPILE = ('import sys; from cellmap_planner.service import precompile; '
+               'print(precompile(int(sys.argv[1])))')
+
+
+class KernelWarmup:
+    """
+    Compile the numba kernels in a child process, so that a stop never waits for it.
+
+    ``start()`` runs :func:`precompile` in a child (the compiled kernels land
+    in numba's disk cache); :meth:`load` then loads them here (a fraction of a
+    second, unless the cache could not be written).  Builds use the numpy
+    kernels meanwhile.  :meth:`stop` kills the child at once.
+    ``state``: ``compiling``, ``compiled`` (ready to load), ``loaded``,
+    ``unavailable`` (no numba: ``detail`` says why) or ``failed``.
+    """
+
+    def __init__(self, num_costs, env=None):
+        self.num_costs = num_costs
+        self.state = 'unavailable' if not compiled.AVAILABLE else 'idle'
+        self.detail = compiled.IMPORT_ERROR or ''
+        self.seconds = None         # wall-clock seconds of the compile and load
+        self._env = env
+        self._child = None
+        self._log = None
+        self._t0 = None
+        self._lock = threading.Lock()
+
+    def start(self):
+        """Start the child (nothing without numba)."""
+        if self.state != 'idle':
+            return
+        self._t0 = time.monotonic()
+        self._log = tempfile.TemporaryFile()
+        try:
+            self._child = subprocess.Popen(
+                [sys.executable, '-c', _PRECOMPILE, str(self.num_costs)],
+                stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
+                env=self._env)
+        except OSError as exc:
+            self.state, self.detail = 'failed', f'{type(exc).__name__}: {exc}'
+            return
+        self.state = 'compiling'
+
+    def poll(self):
+        """Update ``state`` from the child; return it."""
+        with self._lock:
+            if self.state == 'compiling' and self._child.poll() is not None:
+                if self._child.returncode == 0:
+                    self.state = 'compiled'
+                else:
+                    self._log.seek(0)
+                    lines = self._log.read().decode(errors='replace').strip().splitlines()
+                    self.state = 'failed'
+                    self.detail = (f'the compile exited with {self._child.returncode}: '
+                                   + (lines[-1] if lines else 'no output'))
+                self._log.close()
+            return self.state
+
+    def load(self):
+        """Load the compiled kernels into this process; return True when numba is usable."""
+        if self.poll() != 'compiled':
+            return self.state == 'loaded'
+        try:
+            precompile(self.num_costs)
+        except Exception as exc:  # a broken numba installation: the numpy kernels still work
+            self.state, self.detail = 'failed', f'{type(exc).__name__}: {exc}'
+            return False
+        self.seconds = time.monotonic() - self._t0
+        self.state = 'loaded'
+        return True
+
+    def stop(self):
+        """Kill the child if it still compiles."""
+        with self._lock:
+            child = self._child
+            if child is not None and child.poll() is None:
+                child.kill()
+                try:
+                    child.wait(1.0)
+                except subprocess.TimeoutExpired:
+                    pass
+                if self.state == 'compiling':
+                    self.state, self.detail = 'failed', 'stopped'
+
+
+class BuildWorker:
+    """
+    The thread that builds: takes jobs from the service, obtains their databases.
+
+    With a :class:`KernelWarmup`, it switches the builder to the numba kernels
+    once they are compiled, between two builds.  The thread is a daemon and
+    computes only (no ROS calls): :meth:`stop` cancels the running build and
+    waits for the thread at most ``timeout`` seconds.
+    """
+
+    def __init__(self, service, builder, warmup=None, on_kernel=None):
+        self.service = service
+        self.builder = builder
+        self.warmup = warmup
+        self._on_kernel = on_kernel or (lambda: None)
+        self._thread = threading.Thread(target=self._run, name='cellmap_planner_build',
+                                        daemon=True)
+
+    def start(self):
+        """Start the thread."""
+        self._thread.start()
+        return self
+
+    def alive(self):
+        """Return True while the thread runs."""
+        return self._thread.is_alive()
+
+    def stop(self, timeout=1.0):
+        """Stop the service's builds and join the thread; return True when it ended."""
+        self.service.stop()
+        if self.warmup is not None:
+            self.warmup.stop()
+        if self._thread.ident is not None:
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _switch_kernel(self):
+        w = self.warmup
+        if w is None or w.state in ('loaded', 'unavailable', 'failed', 'idle'):
+            return
+        if w.poll() == 'compiled':
+            if w.load():
+                self.builder.kernel = 'numba'
+            self._on_kernel()
+        elif w.state == 'failed':
+            self._on_kernel()
+
+    def _run(self):
+        while not self.service.stopped:
+            self._switch_kernel()
+            job = self.service.take_job(timeout=0.2)
+            if job is None:
+                continue
+            try:
+                result = self.builder.obtain(job)
+            except Exception as exc:
+                if not isinstance(exc, PlannerError):
+                    exc.trace = traceback.format_exc()
+                self.service.finish_job(job, error=exc)
+                continue
+            self.service.finish_job(job, result.db, source=result.source,
+                                    seconds=result.seconds)
+            if result.source == 'build' and self.builder.cache is not None:
+                if self.service.newest_for(job):
+                    self.builder.save(result.db)
+                else:
+                    self.builder.counters['cache_skipped'] += 1

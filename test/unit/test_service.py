@@ -1,0 +1,923 @@
+"""
+The ROS-free planning service (issue 11): inputs in any order, builds, answers.
+
+Plain data only (no DDS): grids are numpy arrays with a small geometry
+class of this module, goals and starts are cells, builds run where the test
+says (synchronously, with the numpy kernels), the clock is a fake one.
+
+* targeted cases of the issue: a cost grid before the map is kept and used;
+  a cost-only update never cancels the running build, a map or goal change
+  does; a request waits for the database of the current map and goal and
+  is never answered from an older map; answers name their inputs;
+  malformed grids never replace good ones; timeouts; the queue bound;
+* a Nav2 costmap (lethal, inscribed, inflation, unknown) as a cost layer;
+* exact counts as text of any size, saturating floats;
+* a ``hypothesis.stateful`` machine: arbitrary interleavings of valid and
+  invalid maps, cost grids of matching and other geometries, goals,
+  requests (also bound to a goal, as get_plan), build completions and
+  failures and clock ticks, checked against a model: every answer comes
+  from the latest valid map with a cost grid received for its geometry and
+  the goal it names (re-walked and compared with a fresh library build);
+  no request is lost once a consistent input set exists; malformed input
+  never replaces a good one.
+"""
+
+from dataclasses import dataclass
+import math
+
+from cellmap_planner.database import build_database
+from cellmap_planner.errors import (BuildCancelled, DatabaseTooLarge, GoalOccupied,
+                                    GoalOutsideMap, InvalidGrid, InvalidParameter, NoValidPath,
+                                    PlannerError, StartOccupied, StartOutsideMap)
+from cellmap_planner.service import (DatabaseBuilder, exact_decimal, Goal, GridInput, GridRules,
+                                     inputs_text, nav2_costmap_layer, NotReady, parse_inputs,
+                                     PlanningService, Provenance, Request, RequestDropped,
+                                     saturating_float, ServiceConfig, Stamp)
+from hypothesis import event, HealthCheck, settings, strategies as st
+from hypothesis.stateful import (initialize, invariant, precondition, rule,
+                                 RuleBasedStateMachine)
+import numpy as np
+import pytest
+from reference import walk_route
+
+OCCUPIED = 65
+UNKNOWN_COST = 100
+
+
+@dataclass(frozen=True)
+class Geo:
+    """A grid geometry as the service needs one (the node passes GridGeometry)."""
+
+    width: int
+    height: int
+    resolution: float = 1.0
+    origin_x: float = 0.0
+    origin_y: float = 0.0
+    origin_yaw: float = 0.0
+    frame_id: str = 'map'
+
+    @property
+    def shape(self):
+        return (self.height, self.width)
+
+    def same_as(self, other):
+        return self == other
+
+    def describe(self):
+        return (f'{self.width} x {self.height} cells of {self.resolution:g} m, origin '
+                f'({self.origin_x:g}, {self.origin_y:g})')
+
+
+def free_rule(data):
+    data = np.asarray(data)
+    return (data >= 0) & (data < OCCUPIED)
+
+
+def cost_rule(data):
+    data = np.asarray(data)
+    return np.where(data < 0, UNKNOWN_COST, data).astype(np.int64), data < 0
+
+
+RULES = GridRules(free_rule, cost_rule)
+
+
+class Recorder:
+    """Owner side of a service: outcomes and events as they come."""
+
+    def __init__(self):
+        self.outcomes = []
+        self.events = []
+
+    def deliver(self, outcome):
+        self.outcomes.append(outcome)
+
+    def notify(self, event):
+        self.events.append(event)
+
+
+class Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def make_service(config=None, **kwargs):
+    rec, clock = Recorder(), Clock()
+    service = PlanningService(config or ServiceConfig(**kwargs), RULES, rec.deliver,
+                              rec.notify, clock)
+    return service, rec, clock
+
+
+def grid(data, geo=None, stamp=0):
+    data = np.asarray(data, dtype=np.int8)
+    geo = geo or Geo(data.shape[1], data.shape[0])
+    return GridInput(geo, data, Stamp(stamp, 0))
+
+
+def build_all(service, fail=None):
+    """Build every job the service has for us (numpy kernels); return how many."""
+    n = 0
+    while True:
+        job = service.take_job(timeout=0)
+        if job is None:
+            return n
+        n += 1
+        if fail is not None:
+            service.finish_job(job, error=fail)
+            continue
+        comp = job.composition
+        db = build_database(comp.free, comp.costs, list(comp.goals), kernel='numpy')
+        service.finish_job(job, db)
+
+
+def serve_all(service):
+    while service.serve_next():
+        pass
+
+
+MAP = np.array([[0, 0, 0, 0],
+                [0, 100, 100, 0],
+                [0, 0, 0, 0]])
+COST = np.array([[1, 2, 3, 4],
+                 [5, 6, 7, 8],
+                 [9, 10, 11, 12]])
+
+
+def expected_front(map_data, cost_data, goals, start):
+    free = free_rule(map_data) & ~cost_rule(cost_data)[1]
+    db = build_database(free, cost_rule(cost_data)[0], goals, kernel='numpy')
+    return db.query(start)
+
+
+# --------------------------------------------------------------------------- arrival order
+
+def test_cost_grid_before_the_map_is_kept_and_used():
+    service, rec, _ = make_service()
+    service.set_cost('cost_map', grid(COST, stamp=5))       # before any map: kept
+    service.set_goal(Goal.cells([(0, 3)]))
+    service.submit(Request((2, 0)))                         # before any map: waits
+    assert service.status().state == 'empty'
+    service.set_map(grid(MAP, stamp=7))
+    assert service.status().state == 'building'
+    assert build_all(service) == 1
+    serve_all(service)
+    [out] = rec.outcomes
+    assert out.ok
+    expected = expected_front(MAP, COST, [(0, 3)], (2, 0))
+    assert out.result.front.tolist() == expected.front.tolist()
+    assert list(out.result.counts) == list(expected.counts)
+    assert service.provenance(out.served) == Provenance(Stamp(7, 0), (('cost_map', Stamp(5, 0)),))
+
+
+def test_a_cost_grid_of_another_geometry_waits_for_its_map():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_goal(Goal.cells([(0, 3)]))
+    other = Geo(4, 3, origin_x=2.0)
+    service.set_cost('cost_map', grid(COST, other, stamp=3))   # kept, with a warning
+    assert [e.level for e in rec.events if e.where == 'cost_map'] == ['warn']
+    assert service.status().state == 'empty'
+    assert 'one geometry' in service.status().reason
+    assert build_all(service) == 0
+    service.set_map(grid(MAP, other, stamp=4))               # now they agree
+    assert build_all(service) == 1
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    assert rec.outcomes[0].ok and rec.outcomes[0].served.geometry == other
+
+
+def test_latched_redeliveries_change_nothing_but_the_stamps():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP, stamp=1))
+    service.set_cost('cost_map', grid(COST, stamp=1))
+    service.set_goal(Goal.cells([(0, 3)]))
+    assert build_all(service) == 1
+    generation = service.status().generation
+    assert not service.set_map(grid(MAP, stamp=2))
+    assert not service.set_cost('cost_map', grid(COST, stamp=3))
+    service.set_goal(Goal.cells([(0, 3)]))
+    assert build_all(service) == 0
+    assert service.status().generation == generation
+    assert service.status().answers_from == 'map 2.000000000 cost_map 3.000000000 goal ' \
+        '0.000000000'
+
+
+def test_a_grid_back_to_the_served_content_reuses_the_database():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    other = Geo(4, 3, origin_x=9.0)
+    service.set_cost('cost_map', grid(COST, other))         # kept, not matching
+    service.set_cost('cost_map', grid(COST, stamp=8))       # the served content again
+    assert build_all(service) == 0
+    assert service.status().state == 'ready'
+
+
+# --------------------------------------------------------------------------- supersede
+
+def test_cost_only_updates_never_cancel_the_running_build():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST, stamp=1))
+    service.set_goal(Goal.cells([(0, 3)]))
+    running = service.take_job(timeout=0)
+    for k in range(2, 6):       # a live costmap: four updates during the build
+        service.set_cost('cost_map', grid(COST + k, stamp=k))
+    assert not running.cancelled()
+    service.submit(Request((2, 0)))
+    comp = running.composition
+    service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
+                                               kernel='numpy'))
+    # The request is answered from the database just built (older costs, same map and goal).
+    serve_all(service)
+    [out] = rec.outcomes
+    assert out.ok and service.provenance(out.served).costs == (('cost_map', Stamp(1, 0)),)
+    # Only the newest pending update is built next (coalesced).
+    nxt = service.take_job(timeout=0)
+    assert service.take_job(timeout=0) is None
+    assert nxt.composition.costs[0].tolist() == (COST + 5).tolist()
+    service.finish_job(nxt, build_database(nxt.composition.free, nxt.composition.costs,
+                                           list(nxt.composition.goals), kernel='numpy'))
+    assert service.status().answers_from.split()[3] == '5.000000000'
+    assert service.status().counters.get('cancelled_builds', 0) == 0
+
+
+@pytest.mark.parametrize('change', ['map', 'goal'])
+def test_a_map_or_goal_change_supersedes_the_running_build(change):
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    running = (service.set_cost('cost_map', grid(COST + 1)), service.take_job(timeout=0))[1]
+    if change == 'map':
+        changed = MAP.copy()
+        changed[2, 1] = 100
+        service.set_map(grid(changed))
+    else:
+        service.set_goal(Goal.cells([(2, 3)]))
+    assert running.cancelled()
+    # Requests now wait: the served database is of the old map or goal.
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    assert len(rec.outcomes) == 1
+    service.finish_job(running, error=BuildCancelled('superseded'))
+    assert service.status().counters['cancelled_builds'] == 1
+    assert build_all(service) == 1
+    serve_all(service)
+    assert len(rec.outcomes) == 2 and rec.outcomes[1].ok
+    assert rec.outcomes[1].served.generation > rec.outcomes[0].served.generation
+
+
+def test_a_database_finished_after_its_map_changed_never_answers():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    job = service.take_job(timeout=0)
+    service.submit(Request((2, 0)))
+    changed = MAP.copy()
+    changed[0, 1] = 100
+    service.set_map(grid(changed))
+    comp = job.composition
+    service.finish_job(job, build_database(comp.free, comp.costs, list(comp.goals),
+                                           kernel='numpy'))     # ignored the cancel
+    serve_all(service)
+    assert rec.outcomes == []
+    assert service.status().state == 'building'
+
+
+def test_an_answer_computed_while_the_map_changes_waits_for_the_next_database():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    changed = MAP.copy()
+    changed[2, 1] = 100
+
+    def render(req, served, result):
+        service.set_map(grid(changed))      # a new map arrives during the conversion
+        return 'messages'
+    service.submit(Request((2, 0)))
+    assert service.serve_next(render)
+    assert rec.outcomes == []               # not delivered from the old map
+    build_all(service)
+    serve_all(service)
+    [out] = rec.outcomes
+    assert out.ok and np.array_equal(out.served.db.free, free_rule(changed))
+
+
+# --------------------------------------------------------------------------- requests
+
+def test_requests_fail_with_typed_errors():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    for start in [(5, 0), (1, 1), (-1, 2)]:
+        service.submit(Request(start))
+    serve_all(service)
+    assert [type(o.error) for o in rec.outcomes] == [StartOutsideMap, StartOccupied,
+                                                     StartOutsideMap]
+    # An isolated start: no valid path.
+    walled = np.array([[0, 100, 0, 0], [100, 100, 0, 0], [0, 0, 0, 0]])
+    service.set_map(grid(walled))
+    build_all(service)
+    service.submit(Request((0, 0)))
+    serve_all(service)
+    assert isinstance(rec.outcomes[-1].error, NoValidPath)
+    assert rec.outcomes[-1].error.error_code == NoValidPath.error_code
+
+
+def test_requests_before_any_input_wait_and_time_out():
+    service, rec, clock = make_service(request_timeout=5.0)
+    service.submit(Request((2, 0)))
+    service.submit(Request((2, 0), timeout=20.0))
+    clock.now = 6.0
+    assert service.expire() == 1
+    assert isinstance(rec.outcomes[0].error, NotReady)
+    assert 'within 5 s (waiting for a map)' in str(rec.outcomes[0].error)
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    serve_all(service)
+    assert rec.outcomes[1].ok
+
+
+def test_the_queue_drops_the_oldest():
+    service, rec, _ = make_service(max_queued=2)
+    for k in range(5):
+        service.submit(Request((2, k % 4)))
+    assert [type(o.error) for o in rec.outcomes] == [RequestDropped] * 3
+    assert [o.request.start for o in rec.outcomes] == [(2, 0), (2, 1), (2, 2)]
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    serve_all(service)
+    assert [o.request.start for o in rec.outcomes[3:]] == [(2, 3), (2, 0)]
+
+
+def test_a_request_with_its_own_goal_is_answered_only_from_that_goal():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    plan = Request((2, 0), source='get_plan')
+    service.submit(plan, goal=Goal.cells([(2, 3)]))
+    service.set_goal(Goal.cells([(0, 0)]))      # replaced before its database was built
+    assert isinstance(plan.outcome.error, NotReady) and 'replaced' in str(plan.outcome.error)
+    bad = Request((2, 0), source='get_plan')
+    service.submit(bad, goal=Goal.cells([(1, 1)]))
+    assert isinstance(bad.outcome.error, GoalOccupied)
+    ok = Request((2, 0), source='get_plan')
+    service.submit(ok, goal=Goal.cells([(2, 3)]))
+    build_all(service)
+    serve_all(service)
+    assert ok.outcome.ok and ok.outcome.served.composition.goals == ((2, 3),)
+
+
+def test_a_failed_build_keeps_the_database_of_the_same_map_and_goal():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    service.set_cost('cost_map', grid(COST * 2))
+    build_all(service, fail=DatabaseTooLarge('too many labels', labels=10, max_labels=5))
+    [event] = [e for e in rec.events if e.where == 'build']
+    assert 'keeping the previous database' in event.message and event.level == 'error'
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    assert rec.outcomes[0].ok and rec.outcomes[0].served.composition.costs[0].tolist() == \
+        COST.tolist()
+    assert service.status().state == 'ready'
+    # A new map whose build fails: requests fail at once, never from the old map.
+    changed = MAP.copy()
+    changed[2, 1] = 100
+    service.set_map(grid(changed))
+    build_all(service, fail=DatabaseTooLarge('too many labels', labels=10, max_labels=5))
+    service.submit(Request((2, 0)))
+    assert isinstance(rec.outcomes[-1].error, NotReady)
+    assert 'build of the current inputs failed' in str(rec.outcomes[-1].error)
+    assert service.status().state == 'failed'
+
+
+def test_stop_fails_every_waiting_request():
+    service, rec, _ = make_service()
+    service.submit(Request((0, 0)))
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    job = service.take_job(timeout=0)
+    service.stop()
+    assert job.cancelled()
+    assert isinstance(rec.outcomes[0].error, NotReady)
+    service.submit(Request((0, 0)))
+    assert 'shutting down' in str(rec.outcomes[1].error)
+    assert service.take_job(timeout=0) is None and service.status().state == 'stopped'
+
+
+# --------------------------------------------------------------------------- inputs
+
+@pytest.mark.parametrize('bad', [
+    GridInput(Geo(4, 3), np.zeros((3, 5), np.int8)),
+    GridInput(Geo(4, 3), np.full((3, 4), 101)),
+    GridInput(Geo(4, 3), np.full((3, 4), -2)),
+    GridInput(Geo(4, 3), np.zeros((3, 4), float)),
+    GridInput(Geo(4, 3, resolution=0.0), np.zeros((3, 4), np.int8)),
+    GridInput(Geo(4, 3, origin_x=math.nan), np.zeros((3, 4), np.int8)),
+    GridInput(Geo(0, 3), np.zeros((3, 0), np.int8)),
+])
+def test_malformed_grids_never_replace_good_ones(bad):
+    service, rec, _ = make_service(max_cells=100)
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    for setter in (service.set_map, lambda g: service.set_cost('cost_map', g)):
+        with pytest.raises(InvalidGrid):
+            setter(bad)
+    with pytest.raises(InvalidGrid, match='max_cells'):
+        service.set_map(grid(np.zeros((11, 10))))
+    with pytest.raises(InvalidParameter):
+        service.set_cost('slope', grid(COST))
+    assert build_all(service) == 0 and service.status().state == 'ready'
+
+
+def test_a_goal_refused_by_the_map_changes_nothing():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    with pytest.raises(GoalOccupied):
+        service.set_goal(Goal.cells([(1, 2)]))
+    with pytest.raises(GoalOutsideMap):
+        service.set_goal(Goal.cells([(3, 0)]))
+    assert build_all(service) == 0 and service.status().goal == ((0, 3),)
+
+
+def test_a_goal_made_invalid_by_a_new_map_is_kept_for_the_next_one():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    blocked = MAP.copy()
+    blocked[0, 3] = 100
+    service.set_map(grid(blocked))
+    status = service.status()
+    assert status.state == 'empty' and 'GoalOccupied' in status.reason
+    service.set_map(grid(MAP))      # the goal is free again: the goal was kept, and the
+    assert build_all(service) == 0  # database of this very map and goal answers again
+    assert service.status().state == 'ready'
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    assert rec.outcomes[0].ok and rec.outcomes[0].served.composition.goals == ((0, 3),)
+
+
+def test_extra_layers_and_the_maps_own_costs():
+    service, rec, _ = make_service(cost_layers=('slope',), map_costs=True)
+    occupancy = np.array([[0, 10, 20, 30], [40, 100, 100, 50], [60, 0, 0, -1]])
+    service.set_map(grid(occupancy))
+    service.set_goal(Goal.cells([(0, 3)]))
+    assert 'slope' in service.status().reason
+    service.set_cost('slope', grid(COST))
+    build_all(service)
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    [out] = rec.outcomes
+    assert out.served.composition.costs.shape == (2, 3, 4)
+    free = free_rule(occupancy) & ~(occupancy < 0)
+    costs = np.stack([cost_rule(occupancy)[0], COST])
+    db = build_database(free, costs, [(0, 3)], kernel='numpy')
+    assert out.result.front.tolist() == db.front((2, 0)).tolist()
+    assert [n for n, _ in service.provenance(out.served).costs] == ['map', 'slope']
+
+
+def test_nav2_costmap_lethal_and_inscribed_are_obstacles():
+    data = np.array([[0, 1, 50, 98, 99, 100, -1]])
+    costs, blocked = nav2_costmap_layer(data)
+    assert blocked.tolist() == [[False, False, False, False, True, True, True]]
+    assert costs[~blocked].tolist() == [0, 1, 50, 98]
+    costs, blocked = nav2_costmap_layer(data, allow_unknown=True, unknown_cost=7)
+    assert blocked.tolist() == [[False, False, False, False, True, True, False]]
+    assert costs[0, -1] == 7
+    with pytest.raises(InvalidParameter):
+        nav2_costmap_layer(data, unknown_cost=101)
+
+
+def test_a_synthesised_nav2_costmap_plans_around_the_inflation():
+    """Obstacles with Nav2's exponential inflation: routes avoid lethal and inscribed cells."""
+    h, w, res = 30, 40, 0.05
+    occupancy = np.zeros((h, w), np.int8)
+    occupancy[10:20, 18:22] = 100                   # a pillar
+    rr, cc = np.mgrid[0:h, 0:w]
+    pillar = np.argwhere(occupancy == 100)
+    d = np.min(np.hypot(rr[..., None] - pillar[:, 0], cc[..., None] - pillar[:, 1]),
+               axis=-1) * res
+    inscribed, decay = 0.1, 12.0
+    cost = np.where(d == 0, 100, np.where(d <= inscribed, 99, np.floor(
+        98 * np.exp(-decay * (d - inscribed))))).astype(np.int8)
+    assert {100, 99}.issubset(set(cost.ravel().tolist())) and cost.min() == 0
+    rules = GridRules(free_rule, nav2_costmap_layer)
+    rec = Recorder()
+    service = PlanningService(ServiceConfig(), rules, rec.deliver, rec.notify)
+    service.set_map(grid(np.zeros((h, w))))      # the map knows no obstacles: the costmap does
+    service.set_cost('cost_map', grid(cost))
+    service.set_goal(Goal.cells([(15, 39)]))
+    build_all(service)
+    service.submit(Request((15, 0)))
+    serve_all(service)
+    [out] = rec.outcomes
+    free = cost < 99
+    for route, vec in zip(out.result.routes, out.result.front):
+        assert all(free[r, c] for r, c in route)
+        assert walk_route(free, np.where(free, cost, 0), [(15, 39)], route,
+                          start=(15, 0)) == tuple(int(v) for v in vec)
+    assert len(out.result.front) > 1     # a short route near the pillar, a cheap one around
+
+
+# --------------------------------------------------------------------------- texts
+
+def test_exact_counts_as_text_and_saturating_floats():
+    big = 3 ** 20000                        # 9543 digits: beyond str()'s default limit
+    text = exact_decimal(big)
+    assert len(text) == 9543 and int(text[:20]) == int(str(big // 10 ** 9523))
+    assert exact_decimal(-big)[0] == '-' and exact_decimal(0) == '0'
+    assert exact_decimal(10 ** 4500) == '1' + '0' * 4500
+    assert saturating_float(2 ** 53 + 1) == 2.0 ** 53
+    assert saturating_float(10 ** 400) == math.inf and saturating_float(-10 ** 400) == -math.inf
+
+
+def test_inputs_text_reads_back():
+    prov = Provenance(Stamp(12, 5), (('cost_map', Stamp(3, 999999999)), ('slope', Stamp(-1, 0))),
+                      Stamp(7, 0))
+    text = inputs_text(prov)
+    assert parse_inputs(text) == {'map': Stamp(12, 5), 'cost_map': Stamp(3, 999999999),
+                                  'slope': Stamp(-1, 0), 'goal': Stamp(7, 0)}
+    assert parse_inputs('database ' + 'a' * 64 + ' generation 3 ' + text)['map'] == Stamp(12, 5)
+    assert parse_inputs('database abc generation 3') == {}
+
+
+# --------------------------------------------------------------------------- the stateful test
+
+GEOS = (Geo(4, 3), Geo(4, 3, origin_x=1.0), Geo(3, 3))
+# Mostly the first geometry and free cells, so that consistent input sets are common.
+GEO = st.sampled_from(GEOS[:1] * 4 + GEOS[1:])
+VALUES = st.sampled_from([0] * 8 + [5, 30, 64, 65, 100, -1])
+COSTS = st.sampled_from([0, 0, 1, 2, 7, 40, 100, -1])
+MAX_QUEUED = 4
+TIMEOUT = 10.0
+
+
+def cells_of(geo):
+    return st.tuples(st.integers(-1, geo.height), st.integers(-1, geo.width))
+
+
+class ServiceMachine(RuleBasedStateMachine):
+    """
+    The service against a model of what it must answer.
+
+    Model: the latest valid map, the latest valid cost grid, the latest goal the
+    service accepted, every cost grid ever received and each request's fate.
+    """
+
+    @initialize()
+    def setup(self):
+        self.clock = Clock()
+        self.service = PlanningService(
+            ServiceConfig(max_queued=MAX_QUEUED, request_timeout=TIMEOUT), RULES,
+            self.on_outcome, lambda event: None, self.clock)
+        self.map = None             # (Geo, data, stamp)
+        self.cost = None
+        self.goal = None            # tuple of goal cells
+        self.costs_seen = []        # (Geo, data, stamp) of every valid cost grid
+        self.stamps = 0
+        self.requests = {}          # Request -> dict(submitted, goal, outstanding at submit)
+        self.failures = 0           # builds failed on purpose
+        self.failed_since_input = False
+        self.outcomes = 0
+
+    # -- model helpers --------------------------------------------------------------
+
+    def next_stamp(self):
+        self.stamps += 1
+        return Stamp(self.stamps, 0)
+
+    def composed_free(self):
+        geo, data, _ = self.map
+        free = free_rule(data)
+        if self.cost is not None and self.cost[0] == geo:
+            free &= ~cost_rule(self.cost[1])[1]
+        return free
+
+    def goal_ok(self, cells, free):
+        return all(0 <= r < free.shape[0] and 0 <= c < free.shape[1] and free[r, c]
+                   for r, c in cells)
+
+    def consistent(self):
+        """Return True when the model holds map, matching cost grid and a valid goal."""
+        return (self.map is not None and self.cost is not None and self.goal is not None
+                and self.cost[0] == self.map[0] and self.goal_ok(self.goal, self.composed_free()))
+
+    def outstanding(self):
+        return [r for r in self.requests if r.outcome is None]
+
+    # -- what the service delivers --------------------------------------------------
+
+    def on_outcome(self, outcome):
+        self.outcomes += 1
+        event('answer' if outcome.ok else type(outcome.error).__name__)
+        req = outcome.request
+        info = self.requests.get(req)
+        assert info is not None, 'an outcome for a request never submitted'
+        assert req.outcome is outcome
+        if outcome.ok:
+            self.check_answer(outcome, info)
+            return
+        err = outcome.error
+        if isinstance(err, RequestDropped):
+            # The request being submitted waits too (it has no outcome yet).
+            assert len(self.outstanding()) >= MAX_QUEUED, 'dropped from a queue not full'
+        elif isinstance(err, NotReady):
+            text = str(err)
+            if 'within' in text:
+                assert self.clock.now >= info['submitted'] + TIMEOUT
+            elif 'replaced' in text:
+                assert info['goal'] is not None and self.goal != info['goal']
+            else:
+                assert 'failed' in text and self.failures > 0, text
+        elif isinstance(err, (StartOutsideMap, StartOccupied, NoValidPath)):
+            self.check_answer(outcome, info, error=err)
+        elif isinstance(err, (GoalOccupied, GoalOutsideMap)):
+            assert info['goal'] is not None
+        else:
+            raise AssertionError(f'unexpected outcome {err!r} {outcome.trace}')
+
+    def check_answer(self, outcome, info, error=None):
+        served = outcome.served
+        comp = served.composition
+        geo, data, stamp = self.map
+        # The latest valid map: its geometry and its obstacles.
+        assert comp.geometry == geo and np.array_equal(served.db.free, comp.free)
+        goals = info['goal'] if info['goal'] is not None else self.goal
+        assert comp.goals == tuple(sorted(goals)), (comp.goals, goals)
+        # A cost grid received for this geometry (not necessarily the latest one).
+        used = [c for c in self.costs_seen if c[0] == geo
+                and np.array_equal(cost_rule(c[1])[0], comp.costs[0])
+                and np.array_equal(free_rule(data) & ~cost_rule(c[1])[1], comp.free)]
+        assert used, 'answered from a cost grid never received for this map'
+        prov = self.service.provenance(served)
+        assert prov.map_stamp == stamp
+        assert prov.costs[0][1] in [c[2] for c in used]
+        # A fresh library database of those inputs gives the same answer.
+        free = free_rule(data) & ~cost_rule(used[0][1])[1]
+        db = build_database(free, cost_rule(used[0][1])[0], list(goals), kernel='numpy')
+        start = outcome.request.start
+        if error is not None:
+            with pytest.raises(type(error)):
+                q = db.query(start)
+                if len(q.front) == 0:
+                    raise NoValidPath('no path')
+            return
+        expected = db.query(start)
+        result = outcome.result
+        assert result.front.tolist() == expected.front.tolist()
+        assert list(result.counts) == list(expected.counts)
+        for route, vec in zip(result.routes, result.front):
+            assert walk_route(free, cost_rule(used[0][1])[0], goals, route, start=start) == \
+                tuple(int(v) for v in vec)
+
+    # -- rules ----------------------------------------------------------------------
+
+    # The model takes each valid input before the service does: outcomes the service
+    # delivers while it takes the input are checked against the new state.
+
+    @rule(geo=GEO, data=st.data())
+    def valid_map(self, geo, data):
+        values = data.draw(st.lists(VALUES, min_size=geo.width * geo.height,
+                                    max_size=geo.width * geo.height))
+        arr = np.array(values, np.int8).reshape(geo.shape)
+        self.map = (geo, arr, self.next_stamp())
+        self.failed_since_input = False
+        self.service.set_map(GridInput(*self.map))
+
+    @rule(geo=GEO, data=st.data())
+    def valid_cost(self, geo, data):
+        values = data.draw(st.lists(COSTS, min_size=geo.width * geo.height,
+                                    max_size=geo.width * geo.height))
+        arr = np.array(values, np.int8).reshape(geo.shape)
+        self.cost = (geo, arr, self.next_stamp())
+        self.costs_seen.append(self.cost)
+        self.failed_since_input = False
+        self.service.set_cost('cost_map', GridInput(*self.cost))
+
+    @rule(geo=GEO, data=st.data(), order=st.permutations(['map', 'cost', 'goal']))
+    def whole_world(self, geo, data, order):
+        """Send a consistent input set at once (its three messages in any order)."""
+        n = geo.width * geo.height
+        world = np.array(data.draw(st.lists(VALUES, min_size=n, max_size=n)),
+                         np.int8).reshape(geo.shape)
+        cost = np.array(data.draw(st.lists(COSTS, min_size=n, max_size=n)),
+                        np.int8).reshape(geo.shape)
+        free = free_rule(world) & ~cost_rule(cost)[1]
+        cells = [tuple(int(v) for v in c) for c in np.argwhere(free)]
+        if not cells:
+            return
+        goal = (data.draw(st.sampled_from(cells)),)
+        self.failed_since_input = False
+        for what in order:
+            if what == 'map':
+                self.valid_map_of(geo, world)
+            elif what == 'cost':
+                self.cost = (geo, cost, self.next_stamp())
+                self.costs_seen.append(self.cost)
+                self.service.set_cost('cost_map', GridInput(*self.cost))
+            elif self.map is None or self.goal_ok(goal, self.composed_free()):
+                self.goal = goal
+                self.service.set_goal(Goal.cells(goal))
+        if self.goal != goal:       # refused against the previous map: send it again
+            self.goal = goal
+            self.service.set_goal(Goal.cells(goal))
+
+    def valid_map_of(self, geo, arr):
+        self.map = (geo, arr, self.next_stamp())
+        self.service.set_map(GridInput(*self.map))
+
+    @rule(which=st.sampled_from(['map', 'cost']), kind=st.integers(0, 3))
+    def malformed_grid(self, which, kind):
+        geo = GEOS[0]
+        bad = [GridInput(geo, np.zeros((2, 4), np.int8)),
+               GridInput(geo, np.full(geo.shape, 120, np.int16)),
+               GridInput(Geo(4, 3, resolution=-1.0), np.zeros((3, 4), np.int8)),
+               GridInput(geo, np.zeros(geo.shape, np.float32))][kind]
+        with pytest.raises(InvalidGrid):
+            if which == 'map':
+                self.service.set_map(bad)
+            else:
+                self.service.set_cost('cost_map', bad)
+
+    @rule(data=st.data())
+    def redeliver(self, data):
+        """Deliver a latched grid again: the same content, a new stamp."""
+        which = data.draw(st.sampled_from(['map', 'cost']))
+        held = self.map if which == 'map' else self.cost
+        if held is None:
+            return
+        new = (held[0], held[1], self.next_stamp())
+        if which == 'map':
+            self.map = new
+            self.service.set_map(GridInput(*new))
+        else:
+            self.cost = new
+            self.costs_seen.append(new)
+            self.service.set_cost('cost_map', GridInput(*new))
+
+    def draw_cells(self, data, count):
+        """Draw cells: mostly free ones of the composed inputs, else anywhere (or outside)."""
+        geo = self.map[0] if self.map is not None else GEOS[0]
+        free = [tuple(int(v) for v in c) for c in np.argwhere(self.composed_free())] \
+            if self.map is not None else []
+        anywhere = cells_of(geo)
+        pick = st.sampled_from(free) if free else anywhere
+        cells = data.draw(st.lists(st.one_of(pick, pick, pick, anywhere), min_size=count,
+                                   max_size=count))
+        return tuple(sorted(set(cells)))
+
+    @rule(data=st.data(), count=st.integers(1, 2))
+    def goal(self, data, count):
+        cells = self.draw_cells(data, count)
+        if self.map is None:
+            if not all(0 <= r < 3 and 0 <= c < 3 for r, c in cells):
+                return      # the model cannot tell before a map; keep to cells every map has
+            self.goal = cells
+            self.service.set_goal(Goal.cells(cells))
+        elif self.goal_ok(cells, self.composed_free()):
+            self.goal = cells
+            self.service.set_goal(Goal.cells(cells))
+        else:
+            with pytest.raises((GoalOccupied, GoalOutsideMap)):
+                self.service.set_goal(Goal.cells(cells))
+
+    @rule(data=st.data(), with_goal=st.booleans())
+    def request(self, data, with_goal):
+        start = self.draw_cells(data, 1)[0]
+        req = Request(start)
+        info = {'submitted': self.clock.now, 'goal': None}
+        self.requests[req] = info
+        if with_goal and self.map is not None:
+            cells = self.draw_cells(data, 1)
+            ok = self.goal_ok(cells, self.composed_free())
+            info['goal'] = cells
+            if ok:
+                self.goal = cells
+            self.service.submit(req, goal=Goal.cells(cells))
+            if not ok:
+                assert isinstance(req.outcome.error, (GoalOccupied, GoalOutsideMap))
+            return
+        self.service.submit(req)
+
+    @rule(fail=st.booleans())
+    def build_one(self, fail):
+        job = self.service.take_job(timeout=0)
+        if job is None:
+            return
+        if fail:
+            self.failures += 1
+            self.failed_since_input = True
+            self.service.finish_job(job, error=DatabaseTooLarge('on purpose', labels=2,
+                                                                max_labels=1))
+            return
+        comp = job.composition
+        db = build_database(comp.free, comp.costs, list(comp.goals), kernel='numpy')
+        self.service.finish_job(job, db)
+
+    @rule()
+    def answer(self):
+        while self.service.serve_next():
+            pass
+
+    @rule(dt=st.sampled_from([0.5, 4.0, 11.0]))
+    def tick(self, dt):
+        self.clock.now += dt
+        self.service.expire()
+
+    @precondition(lambda self: self.consistent())
+    @rule()
+    def settle(self):
+        """Build and answer until nothing moves: no request is lost, the newest inputs serve."""
+        failed_before = self.failures
+        while True:
+            job = self.service.take_job(timeout=0)
+            if job is None:
+                break
+            comp = job.composition
+            self.service.finish_job(job, build_database(comp.free, comp.costs, list(comp.goals),
+                                                        kernel='numpy'))
+        while self.service.serve_next():
+            pass
+        status = self.service.status()
+        if status.state == 'failed':
+            assert failed_before > 0
+            assert self.outstanding() == []
+            return
+        assert status.state == 'ready', status
+        event('settled ready')
+        assert self.outstanding() == [], [(r.start, r.deadline) for r in self.outstanding()]
+        # Quiet: the database that answers is the one of the latest inputs (unless the
+        # build of those failed: then an older cost grid's database of this map answers).
+        if not self.failed_since_input:
+            assert status.answers_from == status.inputs
+        assert parse_inputs(status.inputs)['map'] == self.map[2]
+        assert parse_inputs(status.inputs)['cost_map'] == self.cost[2]
+        assert parse_inputs(status.answers_from)['map'] == self.map[2]
+
+    @invariant()
+    def bounded(self):
+        if hasattr(self, 'service'):
+            status = self.service.status()
+            assert status.queued <= MAX_QUEUED
+            if self.map is not None:
+                assert status.map_text == self.map[0].describe()
+
+
+ServiceMachine.TestCase.settings = settings(
+    max_examples=200, stateful_step_count=50, deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+test_service_against_its_model = ServiceMachine.TestCase
+
+
+def test_database_builder_uses_the_cache(tmp_path):
+    from cellmap_planner.db_cache import DatabaseCache
+
+    service, rec, _ = make_service()
+    builder = DatabaseBuilder(service, kernel='numpy',
+                              cache=DatabaseCache(tmp_path, 2 ** 30, 'numpy'))
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    job = service.take_job(timeout=0)
+    first = builder.obtain(job)
+    assert first.source == 'build'
+    builder.save(first.db)
+    again = builder.obtain(job)
+    assert again.source == 'cache' and again.db.fingerprint == first.db.fingerprint
+    assert builder.counters['cache_saves'] == 1
+
+
+def test_planner_errors_carry_codes():
+    # What the node reports: every error the service raises is a typed PlannerError.
+    for exc in (NotReady('x'), RequestDropped('x')):
+        assert isinstance(exc, PlannerError) and isinstance(exc.error_code, int)
