@@ -36,6 +36,17 @@ setup(
         (os.path.join(share, 'launch'), sorted(glob('launch/*.launch.py'))),
     ] + tree_data_files('config'),
     install_requires=['setuptools'],
+    # Run time needs only rclpy, common_interfaces (ROS packages, from rosdep or the
+    # ros-jazzy-* wheels) and numpy; these features need more:
+    #   fast:  the compiled (numba) kernels, about 6x faster builds than numpy;
+    #   maps:  map_server YAML files and their PGM/PNG images (map_yaml, cost_file, the demo);
+    #   plots: the pictures of the CLI and the demo client.
+    # pip install '.[fast,maps,plots]'
+    extras_require={
+        'fast': ['numba'],
+        'maps': ['pillow', 'pyyaml'],
+        'plots': ['matplotlib'],
+    },
     zip_safe=True,
     maintainer='cellmap_planner maintainers',
     maintainer_email='cellmap_planner@example.com',

@@ -36,6 +36,7 @@ What a client can rely on:
 
 import collections
 from dataclasses import dataclass, field, replace
+import importlib.util
 import itertools
 import math
 import subprocess
@@ -48,9 +49,8 @@ import traceback
 import numpy as np
 
 from .database import build_database, database_fingerprint
-from .engine import compiled
 from .errors import (BuildCancelled, DatabaseTooLarge, InvalidGoal, InvalidGrid,
-                     InvalidParameter, NoValidPath, PlannerError)
+                     InvalidParameter, NAV2_TIMEOUT, NoValidPath, PlannerError)
 from .grid import as_cells
 
 __all__ = [
@@ -76,6 +76,8 @@ _MAX_GOALS_SHOWN = 4
 # Until errors.py holds every error class (issue 10), the two the service raises live here.
 class NotReady(PlannerError):
     """A request could not be answered: no database of the current inputs (in time)."""
+
+    error_code = NAV2_TIMEOUT
 
 
 class RequestDropped(PlannerError):
@@ -141,11 +143,18 @@ class GridRules:
     ``free(data)`` returns the cells of a map a path may use (bool (H, W));
     ``cost(data)`` returns ``(costs, blocked)`` of a cost grid: int64 (H, W)
     terrain costs and bool (H, W) cells it makes obstacles (unknown ones).
-    Both may raise :class:`PlannerError` for values they refuse.
+    ``layers`` maps a cost layer name (``'map'`` for the map's own costs) to
+    a rule of its own (e.g. :func:`nav2_costmap_layer`); the others use
+    ``cost``.  Rules may raise :class:`PlannerError` for values they refuse.
     """
 
     free: object
     cost: object
+    layers: dict = None
+
+    def cost_of(self, name):
+        """Return the cost rule of layer ``name``."""
+        return (self.layers or {}).get(name, self.cost)
 
 
 def nav2_costmap_layer(data, allow_unknown=False, unknown_cost=100):
@@ -625,7 +634,7 @@ class PlanningService:
             free = _readonly(self._rules.free(grid.data), bool)
             costs = blocked = None
             if self.config.map_costs:
-                costs, blocked = self._rules.cost(grid.data)
+                costs, blocked = self._rules.cost_of('map')(grid.data)
                 costs, blocked = _readonly(costs, np.int64), _readonly(blocked, bool)
             slot = _Slot(grid, next(self._versions), free, costs, blocked)
         with self._cond:
@@ -653,25 +662,29 @@ class PlanningService:
         grid = _check_grid(grid, name, self.config.max_cells)
         with self._cond:
             if self._relabel(self._layers[name], grid):
+                self._warn_mismatch(name, grid)     # each time it comes, as it does not fit
                 return False
             reuse = self._known_slot(name, grid)
         if reuse is not None:
             slot = replace(reuse, grid=grid)
         else:
-            costs, blocked = self._rules.cost(grid.data)
+            costs, blocked = self._rules.cost_of(name)(grid.data)
             slot = _Slot(grid, next(self._versions), None, _readonly(costs, np.int64),
                          _readonly(blocked, bool))
         with self._cond:
             self._layers[name] = slot
-            m = self._map
-            if m is not None and not grid.geometry.same_as(m.grid.geometry):
-                self._notify(Event(name, f'{name}: InvalidGrid: geometry '
-                                   f'{grid.geometry.describe()} differs from the map '
-                                   f'({m.grid.geometry.describe()}); kept until a map of '
-                                   'that geometry arrives', 'warn',
-                                   InvalidGrid('geometry differs from the map')))
+            self._warn_mismatch(name, grid)
             self._refresh()
             return True
+
+    def _warn_mismatch(self, name, grid):
+        m = self._map
+        if m is not None and not grid.geometry.same_as(m.grid.geometry):
+            self._notify(Event(name, f'{name}: InvalidGrid: geometry '
+                               f'{grid.geometry.describe()} differs from the map '
+                               f'({m.grid.geometry.describe()}); kept until a map of that '
+                               'geometry arrives', 'warn',
+                               InvalidGrid('geometry differs from the map')))
 
     def set_goal(self, goal):
         """
@@ -1275,8 +1288,10 @@ class KernelWarmup:
 
     def __init__(self, num_costs, env=None):
         self.num_costs = num_costs
-        self.state = 'unavailable' if not compiled.AVAILABLE else 'idle'
-        self.detail = compiled.IMPORT_ERROR or ''
+        # Looked up, not imported: numba is imported here only once the child compiled.
+        found = importlib.util.find_spec('numba') is not None
+        self.state = 'idle' if found else 'unavailable'
+        self.detail = '' if found else 'numba is not installed (pip install numba)'
         self.seconds = None         # wall-clock seconds of the compile and load
         self._env = env
         self._child = None

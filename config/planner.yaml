@@ -4,10 +4,13 @@
 # An empty list is written [].
 cellmap_planner:
   ros__parameters:
-    # Map at start-up: 'demo' = the built-in demo world (map, cost grid and goal),
-    # '' = none (wait for the map topic), else a map_server YAML file.
-    # A map received on the map topic always takes over.
-    map_yaml: 'demo'
+    # A managed (lifecycle) node: true = configure and activate at start-up (ros2 run alone
+    # gives an active node); false = wait for a lifecycle manager (configure, activate).
+    autostart: true
+    # Map at start-up: '' = none (wait for the map topic: the node never answers from another
+    # world), 'demo' = the built-in demo world (map, cost grid and goal; ./run_demo.sh passes
+    # it), else a map_server YAML file. A map received on the map topic always takes over.
+    map_yaml: ''
     # Cost grid for a map_yaml file (map_server YAML or .npy, values 0..100); '' = none.
     cost_file: ''
     # Goal [x, y] [m] in the map frame for a map_yaml file ([] = none).
@@ -19,6 +22,10 @@ cellmap_planner:
     unknown_cost: 100
     # Terrain cost from the cost_map topic ('cost_map') or the map's own values ('occupancy').
     cost_source: 'cost_map'
+    # What the cost_map values mean: 'occupancy' = terrain cost 0..100 (-1 unknown);
+    # 'nav2_costmap' = a Nav2 global costmap published as OccupancyGrid: 100 (lethal) and
+    # 99 (inscribed) are obstacles, 0..98 (free, inflation) the terrain cost, -1 unknown.
+    cost_format: 'occupancy'
     # More cost grid topics, one more objective each, e.g. ['slope_map', 'risk_map'].
     extra_cost_topics: []
     # A goal pose stands for every cell whose centre is within goal_radius [m].
@@ -37,9 +44,13 @@ cellmap_planner:
     # Memory guards: labels of a build, cells of a received grid.
     max_labels: 20000000
     max_cells: 16777216
-    # Requests waiting while a database is built (the oldest is dropped when full).
+    # Requests waiting for a database of the current map and goal (the oldest is dropped
+    # when full).
     max_queued_requests: 16
-    # Seconds get_plan waits for a build; seconds between periodic diagnostics.
+    # Seconds a path_request waits for a database of the current map and goal (before any
+    # map, while a new map or goal is built); then it is answered empty (NotReady).
+    request_timeout: 30.0
+    # Seconds get_plan waits for a database of its goal; seconds between diagnostics.
     get_plan_timeout: 30.0
     diagnostics_period: 1.0
     # Directory where finished databases are saved (one file per fingerprint of map, costs,

@@ -702,9 +702,11 @@ def decode_front(msg):
     one :func:`front_to_array` writes.
     """
     dims = msg.layout.dim
-    if len(dims) != 2 or dims[0].label != FRONT_ROWS_LABEL:
+    # The node adds dimensions of size 1 after the columns (inputs, exact counts).
+    if len(dims) < 2 or dims[0].label != FRONT_ROWS_LABEL \
+            or any(int(d.size) != 1 for d in dims[2:]):
         raise InvalidParameter('pareto_front: expected two layout dimensions, the first '
-                               f"labelled '{FRONT_ROWS_LABEL}'")
+                               f"labelled '{FRONT_ROWS_LABEL}' (and more of size 1)")
     rows, cols = int(dims[0].size), int(dims[1].size)
     columns = dims[1].label.split(',')
     if len(columns) != cols or len(msg.data) != msg.layout.data_offset + rows * cols:
@@ -743,8 +745,9 @@ def parse_database_tag(markers):
     """
     if not markers.markers:
         return None
+    # The node appends the stamps of the answer's inputs after these four words.
     words = markers.markers[0].text.split()
-    if len(words) != 4 or words[0] != _TAG_DATABASE or words[2] != _TAG_GENERATION \
+    if len(words) < 4 or words[0] != _TAG_DATABASE or words[2] != _TAG_GENERATION \
             or not words[3].isdigit():
         return None
     return words[1], int(words[3])

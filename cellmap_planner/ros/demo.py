@@ -6,8 +6,9 @@ The demo: the planner node on the built-in demo world, and a client that asks it
 1. puts DDS on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a ROS
    domain of its own and sends ROS logs to a folder of its own;
 2. starts ``planner_node`` (the installed console script, else
-   ``python -m cellmap_planner.planner_node``) with its default parameters,
-   i.e. on the built-in demo world, its output going to ``OUT/planner_node.log``;
+   ``python -m cellmap_planner.ros.node``) on the built-in demo world
+   (``map_yaml: demo``: the node's default is to wait for a map topic), its
+   output going to ``OUT/planner_node.log``;
 3. runs the demo client (:mod:`cellmap_planner.ros.demo_client`), which prints the
    Pareto front received over ROS and writes the pictures into ``OUT``;
 4. always stops the node (SIGINT, then SIGTERM, then SIGKILL).
@@ -27,7 +28,10 @@ import time
 
 from ..tools.loopback import claim_domain_id, ros_env
 
-__all__ = ['main']
+__all__ = ['NODE_ARGS', 'main']
+
+#: Arguments of the node: the demo world is opt-in (by default the node waits for a map).
+NODE_ARGS = ['--ros-args', '-p', 'map_yaml:=demo']
 
 _PACKAGE_PARENT = Path(__file__).resolve().parents[2]
 
@@ -116,7 +120,9 @@ def main(argv=None):
     env = ros_env(domain_id, os.environ.get('ROS_LOG_DIR') or out / 'ros_log')
     node_cmd = _command('planner_node', 'cellmap_planner.ros.node')
     client_cmd = _command('demo_client', 'cellmap_planner.ros.demo_client')
-    if len(node_cmd) > 1 or len(client_cmd) > 1:
+    installed = len(node_cmd) == 1 and len(client_cmd) == 1
+    node_cmd += NODE_ARGS
+    if not installed:
         # Not installed: run from the source tree.
         env['PYTHONPATH'] = _prepend(str(_PACKAGE_PARENT), env.get('PYTHONPATH', ''))
     else:

@@ -12,7 +12,9 @@ and prints the route the node's ``selection`` picks.
 
 The start defaults to the built-in demo world's start; the picture shows the
 demo world's map and cost when the answer's grid has the demo world's
-geometry (the node's default), else only the routes and the Pareto set.
+geometry (a node run with ``map_yaml: demo``), else only the routes and the
+Pareto set.  Path counts are printed exactly (the decimal counts the node
+publishes in the ``pareto_front`` layout), however many digits they have.
 """
 
 import argparse
@@ -34,6 +36,7 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .convert import decode_front, decode_grid, path_to_cells
+from .node import front_exact_counts
 
 __all__ = ['DemoClient', 'main']
 
@@ -102,7 +105,8 @@ class DemoClient(Node):
         """
         Send one start and wait for its whole answer.
 
-        Returns ``(columns, table, paths, coverage_msg)``; raises ClientError.
+        Returns ``(columns, table, paths, coverage_msg, counts)``: ``counts`` the exact
+        number of optimal paths of each route (ints); raises ClientError.
         """
         msg = PoseStamped()
         msg.header.frame_id = frame_id
@@ -128,12 +132,15 @@ class DemoClient(Node):
         front_msg, paths, coverage = self.spin_until(complete, timeout,
                                                      f'the answer to the start ({x}, {y})')
         columns, table = decode_front(front_msg)
+        counts = front_exact_counts(front_msg)
+        if counts is None:      # a node that publishes only the float column
+            counts = [int(round(c)) for c in table[:, -1]]
         if len(table) == 0:
             status = self.last_status
             why = status.message if status is not None else 'no reason given'
             raise ClientError(f'the node answered the start ({x}, {y}) with an empty front: '
                               f'{why}')
-        return columns, table, paths, coverage
+        return columns, table, paths, coverage, counts
 
     def call_get_plan(self, start, goal, frame_id, timeout):
         """Call get_plan; return the Path (empty when the node found none)."""
@@ -175,7 +182,7 @@ def parse_args(argv=None):
     return parser.parse_args(argv)
 
 
-def format_table(columns, table, routes):
+def format_table(columns, table, routes, counts=None):
     """Return the front as text: one line per route (length, costs, paths, cells)."""
     costs = [c for c in columns if c.startswith('cost_')]
     head = ['#', 'length [m]'] + [c.replace('_', ' ') for c in costs] + \
@@ -183,9 +190,10 @@ def format_table(columns, table, routes):
     rows = []
     for i, row in enumerate(table):
         values = dict(zip(columns, row))
+        paths = str(counts[i]) if counts is not None else f"{values['path_count']:.0f}"
         rows.append([str(i), f"{values['length_m']:.2f}"]
                     + [f'{values[c]:.0f}' for c in costs]
-                    + [f"{values['path_count']:.0f}", str(len(routes[i]))])
+                    + [paths, str(len(routes[i]))])
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
     lines = ['  '.join(h.rjust(w) for h, w in zip(head, widths))]
     lines.append('  '.join('-' * w for w in widths))
@@ -193,7 +201,7 @@ def format_table(columns, table, routes):
     return '\n'.join(lines)
 
 
-def _pictures(out, world, grid, routes, table, columns, start_cell, title):
+def _pictures(out, world, grid, routes, table, columns, start_cell, title, counts):
     from ..io import plotting
 
     os.makedirs(out, exist_ok=True)
@@ -211,7 +219,7 @@ def _pictures(out, world, grid, routes, table, columns, start_cell, title):
     costs = [c for c in columns if c.startswith('cost_')]
     front = np.column_stack([table[:, 0]] + [table[:, columns.index(c)] for c in costs])
     front_png = os.path.join(out, 'pareto_front.png')
-    plotting.plot_front(front_png, front, [int(round(c)) for c in table[:, -1]],
+    plotting.plot_front(front_png, front, counts,
                         labels=['length [m]'] + [c.replace('_', ' ') for c in costs])
     return routes_png, front_png
 
@@ -234,16 +242,16 @@ def run(args):
     try:
         t0 = time.monotonic()
         node.wait_for_node(args.timeout)
-        columns, table, paths, coverage_msg = node.request(start[0], start[1], args.frame,
-                                                           args.timeout)
+        columns, table, paths, coverage_msg, counts = node.request(start[0], start[1],
+                                                                   args.frame, args.timeout)
         elapsed = time.monotonic() - t0
         grid = decode_grid(coverage_msg, 'pareto_set', None)
         routes = [path_to_cells(p, grid.geometry) for p in paths]
         start_cell = tuple(int(v) for v in routes[0][0])
         print(f'Pareto front from ({start[0]:g}, {start[1]:g}) m = cell {start_cell}: '
-              f'{len(table)} routes, {int(round(table[:, -1].sum()))} optimal paths '
+              f'{len(table)} routes, {sum(counts)} optimal paths '
               f'(answered in {elapsed:.1f} s)')
-        print(format_table(columns, table, routes))
+        print(format_table(columns, table, routes, counts))
         if args.get_plan:
             goal = grid.geometry.cell_centre(*routes[0][-1])
             plan = node.call_get_plan(start, goal, args.frame, args.timeout)
@@ -257,9 +265,9 @@ def run(args):
                 print('get_plan: empty plan (see the node log)')
         if not args.no_plot:
             title = (f'{len(table)} Pareto-optimal routes from cell {start_cell} '
-                     f'({int(round(table[:, -1].sum()))} optimal paths)')
+                     f'({sum(counts)} optimal paths)')
             for path in _pictures(args.out, world, grid, routes, table, columns, start_cell,
-                                  title):
+                                  title, counts):
                 print(f'wrote {os.path.abspath(path)}')
         return 0
     except ClientError as exc:

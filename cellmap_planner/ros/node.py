@@ -1,16 +1,16 @@
 """
-The ROS 2 node ``cellmap_planner``: a Pareto route database served over topics.
+The ROS 2 node ``cellmap_planner``: a managed (lifecycle) node over the planning service.
 
-A thin layer over the core: the map, the cost grid(s) and the goal go into
-:func:`cellmap_planner.build_database` (in a worker thread); each request's
-start goes into :meth:`ParetoDatabase.query`; the answer goes out as
-messages (:mod:`cellmap_planner.ros.convert`).
+What the node knows and decides lives in :class:`cellmap_planner.service.PlanningService`
+(ROS-free, tested without DDS); this module only turns messages into its plain data
+and its answers into messages, and owns the ROS side: parameters
+(:mod:`cellmap_planner.ros.params`), subscriptions, publishers, the lifecycle.
 
 Interface (relative names, so namespaces and remapping work):
 
 * subscriptions: ``map`` and ``cost_map`` (``nav_msgs/OccupancyGrid``,
-  reliable + transient local, depth 1, as map_server publishes), one more
-  grid per entry of ``extra_cost_topics``, ``goal_pose``
+  reliable + transient local, depth 1, as map_server and Nav2's costmap
+  publish), one more grid per entry of ``extra_cost_topics``, ``goal_pose``
   (``geometry_msgs/PoseStamped``), ``goal_poses`` (``geometry_msgs/PoseArray``),
   ``path_request`` (``geometry_msgs/PoseStamped``) and, with
   ``answer_initialpose``, ``initialpose``
@@ -22,54 +22,71 @@ Interface (relative names, so namespaces and remapping work):
 * ``diagnostics`` (``diagnostic_msgs/DiagnosticArray``): on every change
   of state, on every failure and every ``diagnostics_period`` seconds;
 * service ``get_plan`` (``nav_msgs/srv/GetPlan``): one route of the front,
-  picked by ``selection``.
+  picked by ``selection``;
+* the lifecycle services (``change_state``, ``get_state``...) of a managed node.
 
-Behaviour:
+Lifecycle (as Nav2's planner server): *configure* reads the parameters,
+opens the database cache, loads ``map_yaml``, creates the subscriptions
+and starts building; *activate* starts answering (the answer publishers
+are lifecycle publishers); *deactivate* stops answering (requests are
+ignored, get_plan answers an empty path at once) and keeps the inputs and
+the database (inputs still arrive and are built); *cleanup* and *shutdown*
+stop everything.  ``autostart`` (default true) configures and activates at
+start-up, so that ``ros2 run`` alone gives an active node.
 
-* Every accepted change of the map, a cost grid or the goal starts a new
-  generation; its database is built in a worker thread, and a newer change
-  cancels a build in progress (the core's ``cancel`` callback).  An answer is
-  published only while the database it was computed from is still the one
-  of the current generation; requests that arrive during a build wait in a
-  bounded queue (the oldest dropped, with a warning, when it is full).
-* A bad message (malformed grid, pose in another frame, goal outside the map
-  or on an obstacle, cost grid of another geometry...) is refused: one log
-  line, an ERROR status on ``diagnostics``, an empty answer for a request,
-  and nothing else changes.  A map always takes over: a cost grid of
-  another geometry or a goal that is no longer valid in it is dropped (and
-  reported), and the node waits for a new one.  A build that fails
-  (``DatabaseTooLarge``) is reported and the node goes back to its last good
-  inputs and database.
-* An empty answer is a ``pareto_front`` with no rows, no ``pareto_paths``,
-  a ``pareto_markers`` holding only a DELETEALL marker with the request's
-  stamp, and an all-zero ``pareto_set``.
-* Topic requests are answered by a thread of the node's own (the executor's
-  callbacks only hand them over), and paths and markers go out as CDR bytes
-  written by :func:`~cellmap_planner.ros.convert.serialize_path` and
-  :func:`~cellmap_planner.ros.convert.serialize_markers`: building and
-  converting message objects of thousands of poses would cost 20 times more.
-* Every answer names the database it was computed from: the text of the
-  DELETEALL marker that opens its ``pareto_markers`` is
-  ``database <fingerprint> generation <n>``
-  (:func:`~cellmap_planner.ros.convert.parse_database_tag`), empty when no
-  database was involved.
-* Start-up: the worker thread compiles the numba kernels
-  (:func:`cellmap_planner.compiled.warmup`) before its first build; the
-  callbacks run meanwhile (inputs are taken, requests wait in the queue).
-  ``diagnostics`` reports ``kernel`` and ``warmup_seconds``.
-* With ``database_cache_dir``, a finished build is saved there under its
-  fingerprint (:mod:`cellmap_planner.db_cache`, bounded by
-  ``database_cache_max_mb``) and a database whose file is there is loaded
-  instead of built; a file that is stale, truncated or corrupted is
-  reported, removed and rebuilt.  ``diagnostics`` reports
-  ``database_source`` (build or cache), ``database_seconds`` and the
-  cache's counters.
+What waits, what is kept, what answers carry: see
+:mod:`cellmap_planner.service`.  In short: inputs may come in any order
+and are kept until they agree; a cost-only update never cancels a build;
+requests are answered from the newest database of the current map and goal
+or wait (``request_timeout``, ``get_plan_timeout``, ``max_queued_requests``)
+and fail with Nav2's code; ``map_yaml: ''`` (the default) waits for the
+map topic, the demo world is opt-in (``map_yaml: demo``).
+
+What an answer carries (documented for clients):
+
+* ``pareto_front``: ``layout.dim[0]`` is ``routes``, ``dim[1]`` the column
+  names (``length_m,cost_1[,cost_2...],path_count``); ``path_count`` is a
+  float64, ``inf`` beyond its range; two more dimensions of size 1 follow:
+  ``dim[2].label`` is ``'inputs '`` + the answer's tag (below) and
+  ``dim[3].label`` is ``'path_count_exact '`` + the exact number of optimal
+  paths of each route as decimal digits, comma separated;
+* the tag ``database <fingerprint> generation <n> map <stamp> <layer>
+  <stamp>... goal <stamp>`` names the database and the stamps (``sec.nanosec``)
+  of the map, cost and goal messages it was computed from; it is the text
+  of the DELETEALL marker that opens every ``pareto_markers`` answer
+  (:func:`~cellmap_planner.ros.convert.parse_database_tag`,
+  :func:`~cellmap_planner.service.parse_inputs`) and the ``answers_from``
+  value on ``diagnostics``; each route's label marker holds its exact count;
+* an empty answer (a failure) is a ``pareto_front`` with no rows, no
+  ``pareto_paths``, a ``pareto_markers`` holding only the DELETEALL marker
+  and an all-zero ``pareto_set``; the failure is one log line and a WARN or
+  ERROR status on ``diagnostics`` with its Nav2 error code.
+
+Each field of an answer is converted on its own: one that cannot be
+converted is reported and the others are published.  Paths and markers go
+out as CDR bytes written by :func:`~cellmap_planner.ros.convert.serialize_path`
+and :func:`~cellmap_planner.ros.convert.serialize_markers` (message objects
+of thousands of poses would cost 20 times more).
+
+Threads: callbacks run in a pool of three threads (inputs; requests, which
+are only handed over; get_plan, which waits); answers are computed and
+published by a thread of the node's own; builds run in the service's
+:class:`~cellmap_planner.service.BuildWorker` (compute only); the numba
+kernels compile in a child process (:class:`~cellmap_planner.service.KernelWarmup`)
+while the numpy kernels build.  Shutdown is ordered: the service stops
+(waiting calls are released), the compile child is killed, a gate closes
+behind which every ROS call of the node's threads is made, the threads
+and the callback pool are joined (bounded), then the node and the context
+are destroyed.  SIGINT/SIGTERM stop the node within about a second at any
+moment.
 """
 
-import collections
-from dataclasses import dataclass, replace
+from concurrent.futures import ThreadPoolExecutor, wait as wait_futures
 import faulthandler
+from functools import partial
 import math
+import os
+import signal
 import sys
 import threading
 import time
@@ -77,38 +94,42 @@ import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from lifecycle_msgs.msg import State
 from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (Executor, ExternalShutdownException, ShutdownException,
+                             TimeoutException)
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.logging import LoggingSeverity
-from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-from std_msgs.msg import Float64MultiArray
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import uninstall_signal_handlers
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import MarkerArray
 
-from .convert import (clear_markers, cost_layer, coverage_to_grid, database_tag,
-                      decode_grid, DEFAULT_MAX_CELLS, diagnostic_array, front_to_array,
-                      goal_cells, grid_from_array, NotReady, occupancy_to_free,
-                      pose_to_cell, RequestDropped, route_to_path, serialize_markers,
-                      serialize_path)
-from ..database import build_database, database_fingerprint
-from ..db_cache import DatabaseCache
-from ..engine import compiled
-from ..errors import (BuildCancelled, DatabaseTooLarge, InvalidGrid, InvalidParameter,
-                      NoValidPath, PlannerError)
-from ..selection import select_route, SELECTIONS, validate_selection
+from . import params
+from .convert import (clear_markers, cost_layer, coverage_to_grid, database_tag, decode_grid,
+                      diagnostic_array, front_to_array, goal_cells, grid_from_array,
+                      occupancy_to_free, pose_to_cell, route_markers, route_to_path,
+                      serialize_markers, serialize_path)
+from ..errors import DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, PlannerError
+from ..selection import select_route
+from ..service import (BuildWorker, DatabaseBuilder, exact_decimal, Goal, GridInput, GridRules,
+                       inputs_text, KernelWarmup, nav2_costmap_layer, NotReady,
+                       PlanningService, Request, saturating_float, ServiceConfig, Stamp)
 
-__all__ = ['MAP_QOS', 'NODE_NAME', 'PlannerNode', 'main']
+__all__ = ['CallbackPool', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL', 'MAP_QOS',
+           'NODE_NAME', 'PARAMETERS', 'PlannerNode', 'front_exact_counts', 'front_inputs',
+           'main']
 
 NODE_NAME = 'cellmap_planner'
-#: ``map_yaml`` value that selects the built-in demo world.
-DEMO_MAP = 'demo'
+#: Re-exported from :mod:`cellmap_planner.ros.params` (the old home).
+PARAMETERS = params.PARAMETERS
+DEMO_MAP = params.DEMO_MAP
 #: QoS of map-like topics, as map_server and Nav2's costmap publisher use.
 MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -122,403 +143,354 @@ _ANSWER_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 _SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 _STATUS_NAME = 'cellmap_planner: database'
-_MAX_GOALS_SHOWN = 4
+#: Labels of the two size-1 dimensions that follow the columns of ``pareto_front``.
+FRONT_INPUTS_LABEL = 'inputs'
+FRONT_EXACT_COUNTS_LABEL = 'path_count_exact'
+# Seconds the node's own threads and the callback pool get at shutdown.
+_JOIN_SECONDS = 0.5
+# Python packages behind optional features, with what installs them.
+_OPTIONAL = {
+    'PIL': ('Pillow', 'pip install pillow', 'python3-pil'),
+    'yaml': ('PyYAML', 'pip install pyyaml', 'python3-yaml'),
+}
 
 
-# --------------------------------------------------------------------------- parameters
-
-def _descriptor(description, read_only=True, int_range=None, float_range=None,
-                dynamic_typing=False):
-    d = ParameterDescriptor(description=description, read_only=read_only,
-                            dynamic_typing=dynamic_typing)
-    if int_range is not None:
-        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
-    if float_range is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float_range[0],
-                                                     to_value=float_range[1], step=0.0)]
-    return d
+#: Labels of the primary lifecycle states (``lifecycle_msgs/State``), on diagnostics.
+_STATE_LABELS = {
+    State.PRIMARY_STATE_UNCONFIGURED: 'unconfigured',
+    State.PRIMARY_STATE_INACTIVE: 'inactive',
+    State.PRIMARY_STATE_ACTIVE: 'active',
+    State.PRIMARY_STATE_FINALIZED: 'finalized',
+}
 
 
-#: Every parameter: (name, default, descriptor).  List parameters are dynamically typed:
-#: rclpy cannot give an empty list a type, and so that [1, 2] works as well as [1.0, 2.0].
-PARAMETERS = (
-    ('map_yaml', DEMO_MAP, _descriptor(
-        "Map at start-up: 'demo' = the built-in demo world (map, cost grid and goal), '' = "
-        'none (wait for the map topic), else a map_server YAML file. A map received on the '
-        'map topic always takes over.')),
-    ('cost_file', '', _descriptor(
-        'Cost grid file for a map_yaml file (map_server YAML or .npy, values 0..100, same '
-        "geometry); '' = none. Ignored for the demo world.")),
-    ('initial_goal', [], _descriptor(
-        'Goal [x, y] in metres in the map frame for a map_yaml file; [] = none (the demo '
-        'world brings its own goal).', dynamic_typing=True)),
-    ('occupied_threshold', 65, _descriptor(
-        'Map cells with a value >= this are obstacles.', int_range=(1, 100))),
-    ('allow_unknown', False, _descriptor(
-        'Let paths use unknown (-1) cells of the map and the cost grids.')),
-    ('unknown_cost', 100, _descriptor(
-        'Terrain cost of an unknown cell when allow_unknown is true.', int_range=(0, 100))),
-    ('cost_source', 'cost_map', _descriptor(
-        "Terrain cost: 'cost_map' = the cost_map topic (the node waits for it), 'occupancy' "
-        "= the map's own values of its free cells.")),
-    ('extra_cost_topics', [], _descriptor(
-        'More cost grid topics (OccupancyGrid, same geometry, 0..100), one more objective '
-        'each; the node waits for all of them.', dynamic_typing=True)),
-    ('goal_radius', 0.0, _descriptor(
-        'A goal pose stands for its cell and every cell whose centre is within this many '
-        'metres.', float_range=(0.0, 1e9))),
-    ('answer_initialpose', False, _descriptor(
-        "Also answer 'initialpose' (RViz's 2D Pose Estimate) as a request.")),
-    ('selection', 'knee', _descriptor(
-        "Route get_plan returns: 'shortest', 'cheapest', 'knee' or 'weights' (then "
-        'selection_weights).', read_only=False)),
-    ('selection_weights', [1.0, 1.0], _descriptor(
-        'With selection = weights: one non-negative weight per objective (length, cost_1, '
-        '...) on the objectives normalised to [0, 1] over the front.', read_only=False,
-        dynamic_typing=True)),
-    ('straight', 10, _descriptor('Length of a straight move (one cell).',
-                                 int_range=(1, 2 ** 20))),
-    ('diagonal', 14, _descriptor('Length of a diagonal move.', int_range=(1, 2 ** 20))),
-    ('method', 'label_setting', _descriptor(
-        "Build method: 'label_setting' or 'iterative' (the paper's update).")),
-    ('max_labels', 20_000_000, _descriptor(
-        'A build that would store more labels stops with DatabaseTooLarge (memory guard).',
-        int_range=(1, 2 ** 62))),
-    ('max_cells', DEFAULT_MAX_CELLS, _descriptor(
-        'Grids with more cells are refused before anything is allocated.',
-        int_range=(1, 2 ** 62))),
-    ('max_queued_requests', 16, _descriptor(
-        'Requests waiting for a build; when full, the oldest is dropped.',
-        int_range=(1, 100000))),
-    ('get_plan_timeout', 30.0, _descriptor(
-        'Seconds get_plan waits for a build before it answers an empty path.',
-        float_range=(0.0, 1e6))),
-    ('diagnostics_period', 1.0, _descriptor(
-        'Seconds between periodic diagnostics messages.', float_range=(0.01, 3600.0))),
-    ('database_cache_dir', '', _descriptor(
-        'Directory where finished databases are saved, one file per fingerprint of map, '
-        'costs, goals and step lengths; a node started again with the same inputs loads the '
-        "file instead of building. '' = no cache.")),
-    ('database_cache_max_mb', 1024.0, _descriptor(
-        'Bound on the size of the database cache files [MiB]; the least recently used '
-        'files are removed to stay within it.', float_range=(0.0, 1e9))),
-)
-
-_COST_SOURCES = ('cost_map', 'occupancy')
-_METHODS = ('label_setting', 'iterative')
+def _stamp(header_stamp):
+    return Stamp(int(header_stamp.sec), int(header_stamp.nanosec))
 
 
-def _as_weights(value, name):
-    if value is None or isinstance(value, (str, bytes, bool)) or not hasattr(value, '__len__'):
-        raise InvalidParameter(f'{name}: expected a list of numbers, got {value!r}')
-    out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise InvalidParameter(f'{name}: expected a list of numbers, got {list(value)!r}')
-        out.append(float(v))
-    return out
+class _Call:
+    """What the node keeps with a request: its message stamp; for get_plan, a waiter."""
 
+    __slots__ = ('stamp', 'service', 'done', 'outcome')
 
-def _selection_from(name, weights, num_objectives):
-    """Return the selection ``select_route`` takes from the two parameters."""
-    if name == 'weights':
-        return validate_selection(_as_weights(weights, 'selection_weights'), num_objectives)
-    if name not in SELECTIONS:
-        raise InvalidParameter(f"selection: expected one of {', '.join(SELECTIONS)} or "
-                               f"'weights', got {name!r}")
-    return name
-
-
-# --------------------------------------------------------------------------- state
-
-@dataclass(frozen=True)
-class _GoalSpec:
-    """A goal as received: poses (``geometry_msgs/Pose``) in a frame, and where it came from."""
-
-    poses: tuple
-    frame_id: str
-    source: str
-
-
-@dataclass(frozen=True)
-class _Inputs:
-    """Everything a database is built from (grids decoded, goal as received)."""
-
-    grid: object = None         # Grid: the map
-    cost: object = None         # Grid (cost_map) or None
-    extras: tuple = ()          # ((topic, Grid or None), ...)
-    goal: object = None         # _GoalSpec
-
-
-@dataclass(frozen=True, eq=False)
-class _Composed:
-    """Inputs turned into the core's arrays."""
-
-    free: np.ndarray
-    costs: np.ndarray
-    goals: tuple
-    geometry: object
-
-
-@dataclass(frozen=True, eq=False)
-class _Served:
-    """A built database, the inputs it was built from and the generation it serves."""
-
-    db: object
-    composed: _Composed
-    inputs: _Inputs
-    generation: int
-
-
-class _Waiting(Exception):
-    """Internal: the inputs are incomplete (no map, cost grid or goal yet)."""
-
-
-class _Request:
-    """One start to answer, from a topic or from get_plan."""
-
-    def __init__(self, pose, frame_id, stamp, source, service=False):
-        self.pose = pose
-        self.frame_id = frame_id
+    def __init__(self, stamp, service=False):
         self.stamp = stamp
-        self.source = source
         self.service = service
-        self.done = threading.Event()
-        self.result = None      # (served, query) for get_plan
-        self.error = None
+        self.done = threading.Event() if service else None
+        self.outcome = None
 
 
-# --------------------------------------------------------------------------- the node
-
-class PlannerNode(Node):
+class CallbackPool(Executor):
     """
-    The ``cellmap_planner`` node.
+    Run callbacks in a pool of threads that :meth:`join` waits for.
 
-    Raises :class:`~cellmap_planner.errors.PlannerError` from ``__init__`` for
-    invalid parameters or an unreadable ``map_yaml`` / ``cost_file``.
+    What rclpy's MultiThreadedExecutor does, with one difference: in rclpy
+    7 its ``shutdown()`` does not wait for the callbacks it started and
+    never stops its pool, so a callback (and the message take or service
+    response around it) could still run while the node is destroyed.
+    Exceptions of callbacks are printed, never raised into the spin loop.
+    """
+
+    def __init__(self, num_threads=3, *, context=None):
+        super().__init__(context=context)
+        self._pool = ThreadPoolExecutor(num_threads, thread_name_prefix='cellmap_planner_cb')
+        self._running = set()
+        self._running_lock = threading.Lock()
+
+    def spin_once(self, timeout_sec=None):
+        """Wait up to ``timeout_sec`` for one ready callback and start it in the pool."""
+        try:
+            handler, _, _ = self.wait_for_ready_callbacks(timeout_sec=timeout_sec)
+        except (ExternalShutdownException, ShutdownException, TimeoutException):
+            return
+        future = self._pool.submit(self._run, handler)
+        with self._running_lock:
+            self._running.add(future)
+        future.add_done_callback(self._forget)
+
+    @staticmethod
+    def _run(handler):
+        handler()
+        if handler.done() and handler.exception() is not None:
+            exc = handler.exception()
+            traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+
+    def _forget(self, future):
+        with self._running_lock:
+            self._running.discard(future)
+
+    def join(self, timeout):
+        """Wait up to ``timeout`` seconds for running callbacks; stop the pool; return True."""
+        with self._running_lock:
+            running = list(self._running)
+        _, late = wait_futures(running, timeout)
+        # Idle threads end at once; a callback still running is not waited for again.
+        self._pool.shutdown(wait=not late, cancel_futures=True)
+        return not late
+
+
+class PlannerNode(LifecycleNode):
+    """
+    The ``cellmap_planner`` node (a lifecycle node).
+
+    Parameters are declared at construction and read at *configure*;
+    :func:`main` configures and activates it when ``autostart`` is true.
     """
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._read_parameters({name: self._declare(name, default, descriptor)
-                               for name, default, descriptor in PARAMETERS})
+        params.declare(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-
-        self._cond = threading.Condition()
-        self._inputs = _Inputs(extras=tuple((t, None) for t in self._extra_topics))
-        self._generation = 0
-        self._served = None         # _Served of the current generation, or None
-        self._last_good = None      # the latest _Served ever built (kept for a revert)
-        self._job = None            # (generation, _Composed, _Inputs) waiting for the worker
-        self._building = None       # generation being built by the worker, or None
-        self._state = 'empty'
-        self._waiting = 'waiting for a map'
+        # Every ROS call of the node's own threads (publish, log) is made holding this lock
+        # while _io_open is true; closing it is the first step of a stop.
+        self._io = threading.Lock()
+        self._io_open = False
+        self._reports = threading.Lock()
+        self._active = False
+        self._p = None
+        self._service = None
+        self._builder = None
+        self._warmup = None
+        self._worker = None
+        self._answerer = None
+        self._entities = []
+        self._counters = {'errors': 0, 'ignored_requests': 0}
         self._last_error = ''
-        self._goal_cells = ()       # goal cells of the current inputs, once composed
-        self._queue = collections.deque()       # requests waiting for a build
-        self._incoming = collections.deque()    # topic requests waiting for the answer thread
-        self._progress_labels = 0
-        self._stats = collections.Counter()
-        self._stopping = False
-        self._active = 0            # callbacks running now (waited for by stop())
-        # Kernels: numba when it imports (compiled by the worker before its first build).
-        self._kernel = 'numba' if compiled.AVAILABLE else 'numpy'
-        self._warmup_seconds = None     # None while compiling
-        self._source = ''           # where the served database came from: build or cache
-        self._obtain_seconds = None     # seconds the worker took to build or load it
-        self._cache = None
-        self._cache_bytes = 0
+        self._configure_error = None
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_UNCONFIGURED]
 
-        self._pub_front = self.create_publisher(Float64MultiArray, 'pareto_front', _ANSWER_QOS)
-        self._pub_paths = self.create_publisher(Path, 'pareto_paths', _PATHS_QOS)
-        self._pub_markers = self.create_publisher(MarkerArray, 'pareto_markers', _ANSWER_QOS)
-        self._pub_set = self.create_publisher(OccupancyGrid, 'pareto_set', MAP_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', _ANSWER_QOS)
+    @property
+    def finalized(self):
+        """Return True once the node went through its shutdown transition."""
+        return self._lifecycle == _STATE_LABELS[State.PRIMARY_STATE_FINALIZED]
 
-        self.create_subscription(OccupancyGrid, 'map', self._guard(self._on_map, 'map'),
-                                 MAP_QOS)
-        if self._cost_source == 'cost_map':
-            self.create_subscription(OccupancyGrid, 'cost_map',
-                                     self._guard(self._on_cost, 'cost_map'), MAP_QOS)
-        for topic in self._extra_topics:
-            self.create_subscription(
-                OccupancyGrid, topic,
-                self._guard(lambda msg, t=topic: self._on_extra(msg, t), topic), MAP_QOS)
-        self.create_subscription(PoseStamped, 'goal_pose',
-                                 self._guard(self._on_goal_pose, 'goal_pose'), _REQUEST_QOS)
-        self.create_subscription(PoseArray, 'goal_poses',
-                                 self._guard(self._on_goal_poses, 'goal_poses'), _REQUEST_QOS)
-        # Request callbacks only hand the request to the answer thread; in a group of their
-        # own, a map being decoded does not hold them up.  Mutually exclusive: requests reach
-        # the answer thread in the order they arrived (reentrant callbacks race each other).
+    @property
+    def autostart(self):
+        """Return the ``autostart`` parameter."""
+        return bool(self.get_parameter('autostart').value)
+
+    # -- lifecycle -------------------------------------------------------------------
+
+    def on_configure(self, state):
+        """Read the parameters, load ``map_yaml``, subscribe and start building."""
+        self._configure_error = None
+        try:
+            values = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
+            self._setup(params.read(values))
+        except (PlannerError, ParameterException, NameValidationException) as exc:
+            self._configure_error = f'{type(exc).__name__}: {exc}'
+        except Exception as exc:  # a bug: the transition fails, with the trace in the log
+            self._configure_error = f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(traceback.format_exc())
+        if self._configure_error is not None:
+            self.get_logger().error(f'configure: {self._configure_error}')
+            self._teardown(destroy=True)
+            return TransitionCallbackReturn.FAILURE
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_INACTIVE]
+        self._publish_status()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Start answering."""
+        result = super().on_activate(state)
+        self._active = True
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_ACTIVE]
+        self.get_logger().info('active: answering requests')
+        self._publish_status()
+        return result
+
+    def on_deactivate(self, state):
+        """Stop answering; the inputs and the database are kept."""
+        self._active = False
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_INACTIVE]
+        result = super().on_deactivate(state)
+        self.get_logger().info('inactive: requests are not answered')
+        self._publish_status()
+        return result
+
+    def on_cleanup(self, state):
+        """Stop the work and release what configure created."""
+        self._teardown(destroy=True)
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_UNCONFIGURED]
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        """Stop the work and release what configure created."""
+        self._teardown(destroy=True)
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_FINALIZED]
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state):
+        """Stop the work after a failed transition (the node goes back to unconfigured)."""
+        self._teardown(destroy=True)
+        self._lifecycle = _STATE_LABELS[State.PRIMARY_STATE_UNCONFIGURED]
+        return TransitionCallbackReturn.SUCCESS
+
+    # -- configure -------------------------------------------------------------------
+
+    def _setup(self, p):
+        self._p = p
+        self._selection = p.selection
+        unknown = {'allow_unknown': p.allow_unknown, 'unknown_cost': p.unknown_cost}
+        layer_rules = {'cost_map': partial(nav2_costmap_layer, **unknown)} \
+            if p.cost_format == 'nav2_costmap' else None
+        rules = GridRules(partial(occupancy_to_free, occupied_threshold=p.occupied_threshold,
+                                  allow_unknown=p.allow_unknown),
+                          partial(cost_layer, **unknown), layer_rules)
+        config = ServiceConfig(cost_layers=p.cost_layers, map_costs=p.cost_source == 'occupancy',
+                               max_queued=p.max_queued_requests, max_ready=_REQUEST_QOS.depth,
+                               request_timeout=p.request_timeout, max_cells=p.max_cells)
+        self._service = PlanningService(config, rules, self._deliver, self._on_event)
+        cache = self._open_cache(p)
+        self._warmup = KernelWarmup(config.num_costs)
+        self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
+                                        p.max_labels, 'numpy', cache)
+        self._worker = BuildWorker(self._service, self._builder, self._warmup,
+                                   on_kernel=self._on_kernel)
+
+        self._pub_front = self._lifecycle_publisher(Float64MultiArray, 'pareto_front',
+                                                    _ANSWER_QOS)
+        self._pub_paths = self._lifecycle_publisher(Path, 'pareto_paths', _PATHS_QOS)
+        self._pub_markers = self._lifecycle_publisher(MarkerArray, 'pareto_markers',
+                                                      _ANSWER_QOS)
+        self._pub_set = self._lifecycle_publisher(OccupancyGrid, 'pareto_set', MAP_QOS)
+        # Diagnostics also while inactive: a lifecycle manager and its users see the state.
+        self._pub_diag = self._keep(self.create_publisher(DiagnosticArray, 'diagnostics',
+                                                          _ANSWER_QOS))
+
+        self._subscribe(OccupancyGrid, 'map', self._on_map, MAP_QOS)
+        for topic in p.cost_layers:
+            self._subscribe(OccupancyGrid, topic, partial(self._on_cost, topic), MAP_QOS)
+        self._subscribe(PoseStamped, 'goal_pose', self._on_goal_pose, _REQUEST_QOS)
+        self._subscribe(PoseArray, 'goal_poses', self._on_goal_poses, _REQUEST_QOS)
+        # Request callbacks only hand the request over; in a group of their own, a map being
+        # decoded does not hold them up.  Mutually exclusive: requests reach the service in
+        # the order they arrived.
         requests = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(PoseStamped, 'path_request',
-                                 self._guard(self._on_path_request, 'path_request'),
-                                 _REQUEST_QOS, callback_group=requests)
-        if self._answer_initialpose:
-            self.create_subscription(PoseWithCovarianceStamped, 'initialpose',
-                                     self._guard(self._on_initialpose, 'initialpose'),
-                                     _REQUEST_QOS, callback_group=requests)
-        # get_plan blocks while it waits for a build: its own group keeps the topics flowing.
-        self.create_service(GetPlan, 'get_plan', self._on_get_plan, qos_profile=_SERVICE_QOS,
-                            callback_group=MutuallyExclusiveCallbackGroup())
-        self.create_timer(self._diagnostics_period, self._guard(self._publish_status, 'timer'))
+        self._subscribe(PoseStamped, 'path_request', self._on_path_request, _REQUEST_QOS,
+                        requests)
+        if p.answer_initialpose:
+            self._subscribe(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
+                            _REQUEST_QOS, requests)
+        # get_plan waits for a database: its own group keeps the topics flowing.
+        self._keep(self.create_service(GetPlan, 'get_plan', self._on_get_plan,
+                                       qos_profile=_SERVICE_QOS,
+                                       callback_group=MutuallyExclusiveCallbackGroup()))
+        self._keep(self.create_timer(p.diagnostics_period,
+                                     self._guard(self._publish_status, 'timer')))
 
-        self._open_cache()
-        self._worker = threading.Thread(target=self._work, name='cellmap_planner_build',
-                                        daemon=True)
+        with self._io:
+            self._io_open = True
+        self._warmup.start()
         self._worker.start()
         self._answerer = threading.Thread(target=self._answer_loop,
                                           name='cellmap_planner_answers', daemon=True)
         self._answerer.start()
-        self._load_startup_inputs()
-        self._publish_status()
+        self._load_startup_inputs(p)
 
-    def _open_cache(self):
+    def _keep(self, entity):
+        self._entities.append(entity)
+        return entity
+
+    def _lifecycle_publisher(self, msg_type, topic, qos):
+        return self._keep(self.create_lifecycle_publisher(msg_type, topic, qos))
+
+    def _subscribe(self, msg_type, topic, callback, qos, group=None):
+        self._keep(self.create_subscription(msg_type, topic, self._guard(callback, topic), qos,
+                                            callback_group=group))
+
+    def _open_cache(self, p):
         """Open the database cache; a cache that cannot be used is reported, not fatal."""
-        if not self._cache_dir:
-            return
+        if not p.database_cache_dir:
+            return None
+        from ..db_cache import DatabaseCache
         try:
-            self._cache = DatabaseCache(self._cache_dir, self._cache_max_bytes, self._kernel)
+            cache = DatabaseCache(p.database_cache_dir, p.database_cache_max_bytes, 'numpy')
         except PlannerError as exc:
-            self._fail('cache', exc, extra=' (running without a database cache)')
-            return
-        self._cache_bytes = self._cache.total_bytes()
+            self._fail('cache', exc, text=f'cache: {type(exc).__name__}: {exc} (running '
+                       'without a database cache)')
+            return None
         self.get_logger().info(
-            f'database cache {self._cache.directory}: {len(self._cache.entries())} files, '
-            f'{self._cache_bytes / 2 ** 20:.1f} of {self._cache_max_bytes / 2 ** 20:g} MiB')
+            f'database cache {cache.directory}: {len(cache.entries())} files, '
+            f'{cache.total_bytes() / 2 ** 20:.1f} of {p.database_cache_max_bytes / 2 ** 20:g} '
+            'MiB')
+        return cache
 
-    # -- parameters ------------------------------------------------------------------
-
-    def _declare(self, name, default, descriptor):
-        """Declare one parameter; return its value."""
-        if not isinstance(default, list):
-            return self.declare_parameter(name, default, descriptor).value
-        # rcl reads a YAML `[]` as "not set", which would leave the parameter uninitialized
-        # (and make get_parameters fail for it): declare it writable first, look, then
-        # declare it for good with the value found or, for `[]`, its default.
-        probe = ParameterDescriptor(description=descriptor.description, dynamic_typing=True)
-        value = self.declare_parameter(name, default, probe).value
-        self.undeclare_parameter(name)
-        value = default if value is None else value
-        return self.declare_parameter(name, value, descriptor, ignore_override=True).value
-
-    def _read_parameters(self, p):
-        self._map_yaml = p['map_yaml']
-        self._cost_file = p['cost_file']
-        goal = p['initial_goal']
-        if isinstance(goal, list) and not goal:
-            goal = None
-        else:
-            goal = _as_weights(goal, 'initial_goal')
-            if len(goal) != 2 or not all(math.isfinite(v) for v in goal):
-                raise InvalidParameter(f'initial_goal: expected [x, y] (finite, metres), got '
-                                       f'{goal!r}')
-        self._initial_goal = goal
-        self._occupied_threshold = p['occupied_threshold']
-        self._allow_unknown = p['allow_unknown']
-        self._unknown_cost = p['unknown_cost']
-        if p['cost_source'] not in _COST_SOURCES:
-            raise InvalidParameter(f"cost_source: expected one of {', '.join(_COST_SOURCES)}, "
-                                   f"got {p['cost_source']!r}")
-        self._cost_source = p['cost_source']
-        topics = p['extra_cost_topics']
-        if isinstance(topics, str) or not isinstance(topics, list) \
-                or not all(isinstance(t, str) for t in topics):
-            raise InvalidParameter(f'extra_cost_topics: expected a list of topic names, got '
-                                   f'{topics!r}')
-        bad = [t for t in topics if not t or t in ('map', 'cost_map') or topics.count(t) > 1]
-        if bad:
-            raise InvalidParameter(f'extra_cost_topics: topics must be distinct, non-empty and '
-                                   f"neither 'map' nor 'cost_map', got {topics!r}")
-        self._extra_topics = tuple(topics)
-        self._goal_radius = float(p['goal_radius'])
-        self._answer_initialpose = p['answer_initialpose']
-        # Objectives: the length, the terrain cost, one per extra cost layer.
-        self._num_objectives = 2 + len(self._extra_topics)
-        self._selection = _selection_from(p['selection'], p['selection_weights'],
-                                          self._num_objectives)
-        self._straight, self._diagonal = p['straight'], p['diagonal']
-        if p['method'] not in _METHODS:
-            raise InvalidParameter(f"method: expected one of {', '.join(_METHODS)}, got "
-                                   f"{p['method']!r}")
-        self._method = p['method']
-        self._max_labels = p['max_labels']
-        self._max_cells = p['max_cells']
-        self._max_queued = p['max_queued_requests']
-        self._get_plan_timeout = float(p['get_plan_timeout'])
-        self._diagnostics_period = float(p['diagnostics_period'])
-        self._cache_dir = p['database_cache_dir']
-        self._cache_max_bytes = int(float(p['database_cache_max_mb']) * 2 ** 20)
-        if self._cache_dir and self._cache_max_bytes < 1:
-            raise InvalidParameter('database_cache_max_mb: expected a positive size [MiB], got '
-                                   f"{p['database_cache_max_mb']!r}")
-        # Checked here so that a bad value stops the node at start-up, not at the first map.
-        occupancy_to_free(np.zeros((1, 1), dtype=np.int8), self._occupied_threshold)
-        cost_layer(np.zeros((1, 1), dtype=np.int8), self._allow_unknown, self._unknown_cost)
-
-    def _on_set_parameters(self, params):
+    def _on_set_parameters(self, changes):
         values = {'selection': None, 'selection_weights': None}
-        for p in params:
-            if p.name in values:
-                values[p.name] = p.value
+        for change in changes:
+            if change.name in values:
+                values[change.name] = change.value
         if all(v is None for v in values.values()):
             return SetParametersResult(successful=True)
         name = values['selection'] if values['selection'] is not None \
             else self.get_parameter('selection').value
         weights = values['selection_weights'] if values['selection_weights'] is not None \
             else self.get_parameter('selection_weights').value
+        topics = self.get_parameter('extra_cost_topics').value or []
         try:
-            self._selection = _selection_from(name, weights, self._num_objectives)
+            self._selection = params.selection_from(name, weights, 2 + len(topics))
         except PlannerError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     # -- start-up inputs -------------------------------------------------------------
 
-    def _load_startup_inputs(self):
-        if self._map_yaml == '':
+    def _import_io(self, module, p):
+        """Import a map-file module, or say in one line which package it needs."""
+        try:
+            if module == 'demo_world':
+                from ..io import demo_world
+                return demo_world
+            from ..io import maps
+            return maps
+        except ImportError as exc:
+            name, pip, rosdep = _OPTIONAL.get((exc.name or '').split('.')[0],
+                                              (exc.name, f'pip install {exc.name}', exc.name))
+            raise InvalidParameter(
+                f'map_yaml: {p.map_yaml!r} needs the Python package {name} ({pip}, or pip '
+                f"install 'cellmap_planner[maps]'; rosdep key {rosdep})") from None
+
+    def _load_startup_inputs(self, p):
+        if p.map_yaml == '':
             return
-        if self._map_yaml == DEMO_MAP:
-            from ..io import demo_world
-            world = demo_world.load_demo_world()
+        stamp = _stamp(self.get_clock().now().to_msg())
+        if p.map_yaml == DEMO_MAP:
+            world = self._import_io('demo_world', p).load_demo_world()
             gm = world.grid
-            grid = grid_from_array(gm.occupancy, gm.resolution, gm.origin, gm.frame_id, 'demo map',
-                                   self._max_cells)
+            grid = grid_from_array(gm.occupancy, gm.resolution, gm.origin, gm.frame_id,
+                                   'demo map', p.max_cells)
             cost = grid_from_array(world.cost, gm.resolution, gm.origin, gm.frame_id,
-                                   'demo cost grid', self._max_cells)
-            goal_cell = tuple(int(v) for v in world.goal_cell)
-            goal_xy = grid.geometry.cell_centre(*goal_cell)
+                                   'demo cost grid', p.max_cells)
+            goal_xy = grid.geometry.cell_centre(*(int(v) for v in world.goal_cell))
             source = 'the demo world'
         else:
-            from ..io import maps
-            gm = maps.load_map(self._map_yaml)
+            maps = self._import_io('maps', p)
+            gm = maps.load_map(p.map_yaml)
             grid = grid_from_array(gm.occupancy, gm.resolution, gm.origin, gm.frame_id,
-                                   self._map_yaml, self._max_cells)
+                                   p.map_yaml, p.max_cells)
             cost = None
-            if self._cost_file:
-                free = occupancy_to_free(gm.occupancy, self._occupied_threshold,
-                                         self._allow_unknown)
-                values = maps.load_cost(self._cost_file, gm, free=free)
+            if p.cost_file:
+                free = occupancy_to_free(gm.occupancy, p.occupied_threshold, p.allow_unknown)
+                values = maps.load_cost(p.cost_file, gm, free=free)
                 if values.ndim != 2 or values.max(initial=0) > 100:
-                    raise InvalidGrid(f'{self._cost_file}: expected one cost layer of values '
+                    raise InvalidGrid(f'{p.cost_file}: expected one cost layer of values '
                                       f'0..100, got shape {values.shape} and values up to '
                                       f'{int(values.max(initial=0))}')
                 cost = grid_from_array(values, gm.resolution, gm.origin, gm.frame_id,
-                                       self._cost_file, self._max_cells)
-            goal_xy = self._initial_goal
-            source = f"'{self._map_yaml}'"
-        goal = None
-        if self._initial_goal is not None:
-            goal_xy = self._initial_goal
+                                       p.cost_file, p.max_cells)
+            goal_xy = None
+            source = f"'{p.map_yaml}'"
+        if p.initial_goal is not None:
+            goal_xy = p.initial_goal
+        self._service.set_map(GridInput(grid.geometry, grid.data, stamp))
+        if cost is not None and 'cost_map' in p.cost_layers:
+            self._service.set_cost('cost_map', GridInput(cost.geometry, cost.data, stamp))
         if goal_xy is not None:
             pose = Pose()
             pose.position.x, pose.position.y = float(goal_xy[0]), float(goal_xy[1])
-            goal = _GoalSpec((pose,), grid.geometry.frame_id, 'initial goal')
-        inputs = replace(self._inputs, grid=grid,
-                         cost=cost if self._cost_source == 'cost_map' else None, goal=goal)
-        with self._cond:
-            self._apply(inputs, 'map')
+            self._service.set_goal(self._goal((pose,), grid.geometry.frame_id, 'initial goal',
+                                              stamp))
         self.get_logger().info(f'loaded {source}: {grid.geometry.describe()}')
 
     # -- callbacks -------------------------------------------------------------------
@@ -526,7 +498,7 @@ class PlannerNode(Node):
     def _guard(self, fn, where):
         """Wrap a callback so that nothing it raises can stop the node."""
         def callback(*args):
-            if not self._enter():
+            if self._service is None or self._service.stopped:
                 return
             try:
                 try:
@@ -537,682 +509,524 @@ class PlannerNode(Node):
                     self._fail(where, exc, trace=traceback.format_exc())
             except Exception:  # even reporting failed: the last resort is stderr
                 traceback.print_exc()
-            finally:
-                self._leave()
         return callback
 
-    def _enter(self):
-        """Count a callback in, unless the node is stopping."""
-        with self._cond:
-            if self._stopping:
-                return False
-            self._active += 1
-            return True
-
-    def _leave(self):
-        with self._cond:
-            self._active -= 1
-            self._cond.notify_all()
-
     def _on_map(self, msg):
-        grid = decode_grid(msg, 'map', self._max_cells)
-        with self._cond:
-            cur = self._inputs
-            if grid.same_as(cur.grid):
-                return
-            new = replace(cur, grid=grid)
-            dropped = []
-            if new.cost is not None and not new.cost.geometry.same_as(grid.geometry):
-                new = replace(new, cost=None)
-                dropped.append('cost_map')
-            extras = []
-            for topic, g in new.extras:
-                if g is not None and not g.geometry.same_as(grid.geometry):
-                    dropped.append(topic)
-                    g = None
-                extras.append((topic, g))
-            new = replace(new, extras=tuple(extras))
-            self.get_logger().info(f'map received: {grid.geometry.describe()}')
-            for topic in dropped:
-                self._fail('map', InvalidGrid(
-                    f'{topic}: dropped, its geometry differs from the new map '
-                    f'({grid.geometry.describe()}); waiting for a new one'), level='warn')
-            self._apply(new, 'map')
+        grid = decode_grid(msg, 'map', self._p.max_cells)
+        if self._service.set_map(GridInput(grid.geometry, grid.data, _stamp(msg.header.stamp))):
+            self._publish_status()
 
-    def _on_cost(self, msg):
-        self._set_layer(decode_grid(msg, 'cost_map', self._max_cells), 'cost_map')
+    def _on_cost(self, topic, msg):
+        grid = decode_grid(msg, topic, self._p.max_cells)
+        if self._service.set_cost(topic, GridInput(grid.geometry, grid.data,
+                                                   _stamp(msg.header.stamp))):
+            self._publish_status()
 
-    def _on_extra(self, msg, topic):
-        self._set_layer(decode_grid(msg, topic, self._max_cells), topic)
+    def _goal(self, poses, frame_id, source, stamp):
+        """Return the service's Goal of some poses (checked against each map)."""
+        poses = tuple(poses)
+        if not poses:
+            raise InvalidGoal(f'{source}: no pose given (empty goal set)')
+        for i, pose in enumerate(poses):
+            p = pose.position
+            if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
+                label = source if len(poses) == 1 else f'{source}[{i}]'
+                raise InvalidGoal(f'{label}: position ({p.x}, {p.y}, {p.z}) is not finite')
+        radius = self._p.goal_radius
+        key = ('poses', frame_id, radius,
+               tuple((p.position.x, p.position.y, p.position.z) for p in poses))
 
-    def _set_layer(self, grid, topic):
-        with self._cond:
-            cur = self._inputs
-            if cur.grid is not None and not grid.geometry.same_as(cur.grid.geometry):
-                raise InvalidGrid(f'{topic}: geometry {grid.geometry.describe()} differs from '
-                                  f'the map ({cur.grid.geometry.describe()})')
-            if topic == 'cost_map':
-                if grid.same_as(cur.cost):
-                    return
-                new = replace(cur, cost=grid)
-            else:
-                if grid.same_as(dict(cur.extras)[topic]):
-                    return
-                new = replace(cur, extras=tuple((t, grid if t == topic else g)
-                                                for t, g in cur.extras))
-            self._apply(new, topic)
+        def resolve(geometry, free):
+            return goal_cells(poses, frame_id, geometry, free, radius, source)
+        return Goal(resolve, key, source, stamp)
 
     def _on_goal_pose(self, msg):
-        self._set_goal(_GoalSpec((msg.pose,), msg.header.frame_id, 'goal_pose'))
+        self._set_goal((msg.pose,), msg.header, 'goal_pose')
 
     def _on_goal_poses(self, msg):
-        self._set_goal(_GoalSpec(tuple(msg.poses), msg.header.frame_id, 'goal_poses'))
+        self._set_goal(msg.poses, msg.header, 'goal_poses')
 
-    def _set_goal(self, spec):
-        with self._cond:
-            cur = self._inputs
-            if cur.grid is not None:
-                cells = self._goal_of(spec, cur.grid.geometry, self._compose_free(cur))
-                # The same goal again (RViz, get_plan): keep the database or the build.
-                if self._state in ('building', 'ready') and tuple(cells) == self._goal_cells:
-                    return
-            self._apply(replace(cur, goal=spec), spec.source)
+    def _set_goal(self, poses, header, source):
+        stamp = _stamp(header.stamp)
+        before = self._service.status().generation
+        self._service.set_goal(self._goal(poses, header.frame_id, source, stamp))
+        if self._service.status().generation != before:
+            self._publish_status()
 
-    def _goal_of(self, spec, geometry, free):
-        return goal_cells(spec.poses, spec.frame_id, geometry, free, self._goal_radius,
-                          spec.source)
+    def _request(self, pose, header, source, service=False, timeout=None):
+        frame_id = header.frame_id
+
+        def start(geometry, free):
+            return pose_to_cell(pose, frame_id, geometry, 'start', source, free)
+        call = _Call(header.stamp, service)
+        return Request(start, source, _stamp(header.stamp), timeout, call), call
 
     def _on_path_request(self, msg):
-        self._submit(_Request(msg.pose, msg.header.frame_id, msg.header.stamp, 'path_request'))
+        self._submit(msg.pose, msg.header, 'path_request')
 
     def _on_initialpose(self, msg):
-        self._submit(_Request(msg.pose.pose, msg.header.frame_id, msg.header.stamp,
-                              'initialpose'))
+        self._submit(msg.pose.pose, msg.header, 'initialpose')
+
+    def _submit(self, pose, header, source):
+        if not self._active:
+            self._counters['ignored_requests'] += 1
+            self._debug(lambda: f'{source}: ignored, the node is {self._lifecycle}')
+            return
+        self._service.submit(self._request(pose, header, source)[0])
 
     def _on_get_plan(self, request, response):
         response.plan = Path()
         response.plan.header.stamp = request.start.header.stamp
-        if not self._enter():
+        service = self._service
+        if service is None or service.stopped:
             return response
         try:
-            with self._cond:
-                response.plan.header.frame_id = (self._inputs.grid.geometry.frame_id
-                                                 if self._inputs.grid is not None else '')
-            self._set_goal(_GoalSpec((request.goal.pose,), request.goal.header.frame_id,
-                                     'get_plan goal'))
-            req = _Request(request.start.pose, request.start.header.frame_id,
-                           request.start.header.stamp, 'get_plan', service=True)
-            self._handle(req)
-            if not req.done.wait(self._get_plan_timeout):
-                with self._cond:
-                    if req in self._queue:
-                        self._queue.remove(req)
-                raise NotReady(f'get_plan: no database within get_plan_timeout '
-                               f'({self._get_plan_timeout:g} s)')
-            if req.error is not None:
-                return response
-            served, result = req.result
-            index = select_route(result.front, self._selection)
-            response.plan = route_to_path(result.routes[index], served.composed.geometry,
-                                          request.start.header.stamp)
-            self._debug(lambda: f'get_plan: route {index} of {len(result.front)} '
-                        f'({self._selection_text()}), objectives '
-                        f'{[int(v) for v in result.front[index]]}')
+            if not self._active:
+                raise NotReady(f'get_plan: the node is {self._lifecycle} (not answering)')
+            goal = self._goal((request.goal.pose,), request.goal.header.frame_id,
+                              'get_plan goal', _stamp(request.goal.header.stamp))
+            req, call = self._request(request.start.pose, request.start.header, 'get_plan',
+                                      service=True, timeout=self._p.get_plan_timeout)
+            service.submit(req, goal=goal)
+            # The service fails the request at its timeout; this bound is a last resort.
+            if not call.done.wait(self._p.get_plan_timeout + 5.0):
+                service.withdraw(req, NotReady('get_plan: no answer in time'))
+            outcome = call.outcome
+            if outcome is not None and outcome.ok:
+                response.plan = outcome.payload
         except PlannerError as exc:
-            self._fail('get_plan', exc)
+            self._fail('get_plan', exc, level='warn')
         except Exception as exc:  # never let a bug kill the service
             self._fail('get_plan', exc, trace=traceback.format_exc())
-        finally:
-            self._leave()
         return response
 
-    def _selection_text(self):
-        sel = self._selection
-        return sel if isinstance(sel, str) else f'weights {list(sel)}'
-
-    # -- inputs -> builds (call with self._cond held) --------------------------------
-
-    def _compose_free(self, inputs):
-        free = occupancy_to_free(inputs.grid.data, self._occupied_threshold, self._allow_unknown)
-        for grid in [inputs.cost] + [g for _, g in inputs.extras]:
-            if grid is not None:
-                free &= ~cost_layer(grid.data, self._allow_unknown, self._unknown_cost)[1]
-        return free
-
-    def _compose(self, inputs):
-        """Return the core's arrays for ``inputs``; raise _Waiting when something is missing."""
-        if inputs.grid is None:
-            raise _Waiting('waiting for a map')
-        geometry = inputs.grid.geometry
-        grids = []
-        if self._cost_source == 'cost_map':
-            if inputs.cost is None:
-                raise _Waiting('waiting for a cost grid on cost_map')
-            grids.append(inputs.cost)
-        else:
-            grids.append(inputs.grid)
-        for topic, grid in inputs.extras:
-            if grid is None:
-                raise _Waiting(f'waiting for a cost grid on {topic}')
-            grids.append(grid)
-        for grid in grids:
-            if not grid.geometry.same_as(geometry):
-                raise InvalidGrid(f'cost grid geometry {grid.geometry.describe()} differs from '
-                                  f'the map ({geometry.describe()})')
-        free = self._compose_free(inputs)
-        costs = np.stack([cost_layer(g.data, self._allow_unknown, self._unknown_cost)[0]
-                          for g in grids])
-        if inputs.goal is None:
-            raise _Waiting('waiting for a goal on goal_pose or goal_poses')
-        goals = tuple(self._goal_of(inputs.goal, geometry, free))
-        free.setflags(write=False)
-        return _Composed(free, costs, goals, geometry)
-
-    def _apply(self, inputs, source):
-        """Make ``inputs`` current if they are acceptable, and start their build."""
-        try:
-            composed = self._compose(inputs)
-        except _Waiting as waiting:
-            self._accept(inputs)
-            self._state, self._waiting, self._goal_cells = 'empty', str(waiting), ()
-            self._fail_queue(NotReady(f'no database: {waiting}'))
-            self._publish_status()
-            return
-        except PlannerError as exc:
-            if inputs.goal is None or inputs.goal.source == source:
-                raise       # the message is refused; nothing changes
-            # A new grid always takes over; a goal it makes invalid is dropped.
-            self._fail(source, type(exc)(f'goal dropped: {exc}'), level='warn')
-            self._apply(replace(inputs, goal=None), source)
-            return
-        self._accept(inputs)
-        self._goal_cells = composed.goals
-        self._job = (self._generation, composed, inputs)
-        self._state, self._waiting = 'building', ''
-        self._progress_labels = 0
-        self._cond.notify_all()
-        self._publish_status()
-
-    def _accept(self, inputs):
-        self._inputs = inputs
-        self._generation += 1
-        self._served = None
-        self._job = None
-
-    # -- the worker ------------------------------------------------------------------
-
-    def _work(self):
-        self._warm_up()
-        while True:
-            with self._cond:
-                while self._job is None and not self._stopping:
-                    self._cond.wait()
-                if self._stopping:
-                    return
-                generation, composed, inputs = self._job
-                self._job = None
-                self._building = generation
-            t0 = time.perf_counter()
-            try:
-                db, source = self._obtain_database(generation, composed)
-            except BuildCancelled:
-                with self._cond:
-                    self._building = None   # superseded: the newer job is waiting
-                    self._stats['cancelled_builds'] += 1
-                continue
-            except Exception as exc:
-                self._build_failed(generation, exc)
-                continue
-            seconds = time.perf_counter() - t0
-            db.fingerprint     # computed (and cached) here, outside the lock
-            served = _Served(db, composed, inputs, generation)
-            with self._cond:
-                self._building = None
-                if generation != self._generation or self._stopping:
-                    continue
-                self._served = self._last_good = served
-                self._state = 'ready'
-                self._source, self._obtain_seconds = source, seconds
-                self._stats['builds' if source == 'build' else 'cache_hits'] += 1
-                self._requeue()
-                how = (f'built in {db.build_seconds:.2f} s' if source == 'build' else
-                       f'loaded from the cache in {seconds:.3f} s (built in '
-                       f'{db.build_seconds:.2f} s)')
-                self.get_logger().info(
-                    f'database ready: {db.num_labels} labels {how}, goal '
-                    f'{self._goal_text(composed.goals)}, generation {generation}')
-                self._publish_status()
-            if source == 'build':
-                self._save(served)
-
-    def _warm_up(self):
-        """Compile the numba kernels (on a tiny grid) before the first build."""
-        if self._kernel != 'numba':
-            self._warmup_seconds = 0.0
-            self.get_logger().warning(f'numba is not available ({compiled.IMPORT_ERROR}): '
-                                      'building with the numpy kernels')
-            self._publish_status()
-            return
-        try:
-            seconds = compiled.warmup()
-        except Exception as exc:  # a broken numba installation: the numpy kernels still work
-            with self._cond:
-                self._kernel, self._warmup_seconds = 'numpy', 0.0
-                if self._cache is not None:
-                    self._cache.kernel = 'numpy'
-            self._fail('warmup', exc, trace=traceback.format_exc(),
-                       extra=' (building with the numpy kernels)')
-            return
-        with self._cond:
-            self._warmup_seconds = seconds
-            if self._stopping:
-                return
-            self.get_logger().info(f'numba kernels compiled in {seconds:.2f} s')
-            self._publish_status()
-
-    def _obtain_database(self, generation, composed):
-        """
-        Return ``(database, source)`` for one generation: from the cache, else built.
-
-        ``source`` is ``'cache'`` or ``'build'``.  A cache file that cannot be
-        used (stale, truncated, corrupted) is reported, removed and rebuilt.
-        """
-        def cancel():
-            return self._stopping or self._generation != generation
-
-        def progress(labels):
-            self._progress_labels = int(labels)
-
-        goals = list(composed.goals)
-        if self._cache is not None:
-            fingerprint = database_fingerprint(composed.free, composed.costs, goals,
-                                               self._straight, self._diagonal)
-            try:
-                found = self._cache.load(fingerprint, max_labels=self._max_labels)
-            except DatabaseTooLarge:
-                raise       # as a build over max_labels would: keep the previous database
-            except Exception as exc:  # a cache that fails must not stop the build
-                self._fail('cache', exc, level='warn', trace=traceback.format_exc(),
-                           extra=' (building instead)')
-                found = None
-            if found is not None and found.rejected is not None:
-                with self._cond:
-                    self._stats['cache_rejected'] += 1
-                    self._cache_bytes = self._cache.total_bytes()
-                self._fail('cache', found.rejected, level='warn', extra=' (rebuilding it)')
-            if found is not None and found.database is not None:
-                return found.database, 'cache'
-        db = build_database(composed.free, composed.costs, goals, straight=self._straight,
-                            diagonal=self._diagonal, method=self._method,
-                            max_labels=self._max_labels, cancel=cancel, progress=progress,
-                            kernel=self._kernel)
-        return db, 'build'
-
-    def _save(self, served):
-        """Save a database just built to the cache, unless it is superseded already."""
-        if self._cache is None:
-            return
-        with self._cond:
-            if self._stopping or self._job is not None \
-                    or served.generation != self._generation:
-                self._stats['cache_skipped'] += 1   # a newer build waits: it goes first
-                return
-        try:
-            stored = self._cache.store(served.db)
-        except PlannerError as exc:
-            self._fail('cache', exc, level='warn', extra=' (the database is served, not saved)')
-            return
-        with self._cond:
-            self._cache_bytes = self._cache.total_bytes()
-            if stored.path is None:
-                self._stats['cache_skipped'] += 1
-                self.get_logger().warning(
-                    f'database not saved: {served.db.num_labels} labels do not fit in '
-                    f'database_cache_max_mb ({self._cache_max_bytes / 2 ** 20:g} MiB)')
-                return
-            self._stats['cache_saves'] += 1
-            self._stats['cache_evicted'] += len(stored.evicted)
-            self.get_logger().info(
-                f'database saved: {stored.path} ({stored.nbytes / 2 ** 20:.2f} MiB in '
-                f'{stored.seconds:.3f} s, {len(stored.evicted)} older files removed)')
-            self._publish_status()
-
-    def _build_failed(self, generation, exc):
-        trace = None if isinstance(exc, PlannerError) else traceback.format_exc()
-        with self._cond:
-            self._building = None
-            if generation != self._generation or self._stopping:
-                return
-            self._stats['failed_builds'] += 1
-            good = self._last_good
-            if good is not None:
-                self._fail('build', exc, trace=trace,
-                           extra=' (keeping the previous database and its inputs)')
-                self._accept(good.inputs)
-                self._served = self._last_good = replace(good, generation=self._generation)
-                self._goal_cells = good.composed.goals
-                self._state = 'ready'
-            else:
-                self._fail('build', exc, trace=trace)
-                self._state = 'failed'
-            self._requeue()
-            self._publish_status()
-
-    # -- requests --------------------------------------------------------------------
-
-    def _submit(self, req):
-        """
-        Hand a topic request to the answer thread.
-
-        The executor's callback returns at once: rclpy's multi-threaded executor
-        spins while a callback it dispatched waits for the GIL, so the answers
-        (and their message encoding) run in a thread of the node's own.
-        """
-        with self._cond:
-            # As many as the subscription's history holds: what a callback that answered
-            # by itself would have had waiting.
-            if len(self._incoming) >= _REQUEST_QOS.depth:
-                old = self._incoming.popleft()
-                self._deliver_error(old, RequestDropped(
-                    f'{old.source}: dropped, {_REQUEST_QOS.depth} newer requests wait to be '
-                    'answered'), level='warn')
-            self._incoming.append(req)
-            self._cond.notify_all()
-
-    def _requeue(self):
-        """Pass the requests that waited for a build to the answer thread, oldest first."""
-        self._incoming.extendleft(reversed(self._queue))
-        self._queue.clear()
-        self._cond.notify_all()
+    # -- answers ---------------------------------------------------------------------
 
     def _answer_loop(self):
-        while True:
-            with self._cond:
-                while not self._incoming and not self._stopping:
-                    self._cond.wait()
-                if self._stopping:
-                    return
-                req = self._incoming.popleft()
+        service = self._service
+        while not service.stopped:
             try:
-                self._handle(req)
+                service.serve_next(self._render, timeout=0.2)
             except Exception as exc:  # a bug must not stop the answers: report it
                 try:
-                    self._fail(req.source, exc, trace=traceback.format_exc())
+                    self._fail('answers', exc, trace=traceback.format_exc())
                 except Exception:
                     traceback.print_exc()
 
-    def _handle(self, req):
-        """Answer ``req`` from the current database, or queue it while one is being built."""
-        while True:
-            with self._cond:
-                if self._stopping:
-                    req.error = NotReady('the node is shutting down')
-                    req.done.set()
-                    return
-                served = self._served
-                if served is None:
-                    if self._job is not None or self._building == self._generation:
-                        self._enqueue(req)
-                        return
-                    why = self._waiting or f'the last build failed: {self._last_error}'
-                    self._deliver_error(req, NotReady(f'{req.source}: no database ({why})'))
-                    return
-            answer = self._compute(req, served)
-            with self._cond:
-                if served.generation == self._generation:
-                    self._deliver(req, served, answer)
-                    return
-            # The inputs changed while we computed: answer from the next database.
+    def _tag(self, served):
+        return (database_tag(served.db.fingerprint, served.generation) + ' '
+                + inputs_text(self._service.provenance(served)))
 
-    def _enqueue(self, req):
-        if len(self._queue) >= self._max_queued:
-            old = self._queue.popleft()
-            self._deliver_error(old, RequestDropped(
-                f'{old.source}: dropped from the full request queue '
-                f'(max_queued_requests {self._max_queued})'), level='warn')
-        self._queue.append(req)
+    def _render(self, req, served, result):
+        """Turn a query into what is published (in the answer thread, without locks)."""
+        call = req.payload
+        geometry = served.geometry
+        if call.service:
+            index = select_route(result.front, self._selection)
+            self._debug(lambda: f'get_plan: route {index} of {len(result.front)} '
+                        f'({params.selection_text(self._selection)}), objectives '
+                        f'{[int(v) for v in result.front[index]]}')
+            return route_to_path(result.routes[index], geometry, call.stamp)
+        tag = self._tag(served)
+        fields = {}
+        for name, make in (
+                ('pareto_front', lambda: self._front_message(result.front, result.counts,
+                                                             geometry.resolution, tag)),
+                ('pareto_paths', lambda: [self._path_bytes(r, geometry, call.stamp)
+                                          for r in result.routes]),
+                ('pareto_markers', lambda: self._markers(result, geometry, call.stamp, tag)),
+                ('pareto_set', lambda: coverage_to_grid(result.coverage, geometry,
+                                                        call.stamp))):
+            try:
+                fields[name] = make()
+            except Exception as exc:  # one field lost, the others still go out
+                exc.trace = traceback.format_exc()
+                fields[name] = exc
+        return fields
 
-    def _fail_queue(self, exc):
-        pending = list(self._queue)
-        self._queue.clear()
-        for req in pending:
-            self._deliver_error(req, exc)
+    def _front_message(self, front, counts, resolution, tag):
+        """Return the ``pareto_front`` array: floats (inf beyond range) and exact counts."""
+        msg = front_to_array(front, [saturating_float(c) for c in counts], self._p.straight,
+                             resolution, num_costs=self._service.config.num_costs)
+        msg.layout.dim.append(MultiArrayDimension(
+            label=f'{FRONT_INPUTS_LABEL} {tag}'.rstrip(), size=1, stride=1))
+        msg.layout.dim.append(MultiArrayDimension(
+            label=f"{FRONT_EXACT_COUNTS_LABEL} {','.join(exact_decimal(c) for c in counts)}"
+            .rstrip(), size=1, stride=1))
+        return msg
 
-    def _compute(self, req, served):
-        """Return the query of ``req`` (or the error it raises); run without the lock."""
+    @staticmethod
+    def _path_bytes(route, geometry, stamp):
         try:
-            start = pose_to_cell(req.pose, req.frame_id, served.composed.geometry, 'start',
-                                 req.source, served.composed.free)
-            result = served.db.query(start)
-            if len(result.front) == 0:
-                raise NoValidPath(f'{req.source}: no path from cell {start} to the goal '
-                                  f'{self._goal_text(served.composed.goals)}')
-            if req.service:
-                return result
-            geometry = served.composed.geometry
-            msgs = (
-                front_to_array(result.front, result.counts, self._straight,
-                               geometry.resolution),
-                # Serialized here: message objects of thousands of poses and rclpy's
-                # conversion of them would cost about 20 times more.
-                [serialize_path(r, geometry, req.stamp) for r in result.routes],
-                serialize_markers(result.routes, result.front, result.counts, geometry,
-                                  self._straight, req.stamp, database=self._tag(served)),
-                coverage_to_grid(result.coverage, geometry, req.stamp),
-            )
-            return (result, msgs)
-        except PlannerError as exc:
-            return exc
-        except Exception as exc:
-            exc.trace = traceback.format_exc()
-            return exc
+            return serialize_path(route, geometry, stamp)
+        except Exception:  # the message objects then (slower, same message)
+            return route_to_path(route, geometry, stamp)
 
-    def _deliver(self, req, served, answer):
-        """Publish an answer (call with the lock held, after checking the generation)."""
-        if isinstance(answer, Exception):
-            self._deliver_error(req, answer, trace=getattr(answer, 'trace', None),
-                                served=served)
+    def _markers(self, result, geometry, stamp, tag):
+        args = (result.routes, result.front, result.counts, geometry, self._p.straight, stamp)
+        try:
+            return serialize_markers(*args, database=tag)
+        except Exception:
+            return route_markers(*args, database=tag)
+
+    def _deliver(self, outcome):
+        """Publish an outcome (the service calls this with its lock held)."""
+        req = outcome.request
+        call = req.payload
+        if call.service:
+            call.outcome = outcome
+            if not outcome.ok:
+                self._fail(req.source, outcome.error, level='warn', trace=outcome.trace)
+            call.done.set()
             return
-        self._stats['answered'] += 1
-        if req.service:
-            req.result = (served, answer)
-            req.done.set()
+        if not outcome.ok:
+            self._fail(req.source, outcome.error, level='warn', trace=outcome.trace)
+            self._publish_empty(req, outcome.served)
             return
-        result, (front, paths, markers, coverage) = answer
-        self._pub_front.publish(front)
-        for path in paths:
-            self._pub_paths.publish(path)
-        self._pub_markers.publish(markers)
-        self._pub_set.publish(coverage)
+        fields = outcome.payload
+        lost = {name: value for name, value in fields.items() if isinstance(value, Exception)}
+        markers = fields['pareto_markers']
+        if 'pareto_markers' in lost:    # still the answer's stamp and tag, without routes
+            markers = clear_markers(outcome.served.geometry.frame_id, call.stamp,
+                                    self._tag(outcome.served))
+        with self._io:
+            if not self._io_open:
+                return
+            try:
+                if 'pareto_front' not in lost:
+                    self._pub_front.publish(fields['pareto_front'])
+                if 'pareto_paths' not in lost:
+                    for path in fields['pareto_paths']:
+                        self._pub_paths.publish(path)
+                self._pub_markers.publish(markers)
+                if 'pareto_set' not in lost:
+                    self._pub_set.publish(fields['pareto_set'])
+            except Exception as exc:  # the context went away under a stop
+                if rclpy.ok():
+                    traceback.print_exception(type(exc), exc, exc.__traceback__)
+        for name, exc in lost.items():
+            self._fail(name, exc, trace=getattr(exc, 'trace', None),
+                       text=f'{name}: {type(exc).__name__}: {exc} (the other fields of the '
+                       'answer were published)')
         self._debug(lambda: f'{req.source}: answered start cell '
-                    f'{tuple(int(v) for v in result.start[0])} with {len(result.front)} '
-                    'Pareto-optimal routes')
+                    f'{tuple(int(v) for v in outcome.result.start[0])} with '
+                    f'{len(outcome.result.front)} Pareto-optimal routes')
+
+    def _publish_empty(self, req, served):
+        """Publish the empty answer of a failed request (lock of the service held)."""
+        call = req.payload
+        status = self._service.status()
+        geometry = served.geometry if served is not None else None
+        if geometry is None and status.served is not None:
+            geometry = status.served.geometry
+        tag = self._tag(served) if served is not None else ''
+        k = self._service.config.num_costs
+        front = self._front_message(np.zeros((0, 1 + k), dtype=np.int64), [], 1.0, tag)
+        frame = geometry.frame_id if geometry is not None else ''
+        with self._io:
+            if not self._io_open or self._service.stopped:
+                return
+            try:
+                self._pub_front.publish(front)
+                self._pub_markers.publish(clear_markers(frame, call.stamp, tag))
+                if geometry is not None:
+                    self._pub_set.publish(coverage_to_grid(np.zeros(geometry.shape, dtype=bool),
+                                                           geometry, call.stamp))
+            except Exception as exc:  # the context went away under a stop
+                if rclpy.ok():
+                    traceback.print_exception(type(exc), exc, exc.__traceback__)
+
+    # -- reporting -------------------------------------------------------------------
+
+    def _on_event(self, event):
+        """Report what the service, its builder or its cache says (service lock held)."""
+        if event.level == 'info':
+            self._log('info', event.message)
+            self._publish_status()
+        else:
+            self._fail(event.where, event.error, level=event.level, text=event.message,
+                       trace=getattr(event.error, 'trace', None))
+
+    def _on_kernel(self):
+        w = self._warmup
+        if w.state == 'loaded':
+            self._log('info', f'numba kernels compiled and loaded in {w.seconds:.2f} s: '
+                      'building with them from now on')
+        else:
+            self._log('warn', f'numba kernels unavailable ({w.detail}): building with the '
+                      'numpy kernels')
+        self._publish_status()
+
+    def _log(self, level, text):
+        with self._io:
+            if not self._io_open:
+                return
+            log = self.get_logger()
+            # One call site per severity: rclpy refuses two severities from one line of code.
+            if level == 'warn':
+                log.warning(text)
+            elif level == 'error':
+                log.error(text)
+            else:
+                log.info(text)
 
     def _debug(self, message):
         """
         Log ``message()`` at debug level; the text is built only when it is shown.
 
-        One line per answer, as Nav2's planner server logs its plans: at tens of
-        requests per second, rclpy's logging (it inspects its caller) would cost
-        about a millisecond per answer at info level.
+        At tens of requests per second, rclpy's logging (it inspects its caller)
+        would cost about a millisecond per answer at info level.
         """
         logger = self.get_logger()
         if logger.is_enabled_for(LoggingSeverity.DEBUG):
-            logger.debug(message())
+            with self._io:
+                if self._io_open:
+                    logger.debug(message())
 
-    def _deliver_error(self, req, exc, level='warn', trace=None, served=None):
-        """
-        Report a failed request and publish its empty answer (call with the lock held).
-
-        ``served``: the database the answer was computed from, if any (its tag
-        goes into the markers).
-        """
-        self._stats['failed_requests'] += 1
-        self._fail(req.source, exc, level=level, trace=trace)
-        if req.service:
-            req.error = exc
-            req.done.set()
-            return
-        if self._stopping:
-            return
-        tag = self._tag(served) if served is not None else ''
-        served = served or self._served or self._last_good
-        geometry = served.composed.geometry if served is not None else (
-            self._inputs.grid.geometry if self._inputs.grid is not None else None)
-        k = served.composed.costs.shape[0] if served is not None else 1
-        self._pub_front.publish(front_to_array(np.zeros((0, 1 + k), dtype=np.int64), [],
-                                               self._straight, 1.0))
-        frame = geometry.frame_id if geometry is not None else ''
-        self._pub_markers.publish(clear_markers(frame, req.stamp, tag))
-        if geometry is not None:
-            self._pub_set.publish(coverage_to_grid(np.zeros(geometry.shape, dtype=bool),
-                                                   geometry, req.stamp))
-
-    # -- reporting -------------------------------------------------------------------
-
-    def _fail(self, where, exc, level='error', trace=None, extra=''):
+    def _fail(self, where, exc, level='error', trace=None, text=None):
         """Report one failure: one log line and an ERROR/WARN status on diagnostics."""
-        text = f'{where}: {type(exc).__name__}: {exc}{extra}'
-        log = self.get_logger()
-        # Two call sites: rclpy refuses two severities from one line of code.
-        if level == 'warn':
-            log.warning(text)
-        else:
-            log.error(text)
+        text = text or f'{where}: {type(exc).__name__}: {exc}'
+        self._log(level, text)
         if trace:
-            log.debug(trace)
+            self._debug(lambda: trace)
         code = getattr(exc, 'error_code', 200)
         event = {'event': where, 'error_type': type(exc).__name__, 'error_code': code}
         if isinstance(exc, DatabaseTooLarge):
             event.update(labels_at_stop=exc.labels, max_labels=exc.max_labels)
-        with self._cond:
-            self._last_error = text
-            self._stats['errors'] += 1
-            self._publish_status(
-                level=DiagnosticStatus.WARN if level == 'warn' else DiagnosticStatus.ERROR,
-                message=text, event=event)
+        self._publish_status(level=DiagnosticStatus.WARN if level == 'warn'
+                             else DiagnosticStatus.ERROR, message=text, event=event,
+                             error=text)
 
-    @staticmethod
-    def _tag(served):
-        return database_tag(served.db.fingerprint, served.generation)
+    def _kernel_text(self):
+        w, b = self._warmup, self._builder
+        if w is None or b is None:
+            return ''
+        if w.state == 'compiling' or w.state == 'compiled':
+            return f'{b.kernel} (numba compiling)'
+        if w.state in ('unavailable', 'failed') and b.kernel == 'numpy':
+            return 'numpy (numba unavailable)'
+        return b.kernel
 
-    def _goal_text(self, cells):
-        shown = ', '.join(f'({r}, {c})' for r, c in cells[:_MAX_GOALS_SHOWN])
-        more = f' and {len(cells) - _MAX_GOALS_SHOWN} more' if len(cells) > _MAX_GOALS_SHOWN \
-            else ''
-        return f'[{shown}{more}]' if cells else 'none'
+    def _status_values(self, status):
+        served = status.served
+        db = served.db if served is not None else None
+        w, b = self._warmup, self._builder
+        counters = status.counters
+        cache = b.cache if b is not None else None
+        return {
+            'state': status.state,
+            'lifecycle': self._lifecycle,
+            'reason': status.reason,
+            'generation': status.generation,
+            'goal': self._service.describe_goal(status.goal),
+            'map': status.map_text,
+            'inputs': status.inputs,
+            'answers_from': status.answers_from,
+            'labels': db.num_labels if db is not None else status.labels,
+            'build_seconds': f'{db.build_seconds:.3f}' if db is not None else '',
+            'fingerprint': db.fingerprint if db is not None else '',
+            'database_source': served.source if served is not None else '',
+            'database_seconds': f'{served.seconds:.3f}' if served is not None else '',
+            'building_generation': status.building,
+            'pending_generation': status.pending,
+            'queued_requests': status.queued,
+            'incoming_requests': status.ready,
+            'answered_requests': counters.get('answered', 0),
+            'failed_requests': counters.get('failed_requests', 0),
+            'ignored_requests': self._counters['ignored_requests'],
+            'errors': self._counters['errors'],
+            'last_error': self._last_error,
+            'selection': params.selection_text(self._selection),
+            'cost_format': self._p.cost_format,
+            'kernel': self._kernel_text(),
+            'numba': w.detail if w is not None and w.state in ('unavailable', 'failed')
+            else (w.state if w is not None else ''),
+            'warmup_seconds': f'{w.seconds:.3f}' if w is not None and w.seconds is not None
+            else ('0.000' if w is not None and w.state in ('unavailable', 'failed') else ''),
+            'builds': counters.get('builds', 0),
+            'cancelled_builds': counters.get('cancelled_builds', 0),
+            'superseded_builds': counters.get('superseded_builds', 0),
+            'failed_builds': counters.get('failed_builds', 0),
+            'cache': cache.directory if cache is not None else 'off',
+            'cache_bytes': b.cache_bytes if b is not None else 0,
+            'cache_hits': counters.get('cache_hits', 0),
+            'cache_rejected': b.counters['cache_rejected'] if b is not None else 0,
+            'cache_saves': b.counters['cache_saves'] if b is not None else 0,
+            'cache_skipped': b.counters['cache_skipped'] if b is not None else 0,
+            'cache_evicted': b.counters['cache_evicted'] if b is not None else 0,
+        }
 
-    def _publish_status(self, level=None, message=None, event=None):
-        if self._stopping:
+    def _publish_status(self, level=None, message=None, event=None, error=None):
+        """
+        Publish the state on diagnostics; with ``error`` (its text), count one failure.
+
+        Counting and publishing happen under one lock, so that the status that
+        first shows ``errors = n`` comes after the one of the n-th failure.
+        The service's snapshot is taken first, outside that lock (lock order:
+        service, then reports, then the gate).
+        """
+        service = self._service
+        if service is None or self._p is None:
             return
-        with self._cond:
-            served = self._served
-            state = self._state
-            if level is None:
-                level = {'ready': DiagnosticStatus.OK, 'failed': DiagnosticStatus.ERROR}.get(
-                    state, DiagnosticStatus.WARN)
-                message = {'ready': 'database ready', 'building': 'building the database',
-                           'failed': f'build failed: {self._last_error}'}.get(
-                    state, self._waiting or state)
-            values = {
-                'state': state,
-                'generation': self._generation,
-                'goal': self._goal_text(self._goal_cells),
-                'map': self._inputs.grid.geometry.describe() if self._inputs.grid else 'none',
-                'labels': served.db.num_labels if served else self._progress_labels,
-                'build_seconds': f'{served.db.build_seconds:.3f}' if served else '',
-                'fingerprint': served.db.fingerprint if served else '',
-                'database_source': self._source if served else '',
-                'database_seconds': f'{self._obtain_seconds:.3f}' if served else '',
-                'queued_requests': len(self._queue),
-                'incoming_requests': len(self._incoming),
-                'answered_requests': self._stats['answered'],
-                'failed_requests': self._stats['failed_requests'],
-                'errors': self._stats['errors'],
-                'last_error': self._last_error,
-                'selection': self._selection_text(),
-                'kernel': self._kernel if self._warmup_seconds is not None
-                else f'{self._kernel} (compiling)',
-                'warmup_seconds': '' if self._warmup_seconds is None
-                else f'{self._warmup_seconds:.3f}',
-                'builds': self._stats['builds'],
-                'cancelled_builds': self._stats['cancelled_builds'],
-                'failed_builds': self._stats['failed_builds'],
-                'cache': self._cache.directory if self._cache is not None else 'off',
-                'cache_bytes': self._cache_bytes,
-                'cache_hits': self._stats['cache_hits'],
-                'cache_rejected': self._stats['cache_rejected'],
-                'cache_saves': self._stats['cache_saves'],
-                'cache_skipped': self._stats['cache_skipped'],
-                'cache_evicted': self._stats['cache_evicted'],
-            }
+        status = service.status()
+        if level is None:
+            level = {'ready': DiagnosticStatus.OK, 'failed': DiagnosticStatus.ERROR}.get(
+                status.state, DiagnosticStatus.WARN)
+            message = 'database ready' if status.state == 'ready' else (
+                status.reason or status.state)
+        with self._reports:
+            if error is not None:
+                self._counters['errors'] += 1
+                self._last_error = error
+            values = self._status_values(status)
             if event:
                 values.update(event)
-            msg = diagnostic_array([(level, _STATUS_NAME, message, values)],
-                                   self.get_clock().now().to_msg())
-            self._pub_diag.publish(msg)
+            self._send_status(level, message, values)
 
-    # -- shutdown --------------------------------------------------------------------
+    def _send_status(self, level, message, values):
+        with self._io:
+            if not self._io_open:
+                return
+            try:
+                msg = diagnostic_array([(level, _STATUS_NAME, message, values)],
+                                       self.get_clock().now().to_msg())
+                self._pub_diag.publish(msg)
+            except Exception as exc:  # the context went away under a stop
+                if rclpy.ok():
+                    traceback.print_exception(type(exc), exc, exc.__traceback__)
 
-    def stop(self, timeout=10.0):
+    # -- stopping --------------------------------------------------------------------
+
+    def stop(self):
         """
-        Stop the node's own work before it is destroyed.
+        Stop the node's own work before it is destroyed; return True when all of it ended.
 
-        Cancels a build in progress, answers waiting get_plan calls with an
-        empty path, waits (up to ``timeout`` seconds) for running callbacks and
-        the worker thread, so that nothing publishes on a destroyed node.
+        In this order: the service stops (builds are cancelled, waiting
+        requests fail and waiting get_plan calls return), the compile child
+        is killed, the gate of the node's ROS calls closes, the answer and
+        build threads are joined (bounded).  Idempotent.
         """
-        with self._cond:
-            self._stopping = True
-            pending = list(self._queue) + list(self._incoming)
-            self._queue.clear()
-            self._incoming.clear()
-            self._cond.notify_all()
-        for req in pending:
-            req.error = NotReady('the node is shutting down')
-            req.done.set()
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while self._active and time.monotonic() < deadline:
-                self._cond.wait(0.1)
-        self._answerer.join(max(0.0, deadline - time.monotonic()))
-        self._worker.join(max(0.0, deadline - time.monotonic()))
+        return self._teardown(destroy=False)
+
+    def _teardown(self, destroy):
+        self._active = False
+        if self._service is not None:
+            self._service.stop()
+        if self._warmup is not None:
+            self._warmup.stop()
+        with self._io:
+            self._io_open = False
+        ended = True
+        deadline = time.monotonic() + _JOIN_SECONDS
+        for thread in (self._answerer, self._worker):
+            if thread is None:
+                continue
+            if isinstance(thread, BuildWorker):
+                ended &= thread.stop(max(0.0, deadline - time.monotonic()))
+            elif thread.ident is not None:
+                thread.join(max(0.0, deadline - time.monotonic()))
+                ended &= not thread.is_alive()
+        if destroy:
+            for entity in reversed(self._entities):
+                self._destroy(entity)
+            self._entities = []
+        return ended
+
+    def _destroy(self, entity):
+        try:
+            if entity in self._managed_entities:
+                self.destroy_lifecycle_publisher(entity)
+            elif hasattr(entity, 'timer_period_ns'):
+                self.destroy_timer(entity)
+            elif hasattr(entity, 'srv_type'):
+                self.destroy_service(entity)
+            elif hasattr(entity, 'msg_type') and hasattr(entity, 'callback'):
+                self.destroy_subscription(entity)
+            else:
+                self.destroy_publisher(entity)
+        except Exception:  # already gone with the context
+            pass
 
     def destroy_node(self):
-        """Stop the worker, then destroy the node."""
+        """Stop the node's work, then destroy the node."""
         self.stop()
         return super().destroy_node()
 
 
+def front_inputs(msg):
+    """Return the tag of a ``pareto_front`` answer (its inputs), '' when it names none."""
+    for dim in msg.layout.dim[2:]:
+        word, _, rest = dim.label.partition(' ')
+        if word == FRONT_INPUTS_LABEL:
+            return rest
+    return ''
+
+
+def front_exact_counts(msg):
+    """Return the exact path counts (ints) of a ``pareto_front`` answer, or None without them."""
+    for dim in msg.layout.dim[2:]:
+        word, _, rest = dim.label.partition(' ')
+        if word == FRONT_EXACT_COUNTS_LABEL:
+            return [int(v) for v in rest.split(',')] if rest else []
+    return None
+
+
 def main(args=None):
-    """Run the node until Ctrl-C or shutdown; return the exit code."""
+    """Run the node until Ctrl-C, SIGTERM or shutdown; return the exit code."""
     # A crash in native code (DDS, numpy) then leaves a Python traceback in the log.
     faulthandler.enable()
     rclpy.init(args=args)
-    node = None
-    executor = None
+    node = executor = None
     code = 0
     try:
         node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=3)
+        executor = CallbackPool(num_threads=3)
         executor.add_node(node)
-        while rclpy.ok():
+        if node.autostart:
+            configured = node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            if not configured:
+                raise _CannotStart(node._configure_error or 'configure failed')
+            node.trigger_activate()
+        while rclpy.ok() and not node.finalized:
             executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _CannotStart as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
+        code = 1
     except (PlannerError, ParameterException, NameValidationException) as exc:
-        # Bad parameters, topic names or map files: one clear line, no traceback.
         rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {type(exc).__name__}: {exc}')
         code = 1
     finally:
+        # rclpy's signal handlers run a thread of their own: stop it now, not in the
+        # interpreter's teardown.  A second signal must not cut the (bounded) stop short.
+        uninstall_signal_handlers()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+        ended = True
         if node is not None:
-            node.stop()
+            ended = node.stop()
         if executor is not None:
-            executor.shutdown(timeout_sec=5.0)
+            ended &= executor.join(_JOIN_SECONDS)
         if node is not None:
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.0)
         rclpy.try_shutdown()
+        # The middleware's participant and its threads go now, in this thread, rather than
+        # whenever the interpreter's teardown collects the context.
+        rclpy.get_default_context().destroy()
+    if not ended:
+        # A thread of ours still computes (a numba compile that cannot be interrupted): leave
+        # without the interpreter's teardown, which would run under it.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
+
+
+class _CannotStart(Exception):
+    """The node's configure transition failed at start-up."""
 
 
 if __name__ == '__main__':

@@ -17,8 +17,9 @@ Reliability of the planner node, in the reduced sizes CI runs (issue 6).
 * the database cache: a restarted node loads its database instead of
   building it; truncated, corrupted and stale files are reported, removed
   and rebuilt; the cache stays within ``database_cache_max_mb``;
-* start-up: with an empty numba cache the kernels compile for seconds, and
-  the node takes its map and goal meanwhile;
+* start-up: with an empty numba cache the kernels compile for seconds (in a
+  child process), the node takes its map and goal and answers meanwhile
+  (numpy kernels), then builds with the compiled kernels;
 * ROS-free parts: the CDR the node writes for paths and markers reads back
   in rclpy as the messages themselves; the database tag; poses too far away
   to index; the stale-answer check catches each kind of stale answer.
@@ -188,17 +189,30 @@ def test_inputs_are_taken_while_the_kernels_compile(domain, tmp_path):
                                               timeout=120, process=proc)
             db = world.database([goal])
             _, ready = c.wait_ready(db.fingerprint, mark, timeout=300, process=proc)
-            if taken['kernel'] != 'numba (compiling)':
+            if taken['kernel'] != 'numpy (numba compiling)':
                 pytest.skip('the kernels compiled before the goal arrived')
-            assert taken['state'] == 'building' and taken['warmup_seconds'] == ''
-            assert ready['kernel'] == 'numba' and float(ready['warmup_seconds']) > 0.0
+            assert taken['warmup_seconds'] == ''
+            # The kernels compile in a child process; the numpy kernels build meanwhile.
             start = next(s for s in world.free_cells() if s != goal and len(db.front(s)))
             check_answer(world, [goal], start, c.request(*world.centre(start), process=proc),
                          db)
+            _, warm = c.wait_for_status(lambda s, v: v.get('kernel') == 'numba', mark,
+                                        timeout=300, process=proc)
+            assert float(warm['warmup_seconds']) > 0.0
+            # A build with the compiled kernels: the same database.
+            mark = c.status_mark()
+            other = next(cell for cell in world.free_cells() if cell[1] == 29 and cell != goal)
+            c.publish_goal(*world.centre(other))
+            db2 = world.database([other])
+            _, ready2 = c.wait_ready(db2.fingerprint, mark, timeout=60, process=proc)
+            assert ready2['kernel'] == 'numba'
+            start = next(s for s in world.free_cells() if s != other and len(db2.front(s)))
+            check_answer(world, [other], start, c.request(*world.centre(start), process=proc),
+                         db2)
     finally:
         stopped(proc)
-    print(f'warmup with an empty numba cache: {float(ready["warmup_seconds"]):.1f} s; the goal '
-          'was taken while the kernels compiled')
+    print(f'warmup with an empty numba cache: {float(warm["warmup_seconds"]):.1f} s; the goal '
+          f'was taken and answered ({ready["kernel"]}) while the kernels compiled')
 
 
 # --------------------------------------------------------------------------- hostile input
@@ -370,8 +384,9 @@ def test_restart_loads_the_saved_database_and_bad_files_are_rebuilt(domain, tmp_
             c.wait_for_planner(a)
             values = publish_world(c, a, world, goals[0])
             assert values['database_source'] == 'build'
-            assert values['kernel'] in ('numba', 'numpy')
-            assert float(values['warmup_seconds']) >= 0.0
+            # Builds use numpy until the numba kernels are compiled (in a child process).
+            assert values['kernel'].split()[0] in ('numba', 'numpy')
+            assert values['warmup_seconds'] == '' or float(values['warmup_seconds']) >= 0.0
             built = float(values['database_seconds'])
             _wait_saves(c, a, 1)
     finally:

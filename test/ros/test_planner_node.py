@@ -11,14 +11,16 @@ what comes back against the library run in this process:
 * after a goal change only the new goal is answered;
 * a goal area (``goal_poses``, ``goal_radius``);
 * every failure (start/goal outside the map or occupied, no valid path,
-  another frame, grids of another geometry, malformed grids, a grid above
-  ``max_cells``, a database above ``max_labels``) gives a diagnostics status
-  and an empty answer, and the node answers the next good request;
+  another frame, malformed grids, a grid above ``max_cells``, a database
+  above ``max_labels``) gives a diagnostics status and an empty answer, and
+  the node answers the next good request; a valid cost grid of another
+  geometry is a warning and is kept until its map comes;
 * ``get_plan``, ``initialpose``;
 * parameters: the defaults are ``config/planner.yaml``; out of the box the
-  node serves the built-in demo world; a parameters file is applied; a map
-  file, a cost file and an initial goal; costs from the map's own values
-  plus an extra cost layer (three objectives);
+  node waits for its map (never answers from the demo world), the demo world
+  is opt-in; a parameters file is applied; a map file, a cost file and an
+  initial goal; costs from the map's own values plus an extra cost layer
+  (three objectives);
 * the demo (``python -m cellmap_planner.ros.demo``, what ``./run_demo.sh`` runs).
 
 Several tests start a node of their own, in a second ROS domain of this
@@ -32,7 +34,7 @@ import subprocess
 import sys
 
 from cellmap_planner.database import build_database, database_fingerprint
-from cellmap_planner.ros.convert import encode_grid, GridGeometry, path_to_cells
+from cellmap_planner.ros.convert import GridGeometry, path_to_cells
 from cellmap_planner.selection import select_route
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
@@ -248,11 +250,6 @@ INPUT_FAILURES = {
     'goal_in_another_frame': ('FrameMismatch', 'goal_pose',
                               lambda c, w: c.publish_goal(*w.centre((3, 3)), 'base_link')),
     'empty_goal_poses': ('InvalidGoal', 'goal_poses', lambda c, w: c.publish_goals([])),
-    'cost_grid_of_another_geometry': (
-        'InvalidGrid', 'cost_map', lambda c, w: c.publish_grid('cost_map', encode_grid(
-            np.zeros((w.geometry.height, w.geometry.width + 1), dtype=np.int8),
-            GridGeometry(w.geometry.width + 1, w.geometry.height, w.resolution, *w.origin,
-                         0.0, 'map')))),
     'map_data_length': ('InvalidGrid', 'map',
                         lambda c, w: c.publish_grid('map', _bad_grid(w, data=[0] * 7))),
     'map_resolution_zero': ('InvalidGrid', 'map',
@@ -276,6 +273,34 @@ def test_bad_input_reports_and_keeps_the_database(client, planner, world, case):
     # Still the same database: same fingerprint, same answers.
     client.wait_ready(w.fingerprint(goals), client.status_mark(), process=planner)
     check_answer(w, goals, starts[1], client.request(*w.centre(starts[1]), process=planner))
+
+
+@pytest.mark.slow
+def test_a_cost_grid_of_another_geometry_is_kept_until_its_map_comes(client, planner, world):
+    """A valid cost grid that does not match the map: a warning, kept, used with its map."""
+    w, goals, starts = world
+    publish_world(client, planner, w, goals)
+    g = w.geometry
+    wide = World(np.zeros((g.height, g.width + 1), dtype=np.int8),
+                 np.random.default_rng(5).integers(0, 101, (g.height, g.width + 1)),
+                 w.resolution, w.origin)
+    mark = client.status_mark()
+    client.publish_grid('cost_map', wide.cost_msg())
+    status, values = client.wait_for_error('InvalidGrid', mark, process=planner)
+    assert values['event'] == 'cost_map' and status.level == DiagnosticStatus.WARN
+    assert 'kept' in status.message
+    # The database of the current map and goal still answers.
+    client.wait_ready(w.fingerprint(goals), client.status_mark(), process=planner)
+    check_answer(w, goals, starts[1], client.request(*w.centre(starts[1]), process=planner))
+    # Its map arrives: the kept cost grid is used, no new cost grid needed.
+    mark = client.status_mark()
+    client.publish_grid('map', wide.map_msg())
+    goal = (g.height - 1, g.width)
+    client.wait_for_status(lambda s, v: v.get('map') == wide.geometry.describe(), mark,
+                           process=planner)
+    client.publish_goal(*wide.centre(goal))
+    client.wait_ready(wide.fingerprint([goal]), mark, process=planner)
+    check_answer(wide, [goal], (0, 0), client.request(*wide.centre((0, 0)), process=planner))
 
 
 # --------------------------------------------------------------------------- get_plan
@@ -350,7 +375,9 @@ def test_config_file_lists_every_parameter_with_its_default():
 
 
 @pytest.mark.slow
-def test_out_of_the_box_the_node_serves_the_demo_world(own_domain, tmp_path):
+def test_out_of_the_box_the_node_waits_for_its_map_and_never_serves_another_world(
+        own_domain, tmp_path):
+    """Issue 11, case 2: no demo world by default; a request waits for the user's map."""
     from cellmap_planner.io.demo_world import load_demo_world
 
     demo = load_demo_world()
@@ -362,6 +389,37 @@ def test_out_of_the_box_the_node_serves_the_demo_world(own_domain, tmp_path):
             expected = _yaml_parameters(ROOT / 'config' / 'planner.yaml')
             assert set(expected) <= set(names)
             assert c.get_parameters(sorted(expected), process=proc) == expected
+            assert expected['map_yaml'] == ''
+            # A request at the demo world's start: nothing answers it from the demo world.
+            stamp, mark = c.send_request(*demo.start_xy)
+            c.spin_for(2.0)
+            assert [m for m in c.markers if m.markers and (m.markers[0].header.stamp.sec,
+                                                           m.markers[0].header.stamp.nanosec)
+                    == stamp] == []
+            values = c.last_values()
+            assert values['state'] == 'empty' and values['map'] == 'none'
+            assert 'waiting for a map' in values['reason']
+            # The user's world arrives: the request that waited is answered from it.
+            w = World(np.zeros((40, 40), dtype=np.int8),
+                      np.random.default_rng(7).integers(0, 101, (40, 40)), 0.5, (0.0, 0.0))
+            publish_world(c, proc, w, [(39, 39)])
+            answer = c.wait_answer(stamp, None, process=proc)
+            start = w.geometry.cell_of(*demo.start_xy)
+            check_answer(w, [(39, 39)], start, answer)
+    finally:
+        code = proc.stop()
+    assert code == 0, proc.log()
+
+
+@pytest.mark.slow
+def test_the_demo_world_is_opt_in(own_domain, tmp_path):
+    from cellmap_planner.io.demo_world import load_demo_world
+
+    demo = load_demo_world()
+    proc = PlannerProcess(own_domain, tmp_path, parameters={'map_yaml': 'demo'}).start()
+    try:
+        with GraphClient(own_domain) as c:
+            c.wait_for_planner(proc)
             goals = [tuple(demo.goal_cell)]
             c.wait_ready(database_fingerprint(demo.free, demo.cost, goals), 0, process=proc)
             answer = c.request(*demo.start_xy, process=proc)
@@ -371,6 +429,7 @@ def test_out_of_the_box_the_node_serves_the_demo_world(own_domain, tmp_path):
             walked = [walk_route(demo.free, demo.cost, goals, r, start=start) for r in cells]
             assert walked == [tuple(int(v) for v in row) for row in db.front(start)]
             assert answer.table[:, 2].tolist() == [float(n) for n in db.path_counts(start)]
+            assert answer.exact_counts == db.path_counts(start)
     finally:
         code = proc.stop()
     assert code == 0, proc.log()

@@ -125,13 +125,19 @@ class PlannerProcess:
             args += ['--params-file', str(own)]
         self.argv = argv + args
         extra = {}
+        env = dict(env or {})
+        path = os.environ.get('PYTHONPATH', '')
         if self.how == 'module':
-            extra['PYTHONPATH'] = _prepend(str(ROOT), os.environ.get('PYTHONPATH', ''))
+            path = _prepend(str(ROOT), path)
         else:
             # pip puts the package's share/ (config, demo world) under sys.prefix.
             extra['AMENT_PREFIX_PATH'] = _prepend(sys.prefix,
                                                   os.environ.get('AMENT_PREFIX_PATH', ''))
-        extra.update(env or {})
+        if 'PYTHONPATH' in env:         # entries of the test's own go first
+            path = os.pathsep.join(p for p in (env.pop('PYTHONPATH'), path) if p)
+        if path:
+            extra['PYTHONPATH'] = path
+        extra.update(env)
         self._env = ros_env(domain_id, self.workdir / 'ros_log', extra)
         self.proc = None
 
@@ -158,6 +164,20 @@ class PlannerProcess:
         except OSError:
             return ''
 
+    def interrupt(self, sig=signal.SIGINT, timeout=10.0):
+        """
+        Send ``sig`` once and wait up to ``timeout`` seconds; return ``(exit code, seconds)``.
+
+        The code is None (and the process still runs) when it did not exit in time.
+        """
+        t0 = time.monotonic()
+        self.proc.send_signal(sig)
+        try:
+            self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            pass
+        return self.proc.poll(), time.monotonic() - t0
+
     def stop(self, timeout=10.0):
         """Stop the process: SIGINT, then SIGTERM, then SIGKILL; return its exit code."""
         if self.proc is None:
@@ -172,6 +192,24 @@ class PlannerProcess:
             except subprocess.TimeoutExpired:
                 continue
         return self.proc.poll()
+
+
+def blocked_imports_dir(folder, names=('numba', 'PIL', 'matplotlib')):
+    """
+    Write packages ``names`` into ``folder`` that refuse to be imported; return ``folder``.
+
+    First on a child's ``PYTHONPATH``, they hide the real packages: the child
+    runs as if only the ROS card's dependencies (rclpy, common_interfaces,
+    numpy) were installed.
+    """
+    folder = Path(folder)
+    for name in names:
+        package = folder / name
+        package.mkdir(parents=True, exist_ok=True)
+        (package / '__init__.py').write_text(
+            f'raise ModuleNotFoundError({f"No module named {name!r} (blocked by the test)"!r},'
+            f' name={name!r})\n')
+    return folder
 
 
 @dataclass(frozen=True)
@@ -217,12 +255,26 @@ class Answer:
     #: time.monotonic() when its markers arrived, and their place in the arrival order.
     received: float = None
     order: int = None
+    #: The pareto_front message (when it was waited for).
+    front: object = None
 
     @property
     def tag(self):
         """Return ``(fingerprint, generation)`` of the database that answered, or None."""
         from cellmap_planner.ros.convert import parse_database_tag
         return parse_database_tag(self.markers)
+
+    @property
+    def inputs(self):
+        """Return ``{input name: Stamp}`` of what the answer was computed from ({} if none)."""
+        from cellmap_planner.service import parse_inputs
+        return parse_inputs(self.markers.markers[0].text) if self.markers.markers else {}
+
+    @property
+    def exact_counts(self):
+        """Return the exact path counts of the front (None without the front)."""
+        from cellmap_planner.ros.node import front_exact_counts
+        return front_exact_counts(self.front) if self.front is not None else None
 
     @property
     def routes(self):
@@ -515,7 +567,8 @@ class GraphClient:
                 coverage = np.asarray(grid.data, dtype=np.int8).reshape(
                     grid.info.height, grid.info.width) == 100
             return Answer(stamp, columns, table, paths, markers[0], coverage,
-                          self.marker_times[found[0]], found[0])
+                          self.marker_times[found[0]], found[0],
+                          self.fronts[mark] if mark is not None else None)
 
         return self.spin_until(complete, timeout, f'the answer to the request {stamp}', process)
 
@@ -532,6 +585,23 @@ class GraphClient:
         future = self.get_plan.call_async(request)
         self.spin_until(future.done, timeout, 'the get_plan response', process)
         return future.result()
+
+    # -- lifecycle --------------------------------------------------------------------
+
+    def lifecycle_state(self, timeout=TIMEOUT, process=None):
+        """Return the label of the planner node's lifecycle state (``get_state``)."""
+        from lifecycle_msgs.srv import GetState
+        response = self._parameter_call(GetState, 'get_state', GetState.Request(), timeout,
+                                        process)
+        return response.current_state.label
+
+    def change_state(self, transition, timeout=TIMEOUT, process=None):
+        """Ask the planner node for a lifecycle transition by label; return its success."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        request = ChangeState.Request(transition=Transition(label=transition))
+        return self._parameter_call(ChangeState, 'change_state', request, timeout,
+                                    process).success
 
     # -- parameters -------------------------------------------------------------------
 
@@ -659,11 +729,13 @@ def check_answer(world, goals, start, answer, db=None):
         assert (path.header.stamp.sec, path.header.stamp.nanosec) == answer.stamp
         assert tuple(route[0]) == start and tuple(route[-1]) in set(goals)
     if answer.table is not None:
+        from cellmap_planner.service import saturating_float
         assert answer.columns == ['length_m'] + [f'cost_{k + 1}' for k in range(
             expected.front.shape[1] - 1)] + ['path_count']
         assert np.allclose(answer.table[:, 0], expected.front[:, 0] / 10 * world.resolution)
         assert answer.table[:, 1].tolist() == expected.front[:, 1].tolist()
-        assert answer.table[:, -1].tolist() == [float(c) for c in expected.counts]
+        assert answer.table[:, -1].tolist() == [saturating_float(c) for c in expected.counts]
+        assert answer.exact_counts == list(expected.counts)
     if answer.coverage is not None:
         assert np.array_equal(answer.coverage, expected.coverage)
     tag = answer.tag
