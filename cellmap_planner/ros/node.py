@@ -203,6 +203,12 @@ class CallbackPool(Executor):
             handler, _, _ = self.wait_for_ready_callbacks(timeout_sec=timeout_sec)
         except (ExternalShutdownException, ShutdownException, TimeoutException):
             return
+        except Exception:
+            # A signal shut the context down under the wait (rclpy then fails to create its
+            # timeout timer): that is a stop, not an error.
+            if self.context.ok():
+                raise
+            return
         future = self._pool.submit(self._run, handler)
         with self._running_lock:
             self._running.add(future)
