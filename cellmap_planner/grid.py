@@ -15,21 +15,13 @@ import reprlib
 import numpy as np
 
 from .conventions import DEFAULT_DIAGONAL, DEFAULT_STRAIGHT
-from .errors import (GoalOccupied, GoalOutsideMap, InvalidGoal, InvalidGrid, InvalidParameter,
-                     InvalidStart, StartOccupied, StartOutsideMap)
+from .errors import InvalidGrid, InvalidParameter, ROLE_ERRORS
 
 __all__ = ['Problem', 'as_cells', 'as_costs', 'as_free', 'validate_problem', 'validate_steps']
 
 # Every objective of every path must stay below this bound, so that sums and
 # differences of objective values can never overflow int64.
 _OBJECTIVE_LIMIT = 2 ** 62
-
-_ROLES = {
-    'start': (InvalidStart, StartOutsideMap, StartOccupied),
-    'goal': (InvalidGoal, GoalOutsideMap, GoalOccupied),
-    # A cell looked up for itself (ParetoDatabase.labels): obstacles are fine.
-    'cell': (InvalidParameter, StartOutsideMap, None),
-}
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,12 +200,13 @@ def as_cells(cells, free, role, name=None):
     Return cells as a sorted array of distinct flat indices into ``free``.
 
     ``cells`` is one ``(row, col)`` or a sequence of them; ``role`` is
-    ``'start'`` or ``'goal'`` and picks the error types: ``Invalid<Role>``
-    for a malformed or empty argument, ``<Role>OutsideMap`` and
-    ``<Role>Occupied`` naming the offending cell.  Role ``'cell'`` raises
-    InvalidParameter and StartOutsideMap, and accepts obstacles.
+    ``'start'`` or ``'goal'`` and picks the error types
+    (:data:`cellmap_planner.errors.ROLE_ERRORS`): ``Invalid<Role>`` for a
+    malformed or empty argument, ``<Role>OutsideMap`` and ``<Role>Occupied``
+    naming the offending cell.  Role ``'cell'`` raises InvalidParameter and
+    StartOutsideMap, and accepts obstacles.
     """
-    invalid, outside, occupied = _ROLES[role]
+    invalid, outside, occupied = ROLE_ERRORS[role]
     name = name or role
     expected = f'{name}: expected a (row, col) cell or a sequence of cells'
     arr = _as_array(cells, invalid, name)

@@ -46,7 +46,8 @@ from PIL import Image, UnidentifiedImageError
 import yaml
 
 from ..conventions import OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, OCCUPANCY_UNKNOWN
-from ..errors import InvalidGrid, InvalidParameter, PlannerError
+# MapFileError lives in cellmap_planner.errors; importable from here as before.
+from ..errors import InvalidGrid, InvalidParameter, MapFileError
 
 __all__ = [
     'GridMap', 'MOVINGAI_BLOCKED', 'MOVINGAI_PASSABLE', 'MapFileError', 'MapYaml',
@@ -65,25 +66,6 @@ _MOVINGAI_TABLE[[ord(ch) for ch in MOVINGAI_PASSABLE]] = OCCUPANCY_FREE
 _MOVINGAI_TABLE[[ord(ch) for ch in MOVINGAI_BLOCKED]] = OCCUPANCY_OCCUPIED
 # GraphicsMagick's MaxRGB for a 16-bit quantum build.
 _MAX_Q = 65535.0
-
-
-class MapFileError(PlannerError, ValueError):
-    """
-    A map or cost file cannot be used.
-
-    ``path`` is the offending file and ``field`` the YAML key, header line or
-    part of the file at fault (``None`` when the whole file is unreadable).
-    """
-
-    def __init__(self, path, field, detail):
-        self.path = os.fspath(path)
-        self.field = field
-        self.detail = detail
-        where = f'{self.path}' if field is None else f"{self.path}: field '{field}'"
-        super().__init__(f'{where}: {detail}')
-
-    def __reduce__(self):
-        return (type(self), (self.path, self.field, self.detail))
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,17 +32,12 @@ import time
 
 import numpy as np
 
-from ..errors import (GoalOccupied, GoalOutsideMap, InvalidGoal, InvalidGrid, InvalidParameter,
-                      InvalidStart, PlannerError, StartOccupied, StartOutsideMap)
-from ..io.maps import MapFileError
+from ..errors import (InvalidGoal, InvalidGrid, InvalidParameter, InvalidStart, MapFileError,
+                      PlannerError, ROLE_ERRORS)
 
 __all__ = ['build_parser', 'main']
 
 _INPUT_ERRORS = (MapFileError, InvalidGrid, InvalidParameter, InvalidStart, InvalidGoal)
-_ROLE_ERRORS = {
-    'goal': (InvalidGoal, GoalOutsideMap, GoalOccupied),
-    'start': (InvalidStart, StartOutsideMap, StartOccupied),
-}
 
 
 class _Progress:
@@ -209,7 +204,7 @@ def main(argv=None):
 
 def _parse_points(texts, role, as_cells):
     """Parse ``X,Y[;X,Y...]`` arguments into a list of (a, b) number pairs."""
-    invalid = _ROLE_ERRORS[role][0]
+    invalid = ROLE_ERRORS[role][0]
     points = []
     for text in texts:
         for part in text.split(';'):
@@ -236,7 +231,7 @@ def _parse_points(texts, role, as_cells):
 
 def _to_cells(points, grid, free, role, as_cells):
     """Return the cells of ``points`` (list of (row, col)), checking bounds and obstacles."""
-    _, outside, occupied = _ROLE_ERRORS[role]
+    _, outside, occupied = ROLE_ERRORS[role]
     cells = []
     for point in points:
         if as_cells:
@@ -327,7 +322,7 @@ def _plan(args):
     if args.map is not None:
         for role in ('goal', 'start'):
             if getattr(args, role) is None:
-                raise _ROLE_ERRORS[role][0](f'--{role}: required with --map')
+                raise ROLE_ERRORS[role][0](f'--{role}: required with --map')
     name, grid, free, costs, names, sources, goal0, start0, notes = _load_world(args)
     goals = _endpoints(args, 'goal', grid, free, goal0)
     starts = _endpoints(args, 'start', grid, free, start0)
