@@ -8,21 +8,29 @@ so ``data[row * width + col]`` is the cell at ``(row, col)`` and its centre in
 the grid frame is ``origin + (index + 0.5) * resolution`` (the convention of
 Nav2's ``costmap_2d``).
 
+A cell of an occupancy grid (-1 unknown, 0..100) is free when its value is
+known and below the occupied threshold (:func:`occupancy_to_free`).  Where
+a grid lies in the world (a yawed origin) is :mod:`cellmap_planner.geometry`,
+built on the two un-rotated primitives here.
+
 The motion model is the paper's: 8-connected, a move may go to any free
 neighbour, a straight move has length ``STRAIGHT`` and a diagonal one
 ``DIAGONAL`` (integers, so that every objective stays exact).
 """
 
 import math
+import numbers
 
 import numpy as np
 
+from .errors import InvalidParameter
+
 __all__ = [
-    'DEFAULT_DIAGONAL', 'DEFAULT_STRAIGHT', 'DIAGONAL_MOVES', 'MOTIONS',
-    'NAV2_FREE_SPACE', 'NAV2_INSCRIBED_INFLATED_OBSTACLE', 'NAV2_LETHAL_OBSTACLE',
+    'DEFAULT_DIAGONAL', 'DEFAULT_OCCUPIED_THRESHOLD', 'DEFAULT_STRAIGHT', 'DIAGONAL_MOVES',
+    'MOTIONS', 'NAV2_FREE_SPACE', 'NAV2_INSCRIBED_INFLATED_OBSTACLE', 'NAV2_LETHAL_OBSTACLE',
     'NAV2_NO_INFORMATION', 'OCCUPANCY_FREE', 'OCCUPANCY_OCCUPIED', 'OCCUPANCY_UNKNOWN',
-    'cell_to_world', 'flat_index', 'label_dtype', 'motion_steps', 'step_length',
-    'unflat_index', 'world_to_cell',
+    'cell_to_world', 'flat_index', 'label_dtype', 'motion_steps',
+    'occupancy_to_free', 'step_length', 'unflat_index', 'world_to_cell',
 ]
 
 #: Length of a straight (horizontal or vertical) move, in tenths of a cell.
@@ -39,12 +47,60 @@ DIAGONAL_MOVES = (False, False, False, False, True, True, True, True)
 OCCUPANCY_FREE = 0
 OCCUPANCY_OCCUPIED = 100
 OCCUPANCY_UNKNOWN = -1
+#: Occupancy values at or above this are obstacles (map_server's ``occupied_thresh`` 0.65).
+DEFAULT_OCCUPIED_THRESHOLD = 65
 
 #: Nav2 costmap values (``nav2_costmap_2d/cost_values.hpp``).
 NAV2_FREE_SPACE = 0
 NAV2_INSCRIBED_INFLATED_OBSTACLE = 253
 NAV2_LETHAL_OBSTACLE = 254
 NAV2_NO_INFORMATION = 255
+
+
+def occupancy_to_free(data, occupied_threshold=DEFAULT_OCCUPIED_THRESHOLD,
+                      allow_unknown=False):
+    """
+    Return the cells of an occupancy grid a path may use: bool, the shape of ``data``.
+
+    The one occupancy -> free rule of the package.  A known cell is free when
+    ``0 <= value < occupied_threshold``; an unknown cell (-1) is free only
+    with ``allow_unknown``.  ``occupied_threshold`` is any finite real number
+    on the scale of the values (percent): an integer ``t`` makes ``t..100``
+    obstacles, a fraction acts as the next integer up (64.5 as 65), 0 or less
+    makes every known cell an obstacle and more than 100 none.  The node's
+    ``occupied_threshold`` parameter is an integer 1..100 (its descriptor
+    checks that); the CLI and :meth:`GridMap.free` take any number.
+
+    Parameters
+    ----------
+    data : array_like of int
+        Occupancy values, -1 or 0..100 (not checked here: decoders check them).
+    occupied_threshold : int or float
+        Values at or above it are obstacles.
+    allow_unknown : bool
+        Let paths use unknown (-1) cells.
+
+    Raises
+    ------
+    InvalidParameter
+        If ``occupied_threshold`` is not a finite real number (a bool is not).
+
+    """
+    threshold = None
+    if not isinstance(occupied_threshold, (bool, np.bool_)) \
+            and isinstance(occupied_threshold, numbers.Real):
+        try:
+            threshold = float(occupied_threshold)
+        except OverflowError:       # an integer beyond the float range
+            pass
+    if threshold is None or not math.isfinite(threshold):
+        raise InvalidParameter(f'occupied_threshold: expected a finite number (values at or '
+                               f'above it are obstacles), got {occupied_threshold!r}')
+    data = np.asarray(data)
+    free = (data >= OCCUPANCY_FREE) & (data < threshold)
+    if allow_unknown:
+        free |= data == OCCUPANCY_UNKNOWN
+    return free
 
 
 def label_dtype(top):
@@ -97,7 +153,9 @@ def cell_to_world(row, col, origin_x, origin_y, resolution):
     Return the world ``(x, y)`` [m] of the centre of cell ``(row, col)``.
 
     ``origin_x, origin_y`` [m] is the corner of cell ``(0, 0)`` and
-    ``resolution`` [m/cell] the side of a cell (an OccupancyGrid's ``info``).
+    ``resolution`` [m/cell] the side of a cell (an OccupancyGrid's ``info``),
+    for a grid aligned with its frame; :class:`~cellmap_planner.geometry.GridGeometry`
+    adds the origin's yaw.  ``row`` and ``col`` may be numpy arrays.
     """
     return (origin_x + (col + 0.5) * resolution,
             origin_y + (row + 0.5) * resolution)
@@ -107,8 +165,9 @@ def world_to_cell(x, y, origin_x, origin_y, resolution):
     """
     Return the cell ``(row, col)`` that contains the world point ``(x, y)`` [m].
 
-    The result may lie outside the grid; callers check the bounds.
-    Raises ``ValueError`` for a non-finite point.
+    For a grid aligned with its frame (see :func:`cell_to_world`).  The
+    result may lie outside the grid; callers check the bounds.  Raises
+    ``ValueError`` for a non-finite point.
     """
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f'point ({x}, {y}) is not finite')

@@ -36,7 +36,7 @@ MovingAI point ``(x, y)`` is the cell ``(H - 1 - y, x)``
 (:func:`movingai_to_cell`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import numbers
 import os
@@ -45,9 +45,11 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 import yaml
 
-from ..conventions import OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, OCCUPANCY_UNKNOWN
+from ..conventions import (DEFAULT_OCCUPIED_THRESHOLD, OCCUPANCY_FREE, OCCUPANCY_OCCUPIED,
+                           occupancy_to_free, OCCUPANCY_UNKNOWN)
 # MapFileError lives in cellmap_planner.errors; importable from here as before.
 from ..errors import InvalidGrid, InvalidParameter, MapFileError
+from ..geometry import GridGeometry
 
 __all__ = [
     'GridMap', 'MOVINGAI_BLOCKED', 'MOVINGAI_PASSABLE', 'MapFileError', 'MapYaml',
@@ -85,6 +87,8 @@ class GridMap:
         ``(0, 0)`` in ``frame_id``.
     frame_id : str
         Frame of the map.
+    geometry : GridGeometry
+        Where the map lies (derived from the above): cell <-> world.
 
     """
 
@@ -92,6 +96,7 @@ class GridMap:
     resolution: float
     origin: tuple
     frame_id: str = 'map'
+    geometry: GridGeometry = field(init=False, repr=False)
 
     def __post_init__(self):
         occ = np.asarray(self.occupancy)
@@ -120,6 +125,9 @@ class GridMap:
         object.__setattr__(self, 'origin', values)
         if not isinstance(self.frame_id, str):
             raise InvalidGrid(f'frame_id: expected a string, got {self.frame_id!r}')
+        # The origin's yaw as given (not normalised), as this class always used it.
+        object.__setattr__(self, 'geometry', GridGeometry(
+            occ.shape[1], occ.shape[0], res, values[0], values[1], values[2], self.frame_id))
 
     @property
     def shape(self):
@@ -136,57 +144,38 @@ class GridMap:
         """Return the number of columns W."""
         return self.occupancy.shape[1]
 
-    def free(self, occupied_threshold=65, allow_unknown=False):
+    def free(self, occupied_threshold=DEFAULT_OCCUPIED_THRESHOLD, allow_unknown=False):
         """
         Return the cells a path may use, a bool array (H, W).
 
-        A known cell is free when ``0 <= value < occupied_threshold``
-        (Nav2's default ``occupied_thresh`` 0.65 is 65 here); an unknown
-        cell (-1) is free only with ``allow_unknown``.
+        :func:`cellmap_planner.conventions.occupancy_to_free`: a known cell
+        is free when ``0 <= value < occupied_threshold`` (any finite number;
+        Nav2's default ``occupied_thresh`` 0.65 is 65 here); an unknown cell
+        (-1) is free only with ``allow_unknown``.
         """
-        thr = _finite_number(occupied_threshold)
-        if thr is None:
-            raise InvalidParameter(f'occupied_threshold: expected a number, got '
-                                   f'{occupied_threshold!r}')
-        occ = self.occupancy
-        free = (occ >= OCCUPANCY_FREE) & (occ < thr)
-        if allow_unknown:
-            free |= occ == OCCUPANCY_UNKNOWN
-        return free
+        return occupancy_to_free(self.occupancy, occupied_threshold, allow_unknown)
 
     def cell_to_world(self, row, col):
         """
         Return the world ``(x, y)`` [m] of the centre of cell ``(row, col)``.
 
         The origin's yaw rotates the grid about its origin corner, as in a
-        ``nav_msgs/OccupancyGrid``.
+        ``nav_msgs/OccupancyGrid`` (:meth:`GridGeometry.cell_centre`).
         """
-        ox, oy, yaw = self.origin
-        gx, gy = (col + 0.5) * self.resolution, (row + 0.5) * self.resolution
-        if yaw == 0.0:
-            return ox + gx, oy + gy
-        c, s = math.cos(yaw), math.sin(yaw)
-        return ox + c * gx - s * gy, oy + s * gx + c * gy
+        return self.geometry.cell_centre(row, col)
 
     def world_to_cell(self, x, y):
         """
         Return the cell ``(row, col)`` containing the world point ``(x, y)`` [m].
 
         The cell may lie outside the grid (callers check); a non-finite
-        point raises ``ValueError``.
+        point raises ``ValueError`` (:meth:`GridGeometry.cell_of`).
         """
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f'point ({x}, {y}) is not finite')
-        ox, oy, yaw = self.origin
-        dx, dy = x - ox, y - oy
-        if yaw != 0.0:
-            c, s = math.cos(yaw), math.sin(yaw)
-            dx, dy = c * dx + s * dy, -s * dx + c * dy
-        return math.floor(dy / self.resolution), math.floor(dx / self.resolution)
+        return self.geometry.cell_of(x, y)
 
     def contains(self, row, col):
         """Return True when ``(row, col)`` lies inside the grid."""
-        return 0 <= row < self.height and 0 <= col < self.width
+        return self.geometry.contains(row, col)
 
 
 # --------------------------------------------------------------------------- helpers
