@@ -1,32 +1,32 @@
 """
 Conversions between ROS 2 messages and the planner core.
 
-The only module besides :mod:`cellmap_planner.planner_node` that imports
-message packages.  Everything that goes into the core passes here: an
-``nav_msgs/OccupancyGrid`` becomes a :class:`Grid` (its geometry and its int8
-cells), a pose becomes a cell; everything the core answers goes out here:
-routes become ``nav_msgs/Path``, the front a labelled
-``std_msgs/Float64MultiArray``, the Pareto set an ``OccupancyGrid``.
+The only module besides :mod:`cellmap_planner.ros.node` and
+:mod:`cellmap_planner.ros.fast_cdr` that imports message packages.
+Everything that goes into the core passes here: an ``nav_msgs/OccupancyGrid``
+becomes a :class:`Grid` (its geometry and its int8 cells), a pose becomes a
+cell; everything the core answers goes out here as message objects: routes
+become ``nav_msgs/Path``, the front a labelled ``std_msgs/Float64MultiArray``,
+the Pareto set an ``OccupancyGrid``.  :mod:`cellmap_planner.ros.fast_cdr`
+writes the two large answers (paths and markers) as CDR bytes instead, and
+checks at start-up that its bytes are the ones rclpy would send for the
+messages built here.
 
-Conventions (from :mod:`cellmap_planner.conventions`): ``data[row * width +
-col]`` is cell ``(row, col)``, the row is the y index, the centre of a cell
-is ``origin + (index + 0.5) * resolution`` in the grid frame.  A grid whose
-origin is rotated about z (a map_server ``origin`` with a yaw) is handled:
-poses are rotated into the grid frame before they become cells, and cell
-centres are rotated back.  An origin tilted out of the plane (roll or pitch)
-is refused.
+Conventions: where a grid lies, cell centres and headings are
+:class:`cellmap_planner.geometry.GridGeometry` (a grid whose origin is rotated
+about z, a map_server ``origin`` with a yaw, is handled; an origin tilted out
+of the plane, roll or pitch, is refused); which cells are free is
+:func:`cellmap_planner.conventions.occupancy_to_free`; the errors of a bad
+start or goal are :data:`cellmap_planner.errors.ROLE_ERRORS`.
 
 Every bad input raises a typed error from :mod:`cellmap_planner.errors`
-(or one of the few defined here, all of them :class:`PlannerError`) whose
-message names the argument and the offending values.
+whose message names the argument and the offending values.
 """
 
 import array
 from dataclasses import dataclass
-import functools
-import itertools
 import math
-import struct
+from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Quaternion
@@ -35,65 +35,51 @@ import numpy as np
 from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..conventions import (cell_to_world, OCCUPANCY_FREE, OCCUPANCY_OCCUPIED,
-                           OCCUPANCY_UNKNOWN, world_to_cell)
-from ..errors import (GoalOccupied, GoalOutsideMap, InvalidGoal, InvalidGrid, InvalidParameter,
-                      InvalidStart, PlannerError, StartOccupied, StartOutsideMap)
+from ..conventions import (OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, occupancy_to_free,
+                           OCCUPANCY_UNKNOWN)
+from ..errors import (FrameMismatch, GoalOccupied, GridTooLarge, InvalidGoal, InvalidGrid,
+                      InvalidParameter, NAV2_TF_ERROR, NotReady, RequestDropped, ROLE_ERRORS)
+from ..geometry import (GridGeometry, normalize_yaw, quaternion_of_yaw, yaw_of_quaternion)
 
 __all__ = [
     'DEFAULT_MAX_CELLS', 'FRONT_ROWS_LABEL', 'FrameMismatch', 'Grid', 'GridGeometry',
-    'GridTooLarge', 'NotReady', 'RequestDropped', 'TF_ERROR',
+    'GridTooLarge', 'MarkerPart', 'NotReady', 'RequestDropped', 'TF_ERROR',
     'clear_markers', 'cost_layer', 'coverage_to_grid', 'database_tag', 'decode_front',
     'decode_grid', 'diagnostic_array', 'encode_grid', 'front_columns', 'front_to_array',
-    'goal_cells', 'grid_from_array', 'occupancy_to_free', 'parse_database_tag',
-    'path_to_cells', 'pose_to_cell', 'quaternion_to_yaw', 'route_markers', 'route_to_path',
-    'serialize_markers', 'serialize_path', 'yaw_to_quaternion',
+    'goal_cells', 'grid_from_array', 'marker_parts', 'marker_scales', 'occupancy_to_free',
+    'parse_database_tag', 'path_to_cells', 'pose_to_cell', 'quaternion_to_yaw',
+    'route_markers', 'route_to_path', 'stamp_or_zero', 'yaw_to_quaternion',
 ]
 
 #: Default limit on ``width * height`` of a received grid (checked before anything is
 #: allocated): 4096 x 4096 cells.
 DEFAULT_MAX_CELLS = 4096 * 4096
-#: ``nav2_msgs/action/ComputePathToPose`` result code for a transform failure.
-TF_ERROR = 202
+#: ``nav2_msgs/action/ComputePathToPose`` result code for a transform failure (the code of
+#: :class:`FrameMismatch`; kept here for one release, see :mod:`cellmap_planner.errors`).
+TF_ERROR = NAV2_TF_ERROR
 #: Label of the first (row) dimension of the ``pareto_front`` array.
 FRONT_ROWS_LABEL = 'routes'
 _TAG_DATABASE = 'database'
 _TAG_GENERATION = 'generation'
 
-# A quaternion counts as a rotation about z when its x and y parts are below this.
-_PLANAR_TOLERANCE = 1e-6
-# ... and as a unit quaternion when its norm is within this of 1.
-_UNIT_TOLERANCE = 1e-3
-
-
-class FrameMismatch(PlannerError, ValueError):
-    """A pose is in a frame other than the map's (the node does no tf lookups)."""
-
-    error_code = TF_ERROR
-
-
-class GridTooLarge(InvalidGrid):
-    """A grid has more cells than the ``max_cells`` guard allows."""
-
-
-class NotReady(PlannerError):
-    """A request arrived while the node has no database for its current inputs."""
-
-
-class RequestDropped(PlannerError):
-    """A queued request was dropped because the request queue was full."""
+# FrameMismatch, GridTooLarge, NotReady, RequestDropped (cellmap_planner.errors),
+# GridGeometry (cellmap_planner.geometry) and occupancy_to_free (cellmap_planner.conventions)
+# are imported from here by older code: re-exported for one release.
 
 
 # --------------------------------------------------------------------------- geometry
 
 def yaw_to_quaternion(yaw):
     """Return the ``geometry_msgs/Quaternion`` of a rotation by ``yaw`` [rad] about z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    x, y, z, w = quaternion_of_yaw(yaw)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def quaternion_to_yaw(q, name='orientation'):
     """
-    Return the yaw [rad] of a quaternion that rotates about z only.
+    Return the yaw [rad] of a ``geometry_msgs/Quaternion`` that rotates about z only.
+
+    See :func:`cellmap_planner.geometry.yaw_of_quaternion`.
 
     Raises
     ------
@@ -102,105 +88,7 @@ def quaternion_to_yaw(q, name='orientation'):
         the plane (roll or pitch).
 
     """
-    values = (q.x, q.y, q.z, q.w)
-    if not all(math.isfinite(v) for v in values):
-        raise InvalidGrid(f'{name}: quaternion {values} is not finite')
-    norm = math.sqrt(sum(v * v for v in values))
-    if abs(norm - 1.0) > _UNIT_TOLERANCE:
-        raise InvalidGrid(f'{name}: quaternion {values} is not a unit quaternion '
-                          f'(norm {norm:.6g})')
-    x, y, z, w = (v / norm for v in values)
-    if abs(x) > _PLANAR_TOLERANCE or abs(y) > _PLANAR_TOLERANCE:
-        raise InvalidGrid(f'{name}: quaternion {values} tilts the grid out of the plane '
-                          '(only a rotation about z is supported)')
-    yaw = 2.0 * math.atan2(z, w)
-    # Keep yaw in (-pi, pi]; a yaw this close to 0 is an unrotated grid.
-    yaw = math.atan2(math.sin(yaw), math.cos(yaw))
-    return 0.0 if abs(yaw) < 1e-12 else yaw
-
-
-@dataclass(frozen=True)
-class GridGeometry:
-    """
-    Where a grid lies: its size, cell side and origin pose in its frame.
-
-    Attributes
-    ----------
-    width, height : int
-        Number of columns and rows.
-    resolution : float
-        Side of a cell [m].
-    origin_x, origin_y : float
-        Position [m] of the outer corner of cell ``(0, 0)``.
-    origin_yaw : float
-        Rotation [rad] of the grid about z (0 for a grid aligned with its frame).
-    frame_id : str
-        Frame of the grid.
-
-    """
-
-    width: int
-    height: int
-    resolution: float
-    origin_x: float
-    origin_y: float
-    origin_yaw: float
-    frame_id: str
-
-    @property
-    def shape(self):
-        """Return ``(height, width)``."""
-        return (self.height, self.width)
-
-    def contains(self, row, col):
-        """Return True when ``(row, col)`` lies inside the grid."""
-        return 0 <= row < self.height and 0 <= col < self.width
-
-    def cell_centre(self, row, col):
-        """Return the ``(x, y)`` [m] in ``frame_id`` of the centre of cell ``(row, col)``."""
-        if self.origin_yaw == 0.0:
-            return cell_to_world(row, col, self.origin_x, self.origin_y, self.resolution)
-        gx, gy = cell_to_world(row, col, 0.0, 0.0, self.resolution)
-        c, s = math.cos(self.origin_yaw), math.sin(self.origin_yaw)
-        return self.origin_x + c * gx - s * gy, self.origin_y + s * gx + c * gy
-
-    def cell_of(self, x, y):
-        """
-        Return the cell ``(row, col)`` containing the point ``(x, y)`` [m] of ``frame_id``.
-
-        The cell may lie outside the grid; a non-finite point raises ``ValueError``.
-        """
-        if self.origin_yaw == 0.0:
-            return world_to_cell(x, y, self.origin_x, self.origin_y, self.resolution)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f'point ({x}, {y}) is not finite')
-        c, s = math.cos(self.origin_yaw), math.sin(self.origin_yaw)
-        dx, dy = x - self.origin_x, y - self.origin_y
-        return world_to_cell(c * dx + s * dy, -s * dx + c * dy, 0.0, 0.0, self.resolution)
-
-    def same_as(self, other):
-        """
-        Return True when ``other`` describes the same cells (size, resolution, origin, frame).
-
-        Resolution and origin are compared to a millionth of a cell, so that a
-        float32 resolution from one publisher and a float64 one from another agree.
-        """
-        if (self.width, self.height, self.frame_id) != \
-                (other.width, other.height, other.frame_id):
-            return False
-        tol = 1e-6 * self.resolution
-        return (abs(self.resolution - other.resolution) <= 1e-6 * self.resolution
-                and abs(self.origin_x - other.origin_x) <= tol
-                and abs(self.origin_y - other.origin_y) <= tol
-                and abs(self.origin_yaw - other.origin_yaw) <= 1e-9)
-
-    def describe(self):
-        """Return a short text for log lines: size, resolution, origin and frame."""
-        text = (f'{self.width} x {self.height} cells of {self.resolution:g} m, origin '
-                f'({self.origin_x:g}, {self.origin_y:g})')
-        if self.origin_yaw:
-            text += f' yaw {self.origin_yaw:g} rad'
-        return f"{text} in frame '{self.frame_id}'"
+    return yaw_of_quaternion(q.x, q.y, q.z, q.w, name)
 
 
 @dataclass(frozen=True, eq=False)
@@ -313,16 +201,15 @@ def grid_from_array(data, resolution, origin, frame_id='map', name='map',
         raise InvalidGrid(f'{name}: origin must be (x, y, yaw), got {origin!r}') from None
     if not all(math.isfinite(v) for v in (ox, oy, yaw)):
         raise InvalidGrid(f'{name}: origin ({ox}, {oy}, {yaw}) is not finite')
-    yaw = math.atan2(math.sin(yaw), math.cos(yaw))
     data = np.array(arr, dtype=np.int8, copy=True)
     data.setflags(write=False)
-    return Grid(GridGeometry(width, height, resolution, ox, oy, 0.0 if abs(yaw) < 1e-12 else yaw,
+    return Grid(GridGeometry(width, height, resolution, ox, oy, normalize_yaw(yaw),
                              str(frame_id)), data)
 
 
 def _grid_info(msg, geometry, stamp):
     msg.header.frame_id = geometry.frame_id
-    msg.header.stamp = _stamp(stamp)
+    msg.header.stamp = stamp_or_zero(stamp)
     msg.info.map_load_time = msg.header.stamp
     msg.info.width = geometry.width
     msg.info.height = geometry.height
@@ -346,28 +233,6 @@ def encode_grid(data, geometry, stamp=None):
 
 # --------------------------------------------------------------------------- grids -> core
 
-def occupancy_to_free(data, occupied_threshold=65, allow_unknown=False):
-    """
-    Return the cells a path may use: bool (H, W).
-
-    A known cell is free when ``0 <= value < occupied_threshold``; an
-    unknown cell (-1) is free only with ``allow_unknown``.
-    """
-    _check_threshold(occupied_threshold)
-    data = np.asarray(data)
-    free = (data >= OCCUPANCY_FREE) & (data < occupied_threshold)
-    if allow_unknown:
-        free |= data == OCCUPANCY_UNKNOWN
-    return free
-
-
-def _check_threshold(value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-            or not 1 <= value <= 100:
-        raise InvalidParameter(f'occupied_threshold: expected an integer in 1..100, got '
-                               f'{value!r}')
-
-
 def cost_layer(data, allow_unknown=False, unknown_cost=100):
     """
     Turn a cost grid (int (H, W) of -1/0..100) into one terrain cost layer.
@@ -389,12 +254,6 @@ def cost_layer(data, allow_unknown=False, unknown_cost=100):
 
 
 # --------------------------------------------------------------------------- poses -> cells
-
-_ROLE_ERRORS = {
-    'start': (InvalidStart, StartOutsideMap, StartOccupied),
-    'goal': (InvalidGoal, GoalOutsideMap, GoalOccupied),
-}
-
 
 def _check_frame(frame_id, geometry, name):
     if frame_id not in ('', geometry.frame_id):
@@ -423,7 +282,7 @@ def pose_to_cell(pose, frame_id, geometry, role='start', name=None, free=None):
         If ``free`` is given and the cell is an obstacle.
 
     """
-    invalid, outside, occupied = _ROLE_ERRORS[role]
+    invalid, outside, occupied = ROLE_ERRORS[role]
     name = name or role
     _check_frame(frame_id, geometry, name)
     x, y = pose.position.x, pose.position.y
@@ -496,78 +355,23 @@ def _cells_near(geometry, free, x, y, radius, row, col):
     rows = np.arange(max(0, row - reach), min(geometry.height, row + reach + 1))
     cols = np.arange(max(0, col - reach), min(geometry.width, col + reach + 1))
     rr, cc = np.meshgrid(rows, cols, indexing='ij')
-    gx, gy = (cc + 0.5) * geometry.resolution, (rr + 0.5) * geometry.resolution
-    c, s = math.cos(geometry.origin_yaw), math.sin(geometry.origin_yaw)
-    wx = geometry.origin_x + c * gx - s * gy
-    wy = geometry.origin_y + s * gx + c * gy
+    wx, wy = geometry.cell_centres(rr, cc)
     near = (np.hypot(wx - x, wy - y) <= radius) & free[rr, cc]
     return {(int(r), int(k)) for r, k in zip(rr[near], cc[near])}
 
 
 # --------------------------------------------------------------------------- core -> messages
 
-def _stamp(stamp):
+def stamp_or_zero(stamp):
+    """Return ``stamp`` (a ``builtin_interfaces/Time``), or a zero stamp for None."""
     # A zero stamp without importing builtin_interfaces: a fresh Header holds one.
     return stamp if stamp is not None else Header().stamp
 
 
 def _centres(cells, geometry):
-    """
-    Return the cell centres of ``cells`` (int (L, 2)) as two lists of floats ``(xs, ys)``.
-
-    The same floating-point operations as :meth:`GridGeometry.cell_centre`,
-    on whole arrays: the values are identical.
-    """
-    rows, cols = cells[:, 0].astype(np.float64), cells[:, 1].astype(np.float64)
-    res = geometry.resolution
-    if geometry.origin_yaw == 0.0:
-        xs = geometry.origin_x + (cols + 0.5) * res
-        ys = geometry.origin_y + (rows + 0.5) * res
-    else:
-        gx, gy = 0.0 + (cols + 0.5) * res, 0.0 + (rows + 0.5) * res
-        c, s = math.cos(geometry.origin_yaw), math.sin(geometry.origin_yaw)
-        xs = geometry.origin_x + c * gx - s * gy
-        ys = geometry.origin_y + s * gx + c * gy
+    """Return the cell centres of ``cells`` (int (L, 2)) as two lists of floats ``(xs, ys)``."""
+    xs, ys = geometry.cell_centres(cells[:, 0], cells[:, 1])
     return xs.tolist(), ys.tolist()
-
-
-@functools.lru_cache(maxsize=8)
-def _direction_quaternions(origin_yaw):
-    """
-    Return ``(qz, qw)``, float (9,): the heading of each step ``(drow, dcol)``.
-
-    Indexed ``3 * (drow + 1) + (dcol + 1)``.  A step's heading is the world
-    direction of the grid step (the grid's rotation applied to
-    ``(dcol, drow)``); a zero step faces along world x.
-    """
-    c, s = math.cos(origin_yaw), math.sin(origin_yaw)
-    qz, qw = np.empty(9), np.empty(9)
-    for k, (dr, dc) in enumerate(itertools.product((-1, 0, 1), repeat=2)):
-        yaw = math.atan2(s * dc + c * dr, c * dc - s * dr) if (dr, dc) != (0, 0) else 0.0
-        qz[k], qw[k] = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
-    return qz, qw
-
-
-def _headings(cells, geometry):
-    """
-    Return ``(qz, qw)``, float (L,): each pose faces the next cell, the last as the one before.
-
-    ``cells`` is int (L, 2) of ``(row, col)``; a one-cell route faces along
-    the grid's x axis.
-    """
-    yaw = geometry.origin_yaw
-    table = _direction_quaternions(yaw)
-    if len(cells) < 2:
-        return np.full(len(cells), math.sin(yaw / 2.0)), np.full(len(cells), math.cos(yaw / 2.0))
-    d = np.diff(cells, axis=0)
-    if np.abs(d).max() <= 1:                    # the 8-connected steps of every route
-        k = 3 * (d[:, 0] + 1) + (d[:, 1] + 1)
-        k = np.append(k, k[-1])
-        return table[0][k], table[1][k]
-    c, s = math.cos(yaw), math.sin(yaw)         # any other sequence of cells
-    world = np.arctan2(s * d[:, 1] + c * d[:, 0], c * d[:, 1] - s * d[:, 0])
-    world = np.append(world, world[-1])
-    return np.sin(world / 2.0), np.cos(world / 2.0)
 
 
 def route_to_path(route, geometry, stamp=None):
@@ -582,9 +386,9 @@ def route_to_path(route, geometry, stamp=None):
     cells = np.asarray(route, dtype=np.int64).reshape(-1, 2)
     path = Path()
     path.header.frame_id = geometry.frame_id
-    path.header.stamp = _stamp(stamp)
+    path.header.stamp = stamp_or_zero(stamp)
     xs, ys = _centres(cells, geometry)
-    qz, qw = _headings(cells, geometry)
+    qz, qw = geometry.step_headings(cells)
     for x, y, z, w in zip(xs, ys, qz.tolist(), qw.tolist()):
         pose = PoseStamped()
         pose.header = path.header
@@ -593,52 +397,6 @@ def route_to_path(route, geometry, stamp=None):
         pose.pose.orientation = Quaternion(x=0.0, y=0.0, z=z, w=w)
         path.poses.append(pose)
     return path
-
-
-# CDR (XCDR1, little endian) as the ROS 2 middlewares serialize messages: a 4-byte
-# encapsulation header, then each value aligned to its size from the end of that header.
-_CDR_LE = b'\x00\x01\x00\x00'
-
-
-def _cdr_header(stamp, frame_id):
-    """Return the CDR of a std_msgs/Header (it starts 4-aligned and needs nothing more)."""
-    text = frame_id.encode('utf-8') + b'\x00'
-    return (int(stamp.sec).to_bytes(4, 'little', signed=True)
-            + int(stamp.nanosec).to_bytes(4, 'little') + len(text).to_bytes(4, 'little') + text)
-
-
-def serialize_path(route, geometry, stamp=None):
-    """
-    Return :func:`route_to_path` of the same arguments as serialized message bytes.
-
-    The CDR a ROS 2 middleware writes for that ``nav_msgs/Path`` (what
-    ``rclpy.serialization.serialize_message`` returns, with zero padding):
-    ``Publisher.publish`` sends bytes as they are.  Building the message
-    objects and having rclpy convert them costs about 25 us per pose; this
-    costs under 1 us, which matters for answers of thousands of poses.
-    """
-    cells = np.asarray(route, dtype=np.int64).reshape(-1, 2)
-    header = _cdr_header(_stamp(stamp), geometry.frame_id)
-    n = len(cells)
-    head = bytearray(header)
-    head += b'\x00' * (-len(head) % 4) + n.to_bytes(4, 'little')
-    if n == 0:
-        return _CDR_LE + bytes(head)
-    xs, ys = _centres(cells, geometry)
-    qz, qw = _headings(cells, geometry)
-    values = np.zeros((n, 7), dtype='<f8')      # position x y z, orientation x y z w
-    values[:, 0], values[:, 1], values[:, 5], values[:, 6] = xs, ys, qz, qw
-    # The first pose starts 4-aligned; after its 7 doubles every pose starts 8-aligned.
-    first_pad = -(len(head) + len(header)) % 8
-    pad = -len(header) % 8
-    record = len(header) + pad + 56
-    layout = np.dtype({'names': ['header', 'pose'], 'formats': [f'V{len(header)}', ('<f8', (7,))],
-                       'offsets': [0, len(header) + pad], 'itemsize': record})
-    body = np.zeros(n - 1, dtype=layout)
-    body['header'] = np.void(header)
-    body['pose'] = values[1:]
-    return b''.join((_CDR_LE, bytes(head), header, b'\x00' * first_pad, values[0].tobytes(),
-                     body.tobytes()))
 
 
 def path_to_cells(path, geometry):
@@ -758,19 +516,43 @@ def clear_markers(frame_id, stamp=None, database=''):
     """
     clear = Marker()
     clear.header.frame_id = frame_id
-    clear.header.stamp = _stamp(stamp)
+    clear.header.stamp = stamp_or_zero(stamp)
     clear.action = Marker.DELETEALL
     clear.text = database
     return MarkerArray(markers=[clear])
 
 
-def _marker_parts(routes, front, counts, geometry, straight):
+class MarkerPart(NamedTuple):
     """
-    Yield, per route, what its two markers show.
+    What the two markers of one route show (see :func:`marker_parts`).
 
-    ``(i, xs, ys, rgba, label)``: the route's cell centres (at least two
-    points: a one-cell route repeats its cell), its colour and the text of
-    its label.  Shared by :func:`route_markers` and :func:`serialize_markers`.
+    Attributes
+    ----------
+    index : int
+        The route's place in the front (the markers' id).
+    xs, ys : list of float
+        The route's cell centres [m] (at least two points: a one-cell route
+        repeats its cell).
+    rgba : tuple of float
+        Its colour.
+    label : str
+        The text of its label: length, costs and exact number of paths.
+
+    """
+
+    index: int
+    xs: list
+    ys: list
+    rgba: tuple
+    label: str
+
+
+def marker_parts(routes, front, counts, geometry, straight):
+    """
+    Yield a :class:`MarkerPart` per route: what its two markers show.
+
+    Shared by :func:`route_markers` and
+    :func:`cellmap_planner.ros.fast_cdr.serialize_markers`.
     """
     m = len(routes)
     for i, route in enumerate(routes):
@@ -781,11 +563,11 @@ def _marker_parts(routes, front, counts, geometry, straight):
         vec = [int(v) for v in front[i]]
         length = vec[0] / float(straight) * geometry.resolution
         costs = ', '.join(str(v) for v in vec[1:])
-        yield (i, xs, ys, (c.r, c.g, c.b, c.a),
-               f'#{i}: {length:.2f} m, cost {costs}, {int(counts[i])} paths')
+        yield MarkerPart(i, xs, ys, (c.r, c.g, c.b, c.a),
+                         f'#{i}: {length:.2f} m, cost {costs}, {int(counts[i])} paths')
 
 
-def _marker_scales(geometry):
+def marker_scales(geometry):
     """Return (line width, text height) [m] of the markers."""
     return max(0.3 * geometry.resolution, 1e-3), max(2.0 * geometry.resolution, 1e-3)
 
@@ -803,10 +585,10 @@ def route_markers(routes, front, counts, geometry, straight, stamp=None, ns='par
     ``i``) at the middle of the route with its length, costs and exact number
     of optimal paths.
     """
-    stamp = _stamp(stamp)
+    stamp = stamp_or_zero(stamp)
     out = clear_markers(geometry.frame_id, stamp, database)
-    width, height = _marker_scales(geometry)
-    for i, xs, ys, rgba, label in _marker_parts(routes, front, counts, geometry, straight):
+    width, height = marker_scales(geometry)
+    for i, xs, ys, rgba, label in marker_parts(routes, front, counts, geometry, straight):
         points = [Point(x=x, y=y, z=0.0) for x, y in zip(xs, ys)]
         colour = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
         line = Marker()
@@ -837,144 +619,6 @@ def route_markers(routes, front, counts, geometry, straight, stamp=None, ns='par
     return out
 
 
-class _Cdr:
-    """A CDR (XCDR1, little endian) writer: each value aligned to its size."""
-
-    def __init__(self):
-        self.buf = bytearray()
-
-    def align(self, n):
-        self.buf += bytes(-len(self.buf) % n)
-
-    def pack(self, fmt, size, *values):
-        self.align(size)
-        self.buf += struct.pack('<' + fmt, *values)
-
-    def string(self, text):
-        data = text.encode('utf-8') + b'\x00'
-        self.pack('I', 4, len(data))
-        self.buf += data
-
-    def header(self, stamp, frame_id):
-        self.pack('iI', 4, int(stamp.sec), int(stamp.nanosec))
-        self.string(frame_id)
-
-    def message(self):
-        return _CDR_LE + bytes(self.buf)
-
-
-@functools.lru_cache(maxsize=None)
-def _cdr_marker_tail(before_text, misalign):
-    """
-    Return the CDR of a Marker's fields before (or after) its ``text``, all empty.
-
-    They hold 4-byte values, strings and a bool only: their bytes depend on the
-    position they start at modulo 4 (``misalign``), never on the marker.
-    """
-    w = _Cdr()
-    w.buf += bytes(misalign)
-    if before_text:
-        w.pack('I', 4, 0)                        # colors
-        w.string('')                             # texture_resource
-        w.header(Header().stamp, '')             # texture: header, format, data
-        w.string('')
-        w.pack('I', 4, 0)
-        w.pack('I', 4, 0)                        # uv_coordinates
-    else:
-        w.string('')                             # mesh_resource
-        w.string('')                             # mesh_file: filename, data
-        w.pack('I', 4, 0)
-        w.pack('?', 1, False)                    # mesh_use_embedded_materials
-    return bytes(w.buf[misalign:])
-
-
-class _MarkerWriter:
-    """
-    Writes Markers of one answer that differ only in id, position, colour, points and text.
-
-    The fields up to the points are written once per start position modulo 8
-    (their alignment) and then copied, with the four varying values patched
-    in; the orientation is the identity, the lifetime zero, nothing is
-    frame-locked and the fields after ``points`` are empty but ``text``.
-    """
-
-    def __init__(self, stamp, frame_id, ns, kind, action, scale):
-        self._fields = (stamp, frame_id, ns, kind, action, scale)
-        self._heads = {}
-
-    def _head(self, misalign):
-        stamp, frame_id, ns, kind, action, scale = self._fields
-        w = _Cdr()
-        w.buf += bytes(misalign)
-        w.header(stamp, frame_id)
-        w.string(ns)
-        w.align(4)
-        at_id = len(w.buf) - misalign
-        w.pack('iii', 4, 0, kind, action)
-        w.align(8)
-        at_pose = len(w.buf) - misalign
-        w.pack('10d', 8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, *scale)
-        at_rgba = len(w.buf) - misalign
-        w.pack('4f', 4, 0.0, 0.0, 0.0, 0.0)
-        w.pack('iI', 4, 0, 0)                    # lifetime
-        w.pack('?', 1, False)                    # frame_locked
-        w.align(4)
-        at_points = len(w.buf) - misalign
-        w.pack('I', 4, 0)
-        return bytes(w.buf[misalign:]), at_id, at_pose, at_rgba, at_points
-
-    def write(self, buf, ident, position, rgba, xs=(), ys=(), text=''):
-        """Append one marker to ``buf`` (a bytearray holding the CDR after its encapsulation)."""
-        misalign = len(buf) % 8
-        head = self._heads.get(misalign)
-        if head is None:
-            head = self._heads[misalign] = self._head(misalign)
-        data, at_id, at_pose, at_rgba, at_points = head
-        at = len(buf)
-        buf += data
-        struct.pack_into('<i', buf, at + at_id, ident)
-        struct.pack_into('<3d', buf, at + at_pose, *position)
-        struct.pack_into('<4f', buf, at + at_rgba, *rgba)
-        struct.pack_into('<I', buf, at + at_points, len(xs))
-        if len(xs):
-            buf += bytes(-len(buf) % 8)
-            points = np.zeros((len(xs), 3), dtype='<f8')
-            points[:, 0], points[:, 1] = xs, ys
-            buf += points.tobytes()
-        buf += _cdr_marker_tail(True, len(buf) % 4)
-        label = text.encode('utf-8') + b'\x00'
-        buf += bytes(-len(buf) % 4) + len(label).to_bytes(4, 'little') + label
-        buf += _cdr_marker_tail(False, len(buf) % 4)
-
-
-def serialize_markers(routes, front, counts, geometry, straight, stamp=None, ns='pareto',
-                      database=''):
-    """
-    Return :func:`route_markers` of the same arguments as serialized message bytes.
-
-    Like :func:`serialize_path`: the CDR of that ``MarkerArray``, for
-    ``Publisher.publish``, written without building the message objects.
-    """
-    stamp = _stamp(stamp)
-    frame = geometry.frame_id
-    width, height = _marker_scales(geometry)
-    w = _Cdr()
-    w.pack('I', 4, 1 + 2 * len(routes))
-    origin = (0.0, 0.0, 0.0)
-    clear = _MarkerWriter(stamp, frame, '', Marker.ARROW, Marker.DELETEALL, (0.0, 0.0, 0.0))
-    clear.write(w.buf, 0, origin, (0.0, 0.0, 0.0, 0.0), text=database)
-    lines = _MarkerWriter(stamp, frame, f'{ns}_routes', Marker.LINE_STRIP, Marker.ADD,
-                          (width, 0.0, 0.0))
-    labels = _MarkerWriter(stamp, frame, f'{ns}_labels', Marker.TEXT_VIEW_FACING, Marker.ADD,
-                           (0.0, 0.0, height))
-    above = 2.0 * geometry.resolution
-    for i, xs, ys, rgba, label in _marker_parts(routes, front, counts, geometry, straight):
-        lines.write(w.buf, i, origin, rgba, xs, ys)
-        mid = len(xs) // 2
-        labels.write(w.buf, i, (xs[mid], ys[mid], above), rgba, text=label)
-    return w.message()
-
-
 def coverage_to_grid(coverage, geometry, stamp=None):
     """Return the Pareto set (bool (H, W)) as an ``OccupancyGrid``: 100 on covered cells."""
     cov = np.asarray(coverage, dtype=bool)
@@ -990,7 +634,7 @@ def diagnostic_array(statuses, stamp=None):
     ``values`` a mapping whose keys and values become strings.
     """
     msg = DiagnosticArray()
-    msg.header.stamp = _stamp(stamp)
+    msg.header.stamp = stamp_or_zero(stamp)
     for level, name, message, values in statuses:
         status = DiagnosticStatus(level=level, name=name, message=message,
                                   hardware_id='cellmap_planner')

@@ -94,14 +94,14 @@ from visualization_msgs.msg import MarkerArray
 
 from .convert import (clear_markers, cost_layer, coverage_to_grid, database_tag,
                       decode_grid, DEFAULT_MAX_CELLS, diagnostic_array, front_to_array,
-                      goal_cells, grid_from_array, NotReady, occupancy_to_free,
-                      pose_to_cell, RequestDropped, route_to_path, serialize_markers,
-                      serialize_path)
+                      goal_cells, grid_from_array, pose_to_cell, route_to_path)
+from .fast_cdr import serialize_markers, serialize_path
+from ..conventions import occupancy_to_free
 from ..database import build_database, database_fingerprint
 from ..db_cache import DatabaseCache
 from ..engine import compiled
 from ..errors import (BuildCancelled, DatabaseTooLarge, InvalidGrid, InvalidParameter,
-                      NoValidPath, PlannerError)
+                      NotReady, NoValidPath, PlannerError, RequestDropped)
 from ..selection import select_route, SELECTIONS, validate_selection
 
 __all__ = ['MAP_QOS', 'NODE_NAME', 'PlannerNode', 'main']

@@ -36,7 +36,8 @@ from cellmap_planner.db_cache import cache_file_name, estimate_file_bytes
 from cellmap_planner.errors import GoalOutsideMap, StartOutsideMap
 from cellmap_planner.ros.convert import (database_tag, goal_cells, GridGeometry,
                                          parse_database_tag, pose_to_cell, route_markers,
-                                         route_to_path, serialize_markers, serialize_path)
+                                         route_to_path)
+from cellmap_planner.ros.fast_cdr import serialize_markers, serialize_path
 from geometry_msgs.msg import Pose
 from nav_msgs.msg import Path
 import numpy as np

@@ -167,7 +167,13 @@ def test_occupancy_threshold_and_unknown():
     assert occupancy_to_free(data, 65, allow_unknown=True).tolist() == \
         [[True, True, True, False, False]]
     assert occupancy_to_free(data, 100).tolist() == [[False, True, True, True, False]]
-    for bad in (0, 101, 65.0, True):
+    # The one rule of cellmap_planner.conventions: any finite number, as GridMap.free.
+    assert occupancy_to_free is conventions.occupancy_to_free
+    assert occupancy_to_free(data, 65.0).tolist() == occupancy_to_free(data, 65).tolist()
+    assert occupancy_to_free(data, 64.5).tolist() == occupancy_to_free(data, 65).tolist()
+    assert occupancy_to_free(data, 0).tolist() == [[False] * 5]
+    assert occupancy_to_free(data, 101).tolist() == [[False, True, True, True, True]]
+    for bad in (True, np.True_, float('nan'), float('inf'), '65', None, 10 ** 400):
         with pytest.raises(InvalidParameter, match='occupied_threshold'):
             occupancy_to_free(data, bad)
 

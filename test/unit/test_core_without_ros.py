@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # The modules that are allowed to need ROS.
 ROS_SIDE_MODULES = {'planner_node', 'ros', 'ros.convert', 'ros.demo', 'ros.demo_client',
-                    'ros.node'}
+                    'ros.fast_cdr', 'ros.node'}
 
 EXPECTED_FRONT = [[42, 20], [48, 13], [54, 6]]
 EXPECTED_COUNTS = [1, 2, 2]
@@ -139,7 +139,7 @@ def test_core_imports_and_solves_without_ros():
     assert report['ros_loaded'] == []
     assert report['refused'] == [], (
         f'core modules tried to import ROS modules: {report["refused"]}')
-    expected_core = {'conventions', 'errors', 'grid', 'database', 'namoa'}
+    expected_core = {'conventions', 'errors', 'geometry', 'grid', 'database', 'namoa'}
     assert expected_core <= set(report['imported']), report['imported']
     assert set(report['imported']) == set(report['modules']) - ROS_SIDE_MODULES
 
