@@ -1,9 +1,9 @@
 """
 Exact multi-objective route planning on grid maps with the cell mapping method.
 
-The core (this package without ``planner_node`` and ``ros_convert``) needs
-only numpy: build a global Pareto database once with :func:`build_database`,
-then query it for any start cell.
+The core (this package without ``ros/``) needs only numpy: build a global
+Pareto database once with :func:`build_database`, then query it for any
+start cell.
 """
 
 from .database import (build_database, database_fingerprint, DEFAULT_MAX_LABELS, ParetoDatabase,

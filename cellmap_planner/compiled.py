@@ -1,3 +1,5 @@
-"""Old module path of the compiled kernels' drivers, kept for one release (see ``engine``)."""
+"""Old module path of the compiled engine, kept for one release (see ``engine.compiled``)."""
 
-from .engine.compiled import AVAILABLE, IMPORT_ERROR, warmup  # noqa: F401
+from .engine.compiled import AVAILABLE, IMPORT_ERROR, warmup
+
+__all__ = ['AVAILABLE', 'IMPORT_ERROR', 'warmup']

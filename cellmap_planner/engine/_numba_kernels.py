@@ -1,10 +1,10 @@
 """
 Compiled (numba) kernels of the build and of the queries.
 
-Imported only when numba imports; :mod:`cellmap_planner.compiled` falls back
-to the numpy kernels otherwise.  The kernels compute exactly what the numpy
-ones do (the tests require identical databases); they only replace numpy
-batches by loops.
+Imported only when numba imports; :mod:`cellmap_planner.engine.compiled`
+says so, and the package uses the numpy engine otherwise.  The kernels
+compute exactly what the numpy ones do (the tests require identical
+databases); they only replace numpy batches by loops.
 
 Candidates wait in one FIFO queue per distinct step length (two: straight
 and diagonal): a label of path length f1 pushes its moves with f1 + step,
@@ -510,7 +510,7 @@ Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
 @numba.njit(cache=True, nogil=True)
 def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
                 flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail,
-                run_f1, run_end, r_head, r_tail, tmp_id, tmp_cell, tmp_tag, node_cell,
+                run_f1, run_end, r_head, r_tail, tmp_id, tmp_cell, tmp_tag, node_id, node_cell,
                 edge_start, edge_dst, root_local, tcost):
     """
     Walk the DAG of optimal labels from the roots, numbering its nodes.
@@ -518,7 +518,8 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
     Roots must be sorted by f1 descending.  Labels are taken in decreasing
     f1 (an edge lowers f1 by a step length), so every label is expanded
     once, after all its predecessors: nodes are numbered in topological
-    order.  Node ``i`` has the edges ``edge_start[i]:edge_start[i + 1]`` (in
+    order (decreasing f1, then increasing label id).  Node ``i`` (label
+    ``node_id[i]``) has the edges ``edge_start[i]:edge_start[i + 1]`` (in
     motion order) to the nodes ``edge_dst``.  Returns GROW_RING or GROW_OUT
     (state kept, nothing done) when a buffer may be too small for the next
     layer, DONE at the end.  ``tmp_*`` must hold every queued entry and root.
@@ -585,6 +586,7 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
             if lab != prev:
                 prev = lab
                 cell = tmp_cell[i]
+                node_id[nn] = lab
                 node_cell[nn] = cell
                 edge_start[nn] = ne
                 nn += 1

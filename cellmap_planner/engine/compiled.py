@@ -1,8 +1,8 @@
 """
-Drivers of the compiled (numba) kernels: the default build and query engine.
+The compiled engine: drivers of the numba kernels, the default build and query engine.
 
 ``AVAILABLE`` tells whether numba imported; when it did not, the package
-uses its numpy kernels (``IMPORT_ERROR`` says why).  Kernels are compiled on
+uses the numpy engine (``IMPORT_ERROR`` says why).  Kernels are compiled on
 first use and cached on disk (numba ``cache=True``); :func:`warmup` compiles
 them all on a tiny grid, so that a long-running process (the ROS node) pays
 the compile time at start-up rather than on its first goal.
@@ -12,7 +12,10 @@ import time
 
 import numpy as np
 
-from ..conventions import label_dtype
+from .common import Dag, exact_counts, index_dtype, storage_dtype, Watch, working_dtype
+from .interface import Engine
+from ..graph import GridGraph
+from ..grid import validate_problem
 
 try:
     from . import _numba_kernels as _k
@@ -24,7 +27,7 @@ else:
     AVAILABLE = True
     IMPORT_ERROR = None
 
-__all__ = ['AVAILABLE', 'IMPORT_ERROR', 'build', 'explore', 'routes', 'warmup']
+__all__ = ['AVAILABLE', 'IMPORT_ERROR', 'CompiledEngine', 'warmup']
 
 # Labels a build kernel settles between two returns to Python (about 0.02 s of work).
 _PAUSE_LABELS = 1 << 19
@@ -32,15 +35,24 @@ _PAUSE_LABELS = 1 << 19
 _CHUNK_LABELS = 1 << 20
 
 
-def _index_dtype(graph):
-    return np.int32 if graph.size < 2 ** 31 else np.int64
+class CompiledEngine(Engine):
+    """The numba kernels (needs numba; see ``AVAILABLE``)."""
 
+    name = 'numba'
 
-def build(graph, watch):
-    """Build with the compiled kernels; return ``(offsets, columns)`` like the numpy ones."""
-    if graph.cost.shape[0] == 1:
-        return _build_bi(graph, watch)
-    return _build_multi(graph, watch)
+    def build(self, graph, watch):
+        if graph.cost.shape[0] == 1:
+            return _build_bi(graph, watch)
+        return _build_multi(graph, watch)
+
+    def explore(self, offsets, columns, graph, root_ids, root_cells):
+        return explore(offsets, columns, graph, root_ids, root_cells)
+
+    def count(self, dag, graph, nodes):
+        return count_paths(dag, graph, nodes)
+
+    def routes(self, dag, graph, nodes):
+        return routes(dag, graph, nodes)
 
 
 class _Buffers:
@@ -52,7 +64,7 @@ class _Buffers:
     """
 
     def __init__(self, graph, ncost, vt, first):
-        self.ct, self.vt, self.ncost = _index_dtype(graph), vt, ncost
+        self.ct, self.vt, self.ncost = index_dtype(graph), vt, ncost
         self.chunks = []
         self.cell = self.vec = None
         self.base = 0
@@ -86,7 +98,7 @@ class _Buffers:
         for cell, _, _ in chunks:
             _k.count_cells(cell, graph.flat_of_padded, counts)
         offsets = np.cumsum(counts)
-        columns = np.empty((1 + self.ncost, n), dtype=label_dtype(top))
+        columns = np.empty((1 + self.ncost, n), dtype=storage_dtype(top))
         for row in range(len(columns)):
             fill = offsets[:-1].copy()
             li = 0
@@ -209,9 +221,8 @@ def _drive(run, st, watch, grow):
 
 
 def _build_bi(graph, watch):
-    narrow = int(graph.cost[0].max()) * int(graph.free.sum()) < 2 ** 31 - 1
-    vt = np.int32 if narrow else np.int64
-    ct = _index_dtype(graph)
+    vt = working_dtype(graph)
+    ct = index_dtype(graph)
     cost = graph.cost[0].astype(vt)
     goals = graph.goals
     buffers = _Buffers(graph, 1, vt, len(goals))
@@ -251,9 +262,8 @@ def _build_bi(graph, watch):
 def _build_multi(graph, watch):
     ncost = graph.cost.shape[0]
     n_free = int(graph.free.sum())
-    narrow = int(graph.cost.max()) * n_free < 2 ** 31 - 1
-    vt = np.int32 if narrow else np.int64
-    ct = _index_dtype(graph)
+    vt = working_dtype(graph)
+    ct = index_dtype(graph)
     cost = graph.cost.astype(vt)
     goals = graph.goals
     buffers = _Buffers(graph, ncost, vt, len(goals))
@@ -299,18 +309,12 @@ def _build_multi(graph, watch):
 
 
 def explore(offsets, columns, graph, root_ids, root_cells):
-    """
-    Return the DAG of optimal labels below the roots, with path counts.
-
-    Returns ``(node_cells, edge_start, edge_dst, counts, root_local)``:
-    padded cells of the nodes (in topological order), their edges (first
-    edge = lowest motion index), exact path counts per node (a list of
-    Python ints) and the node of each root.
-    """
+    """Return the :class:`~.common.Dag` of optimal labels below the roots (compiled walk)."""
     order = np.argsort(-columns[0, root_ids].astype(np.int64), kind='stable')
     rid = root_ids[order].astype(np.int64)
     rcell = root_cells[order].astype(np.int64)
     queues = _Queues(graph, [(np.int64, ())] * 3, cap=64)
+    node_id = np.empty(1024, dtype=np.int64)
     node_cell = np.empty(1024, dtype=np.int64)
     edge_start = np.empty(1025, dtype=np.int64)
     edge_dst = np.empty(4096, dtype=np.int64)
@@ -324,28 +328,33 @@ def explore(offsets, columns, graph, root_ids, root_cells):
                for _ in range(3)]
         code = _k.explore_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost,
                               offset, step, queues.qof, queues.qstep, graph.flat_of_padded,
-                              rid, rcell, *queues.kernel_args(), *tmp, node_cell, edge_start,
-                              edge_dst, root_local, tcost)
+                              rid, rcell, *queues.kernel_args(), *tmp, node_id, node_cell,
+                              edge_start, edge_dst, root_local, tcost)
         if code == _k.GROW_RING:
             queues.grow(st[_k.Q_NEED_RING])
         elif code == _k.GROW_OUT:
             nodes = max(2 * len(node_cell), int(st[_k.Q_NEED_NODES]))
+            node_id = _resized(node_id, nodes)
             node_cell = _resized(node_cell, nodes)
             edge_start = _resized(edge_start, nodes + 1)
             edge_dst = _resized(edge_dst, max(2 * len(edge_dst), int(st[_k.Q_NEED_EDGES])))
         else:
             break
     nn, ne = int(st[_k.Q_NODES]), int(st[_k.Q_EDGES])
-    node_cell, edge_start, edge_dst = node_cell[:nn], edge_start[:nn + 1], edge_dst[:ne]
-    counts = np.empty(nn, dtype=np.int64)
-    if _k.count_paths(node_cell, graph.is_goal, edge_start, edge_dst, counts):
-        counts = _exact_counts(graph.is_goal[node_cell].tolist(), edge_start.tolist(),
-                               edge_dst.tolist())
-    else:
-        counts = counts.tolist()
+    node_id = node_id[:nn]
     unsorted = np.empty_like(root_local)
     unsorted[order] = root_local
-    return node_cell, edge_start, edge_dst, counts, unsorted
+    return Dag(node_id, columns[0, node_id].astype(np.int64), node_cell[:nn],
+               edge_start[:nn + 1], edge_dst[:ne], unsorted)
+
+
+def count_paths(dag, graph, nodes):
+    """Return the exact path counts of ``nodes`` (Python ints)."""
+    counts = np.empty(dag.num_nodes, dtype=np.int64)
+    if _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start, dag.edge_dst, counts):
+        exact = exact_counts(dag, graph.is_goal[dag.node_cells])
+        return [exact[i] for i in np.asarray(nodes).tolist()]
+    return counts[nodes].tolist()
 
 
 def _resized(a, size):
@@ -354,24 +363,13 @@ def _resized(a, size):
     return b
 
 
-def routes(edge_start, edge_dst, node_cells, starts, graph):
-    """Return, from each start node, the route along first edges as (L, 2) cells."""
-    cells, ends = _k.walk(edge_start, edge_dst, node_cells, np.asarray(starts, dtype=np.int64))
+def routes(dag, graph, nodes):
+    """Return, from each of ``nodes``, the route along first edges as (L, 2) cells."""
+    cells, ends = _k.walk(dag.edge_start, dag.edge_dst, dag.node_cells,
+                          np.asarray(nodes, dtype=np.int64))
     flat = graph.flat_of_padded[cells]
     rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
     return np.split(rc, ends[:-1])
-
-
-def _exact_counts(at_goal, edge_start, edge_dst):
-    """Count paths with Python integers (the int64 count overflowed)."""
-    n = len(at_goal)
-    counts = [0] * n
-    for i in range(n - 1, -1, -1):
-        if at_goal[i]:
-            counts[i] = 1
-        else:
-            counts[i] = sum(counts[j] for j in edge_dst[edge_start[i]:edge_start[i + 1]])
-    return counts
 
 
 def warmup():
@@ -382,12 +380,19 @@ def warmup():
     """
     if not AVAILABLE:
         return 0.0
-    from ..database import build_database  # late import: database imports this module
     t0 = time.perf_counter()
+    engine = CompiledEngine()
     free = np.ones((4, 5), dtype=bool)
-    for costs in (np.arange(20).reshape(4, 5) % 3, np.stack([np.arange(20).reshape(4, 5) % 3,
-                                                             np.arange(20).reshape(4, 5) % 2])):
+    layer = np.arange(20).reshape(4, 5) % 3
+    for costs in (layer, np.stack([layer, np.arange(20).reshape(4, 5) % 2])):
+        # Both working dtypes (int32, int64) and both storage dtypes.
         for big in (1, 2 ** 33):
-            db = build_database(free, costs * big, [(0, 4)], kernel='numba')
-            db.query([(3, 0), (2, 0)])
+            graph = GridGraph(validate_problem(free, costs * big, [(0, 4)]))
+            offsets, columns = engine.build(graph, Watch(10 ** 6))
+            starts = np.array([3 * 5, 2 * 5])
+            ids = np.concatenate([np.arange(offsets[s], offsets[s + 1]) for s in starts])
+            cells = graph.to_padded(np.searchsorted(offsets, ids, side='right') - 1)
+            dag = engine.explore(offsets, columns, graph, ids, cells)
+            engine.count(dag, graph, dag.root_nodes)
+            engine.routes(dag, graph, dag.root_nodes)
     return time.perf_counter() - t0

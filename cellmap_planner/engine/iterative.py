@@ -16,22 +16,20 @@ sets of the cells next to them, which yields exactly the paper's ``B_k``.
 
 import numpy as np
 
-from .label_setting import _value_dtype, _Watch
-from ..graph import GridGraph
+from .common import storage_dtype
 from ..pareto import lex_order, nondominated_sorted_groups
 
 __all__ = ['iterative']
 
 
-def iterative(problem, *, max_labels, cancel=None, progress=None):
+def iterative(g, watch):
     """
-    Build the database of ``problem`` by the stratified update; return ``(offsets, columns)``.
+    Build the database of graph ``g`` by the stratified update; return ``(offsets, columns)``.
 
-    Same result format as :func:`cellmap_planner.engine.label_setting.label_setting`.
+    Same result as :meth:`cellmap_planner.engine.interface.Engine.build`
+    (the tests require identical databases); it always runs in numpy.
     """
-    g = GridGraph(problem)
-    watch = _Watch(max_labels, cancel, progress)
-    num_obj = problem.num_objectives
+    num_obj = 1 + g.cost.shape[0]
     cells = g.goals.copy()
     vals = np.zeros((len(cells), num_obj), dtype=np.int64)
     vals[:, 1:] = g.cost[:, cells].T
@@ -61,8 +59,6 @@ def iterative(problem, *, max_labels, cancel=None, progress=None):
         fresh = keep & is_new
         new_cells, new_vals = m_cells[fresh], m_vals[fresh]
         watch.check(len(cells))
-    if progress is not None:
-        progress(len(cells))
     return _to_csr(g, cells, vals)
 
 
@@ -73,5 +69,5 @@ def _to_csr(g, cells, vals):
     counts = np.bincount(flat, minlength=g.height * g.width)
     offsets = np.zeros(len(counts) + 1, dtype=np.int64)
     np.cumsum(counts, out=offsets[1:])
-    dtype = _value_dtype(int(vals.max()) if len(vals) else 0, vals[:, 1:])
+    dtype = storage_dtype(int(vals.max()) if len(vals) else 0, vals[:, 1:])
     return offsets, np.ascontiguousarray(vals.T, dtype=dtype)

@@ -1,5 +1,5 @@
 """
-Label-setting construction of the Pareto database (numpy kernels).
+Label-setting construction of the Pareto database with numpy (the numpy engine's build).
 
 The search runs backwards from the goal set and settles labels in
 lexicographic order of their objective vectors.  Every path length ``f1`` is
@@ -15,21 +15,13 @@ front (the cost components) of the labels already settled at its cell.
 """
 
 import heapq
-import time
 
 import numpy as np
 
-from . import compiled
-from ..conventions import label_dtype
-from ..errors import BuildCancelled, DatabaseTooLarge, InvalidParameter
-from ..graph import GridGraph
+from .common import index_dtype, storage_dtype, working_dtype
 from ..pareto import nondominated_sorted_groups
 
-__all__ = ['label_setting']
-
-_INF = np.iinfo(np.int64).max
-# Seconds between two calls of the progress callback.
-_PROGRESS_PERIOD = 0.25
+__all__ = ['build']
 
 
 class _Settled:
@@ -81,68 +73,22 @@ class _Settled:
         f1 = np.repeat(np.array(self._f1, dtype=np.int64), self._sizes)
         costs = np.concatenate(self._costs, axis=-1).reshape(self.num_objectives - 1, -1)
         self._costs = None
-        dtype = _value_dtype(int(f1.max()) if len(f1) else 0, costs)
+        dtype = storage_dtype(int(f1.max()) if len(f1) else 0, costs)
         columns = np.empty((self.num_objectives, len(pos)), dtype=dtype)
         columns[0, pos] = f1
         columns[1:, pos] = costs
         return offsets, columns
 
 
-def _value_dtype(f1_max, costs):
-    return label_dtype(max(f1_max, int(costs.max()) if costs.size else 0))
-
-
-class _Watch:
-    """Polls the cancel callback, reports progress and enforces ``max_labels``."""
-
-    def __init__(self, max_labels, cancel, progress):
-        self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
-        self.next_report = time.monotonic() + _PROGRESS_PERIOD
-
-    def check(self, labels):
-        if labels > self.max_labels:
-            raise DatabaseTooLarge(
-                f'build stopped at {labels} labels, over max_labels={self.max_labels}; '
-                'the Pareto sets of this map, cost grid and goal are too large to store',
-                labels=labels, max_labels=self.max_labels)
-        if self.cancel is not None and self.cancel():
-            raise BuildCancelled(f'build cancelled after {labels} labels')
-        if self.progress is not None and time.monotonic() >= self.next_report:
-            self.progress(labels)
-            self.next_report = time.monotonic() + _PROGRESS_PERIOD
-
-
-def label_setting(problem, *, max_labels, cancel=None, progress=None, kernel='auto'):
+def build(graph, watch):
     """
-    Build the database of ``problem`` by label setting; return ``(offsets, columns)``.
+    Build the database of ``graph`` by label setting with numpy; return ``(offsets, columns)``.
 
-    ``offsets`` (int64, H * W + 1) delimits the labels of each flat cell in
-    ``columns`` (shape (1 + K, n)), where they are sorted lexicographically.
-    ``kernel`` is ``'numba'`` (compiled), ``'numpy'`` or ``'auto'`` (numba
-    when it is available).
+    See :meth:`cellmap_planner.engine.interface.Engine.build`.
     """
-    graph = GridGraph(problem)
-    watch = _Watch(max_labels, cancel, progress)
-    if resolve_kernel(kernel) == 'numba':
-        offsets, columns = compiled.build(graph, watch)
-    elif problem.costs.shape[0] == 1:
-        offsets, columns = _bi_objective(graph, watch).to_csr()
-    else:
-        offsets, columns = _multi_objective(graph, watch).to_csr()
-    if progress is not None:
-        progress(columns.shape[1])
-    return offsets, columns
-
-
-def resolve_kernel(kernel):
-    """Return ``'numba'`` or ``'numpy'`` for a ``kernel`` argument, or raise InvalidParameter."""
-    if not isinstance(kernel, str) or kernel not in ('auto', 'numba', 'numpy'):
-        raise InvalidParameter(f"kernel: expected 'auto', 'numba' or 'numpy', got {kernel!r}")
-    if kernel == 'auto':
-        return 'numba' if compiled.AVAILABLE else 'numpy'
-    if kernel == 'numba' and not compiled.AVAILABLE:
-        raise InvalidParameter(f'kernel: numba is not available ({compiled.IMPORT_ERROR})')
-    return kernel
+    if graph.cost.shape[0] == 1:
+        return _bi_objective(graph, watch).to_csr()
+    return _multi_objective(graph, watch).to_csr()
 
 
 class _Ring:
@@ -188,12 +134,11 @@ def _step_groups(graph):
 
 
 def _bi_objective(graph, watch):
-    # int32 halves the memory traffic; it is used whenever no f2 can reach 2**31.
-    n_free = int(graph.free.sum())
-    narrow = int(graph.cost[0].max()) * n_free < 2 ** 31 - 1 and graph.size < 2 ** 31
-    vt = np.int32 if narrow else np.int64
+    vt = working_dtype(graph)
     cost = graph.cost[0].astype(vt)
-    offset = graph.offset.astype(np.int32 if graph.size < 2 ** 31 else np.int64)
+    offset = graph.offset.astype(index_dtype(graph))
+    # One sort of (cell << 32) | f2 keys when both fit 31 bits.
+    packed = vt is np.int32 and offset.dtype == np.int32
     # g2min: smallest f2 settled at each cell; -1 where a cell may never receive a label
     # (obstacles, padding, goal cells), so that one comparison prunes all of those.
     g2min = np.where(graph.receives, np.iinfo(vt).max, -1).astype(vt)
@@ -223,7 +168,7 @@ def _bi_objective(graph, watch):
             continue
         if len(cells) > 1:
             # Same f1: per cell only the smallest f2 survives (one copy of it).
-            if narrow:
+            if packed:
                 key = np.sort((cells.astype(np.int64) << 32) | f2)
                 first = np.ones(len(key), dtype=bool)
                 first[1:] = (key[1:] >> 32) != (key[:-1] >> 32)

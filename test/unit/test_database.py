@@ -38,6 +38,7 @@ def build_all(free, costs, goals, iterative=True, **kw):
 
 def assert_same_database(a, b):
     """Assert two databases store exactly the same labels."""
+    assert a.same_labels(b) and b.same_labels(a)
     assert np.array_equal(a.offsets, b.offsets)
     assert a.columns.dtype == b.columns.dtype
     assert np.array_equal(a.columns, b.columns)

@@ -1,0 +1,151 @@
+"""
+Rules and helpers shared by every engine: one home each.
+
+- :class:`Watch`: cancel, progress and ``max_labels`` during a build;
+- :func:`working_dtype`: the one narrowing rule of the working values of a
+  build (int32 or int64), :func:`index_dtype` the one of cell indices,
+  :func:`storage_dtype` the one of the stored labels;
+- :func:`lex_less`: lexicographic comparison of label columns;
+- :class:`Dag`: the DAG of optimal labels a query explores, the one form
+  that every engine's ``explore`` returns and ``count``/``routes`` take;
+- :func:`exact_counts`: path counts in Python integers, the fallback when
+  a fixed-width count may overflow.
+"""
+
+from dataclasses import dataclass
+import time
+
+import numpy as np
+
+from ..conventions import label_dtype
+from ..errors import BuildCancelled, DatabaseTooLarge
+
+__all__ = ['Dag', 'Watch', 'exact_counts', 'index_dtype', 'lex_less', 'storage_dtype',
+           'working_dtype']
+
+# Seconds between two calls of the progress callback.
+PROGRESS_PERIOD = 0.25
+_INT32_MAX = int(np.iinfo(np.int32).max)
+
+
+class Watch:
+    """
+    Polls the cancel callback, reports progress and enforces ``max_labels``.
+
+    Every build calls :meth:`check` with the number of labels settled so
+    far, between two slices of its work.
+    """
+
+    def __init__(self, max_labels, cancel=None, progress=None):
+        self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
+        self.next_report = time.monotonic() + PROGRESS_PERIOD
+
+    def check(self, labels):
+        """Raise DatabaseTooLarge or BuildCancelled, or report progress now and then."""
+        if labels > self.max_labels:
+            raise DatabaseTooLarge(
+                f'build stopped at {labels} labels, over max_labels={self.max_labels}; '
+                'the Pareto sets of this map, cost grid and goal are too large to store',
+                labels=labels, max_labels=self.max_labels)
+        if self.cancel is not None and self.cancel():
+            raise BuildCancelled(f'build cancelled after {labels} labels')
+        if self.progress is not None and time.monotonic() >= self.next_report:
+            self.progress(labels)
+            self.next_report = time.monotonic() + PROGRESS_PERIOD
+
+
+def working_dtype(graph):
+    """
+    Return the dtype of the cost components a build computes with: int32 or int64.
+
+    A settled label is a simple path (a loop would be dominated by the path
+    without it), so each of its cost components is at most ``c * n`` for the
+    largest cost ``c`` and ``n`` free cells; a candidate adds one more cell.
+    int32 halves the memory traffic and is used whenever ``c * (n + 1)``
+    fits; the cell indices have their own rule (:func:`index_dtype`).
+    """
+    top = int(graph.cost.max()) if graph.cost.size else 0
+    return np.int32 if top * (int(graph.free.sum()) + 1) <= _INT32_MAX else np.int64
+
+
+def index_dtype(graph):
+    """Return the dtype of padded cell indices: int32 whenever every index fits."""
+    return np.int32 if graph.size <= _INT32_MAX else np.int64
+
+
+def storage_dtype(f1_max, costs=None):
+    """
+    Return the dtype of the stored labels for the largest ``f1`` and these cost values.
+
+    The one storage rule (:func:`~cellmap_planner.conventions.label_dtype`):
+    int32 whenever every stored value fits.
+    """
+    top = int(costs.max()) if costs is not None and costs.size else 0
+    return label_dtype(max(int(f1_max), top))
+
+
+def lex_less(a, b):
+    """Return, per column, whether vector ``a[:, j]`` sorts before ``b[:, j]``."""
+    less = np.zeros(a.shape[1], dtype=bool)
+    for k in range(a.shape[0] - 1, -1, -1):
+        less = (a[k] < b[k]) | ((a[k] == b[k]) & less)
+    return less
+
+
+@dataclass(frozen=True, eq=False)
+class Dag:
+    """
+    The DAG of the optimal labels below some roots, as every engine explores it.
+
+    Label ``(n, v)`` leads to label ``(m, v - dF(n -> m))`` of a neighbour
+    ``m`` whenever that one is stored (Bellman's principle).  Nodes are in
+    decreasing f1 and, within one f1, increasing label id: a topological
+    order (every edge goes to a later node), the same in every engine.
+
+    Attributes
+    ----------
+    node_ids : ndarray of int64, shape (N,)
+        The label (column of the database) of each node.
+    node_f1 : ndarray of int64, shape (N,)
+        Its path length f1.
+    node_cells : ndarray of int64, shape (N,)
+        Its padded cell.
+    edge_start : ndarray of int64, shape (N + 1,)
+        Node ``i`` has the edges ``edge_start[i]:edge_start[i + 1]``, in
+        motion order.
+    edge_dst : ndarray of int64
+        The node each edge leads to.
+    root_nodes : ndarray of int64
+        The node of each root, in the order the roots were given.
+
+    """
+
+    node_ids: np.ndarray
+    node_f1: np.ndarray
+    node_cells: np.ndarray
+    edge_start: np.ndarray
+    edge_dst: np.ndarray
+    root_nodes: np.ndarray
+
+    @property
+    def num_nodes(self):
+        """Return the number of nodes."""
+        return len(self.node_ids)
+
+
+def exact_counts(dag, at_goal):
+    """
+    Return the number of paths below every node of ``dag`` as Python integers.
+
+    The one fallback of every engine when a fixed-width count may have
+    overflowed; ``at_goal[i]`` tells whether node ``i`` is at a goal cell.
+    """
+    at_goal = np.asarray(at_goal).tolist()
+    edge_start, edge_dst = dag.edge_start.tolist(), dag.edge_dst.tolist()
+    counts = [0] * len(at_goal)
+    for i in range(len(at_goal) - 1, -1, -1):
+        if at_goal[i]:
+            counts[i] = 1
+        else:
+            counts[i] = sum(counts[j] for j in edge_dst[edge_start[i]:edge_start[i + 1]])
+    return counts

@@ -1,0 +1,181 @@
+"""
+Database files: atomic, digested, fingerprinted save and load of the CSR label store.
+
+A file is a numpy ``.npz`` archive holding the inputs (map, costs, goals,
+step lengths) with their fingerprint, the label store (``offsets``,
+``columns``), the build method and time, and a SHA-256 digest of all of
+them.  :func:`read_database` refuses what no build produces: a stale file
+(another fingerprint than asked for) with
+:class:`~cellmap_planner.errors.StaleDatabase`, a truncated, damaged or
+foreign one with :class:`~cellmap_planner.errors.CorruptDatabase`.
+:meth:`cellmap_planner.ParetoDatabase.save` and
+:meth:`~cellmap_planner.ParetoDatabase.load` are the public API.
+"""
+
+from dataclasses import dataclass
+import hashlib
+import io
+import os
+import tempfile
+
+import numpy as np
+
+from .engine import METHODS
+from .engine.common import lex_less
+from .errors import CorruptDatabase, DatabaseFileError, PlannerError, StaleDatabase
+from .grid import Problem, validate_problem
+
+__all__ = ['FORMAT_VERSION', 'StoredDatabase', 'file_digest', 'read_database',
+           'write_database']
+
+#: Version of the file layout this module writes and reads.
+FORMAT_VERSION = 1
+_FILE_KEYS = ('format', 'fingerprint', 'free', 'costs', 'goals', 'steps', 'offsets',
+              'columns', 'method', 'build_seconds')
+
+
+@dataclass(frozen=True, eq=False)
+class StoredDatabase:
+    """What a database file holds, checked: the inputs and the label store."""
+
+    problem: Problem
+    offsets: np.ndarray
+    columns: np.ndarray
+    method: str
+    build_seconds: float
+
+
+def write_database(path, problem, offsets, columns, *, method, build_seconds):
+    """
+    Write a database to ``path`` (a numpy ``.npz`` archive, written atomically).
+
+    The file holds the map, costs, goals and parameters with their
+    fingerprint, and a digest of its arrays.
+    """
+    arrays = {
+        'format': np.array(FORMAT_VERSION), 'fingerprint': np.array(problem.fingerprint()),
+        'free': problem.free, 'costs': problem.costs, 'goals': problem.goals,
+        'steps': np.array([problem.straight, problem.diagonal]), 'offsets': offsets,
+        'columns': columns, 'method': np.array(method),
+        'build_seconds': np.array(float(build_seconds)),
+    }
+    path = _file_path(path)
+    buf = io.BytesIO()
+    np.savez(buf, digest=np.array(file_digest(arrays)), **arrays)
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix='.tmp-', suffix='.npz')
+    except OSError as exc:
+        raise DatabaseFileError(f'{path}: cannot write the database ({exc})') from None
+    try:
+        with os.fdopen(fd, 'wb') as f:
+            f.write(buf.getbuffer())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise DatabaseFileError(f'{path}: cannot write the database ({exc})') from None
+        raise
+
+
+def read_database(path, fingerprint=None):
+    """
+    Read and check a file written by :func:`write_database`; return a StoredDatabase.
+
+    Raises
+    ------
+    StaleDatabase
+        If ``fingerprint`` is given and the file was built for other inputs.
+    CorruptDatabase
+        If the file is truncated, damaged or not a database.
+    DatabaseFileError
+        If the file does not exist or cannot be read.
+
+    """
+    path = _file_path(path)
+    if not os.path.isfile(path):
+        raise DatabaseFileError(f'{path}: no such database file')
+    try:
+        # Opened here, not by np.load, so that a damaged file is closed at once.
+        stream = open(path, 'rb')
+    except OSError as exc:
+        raise DatabaseFileError(f'{path}: cannot read the database ({exc})') from None
+    try:
+        with stream, np.load(stream, allow_pickle=False) as archive:
+            data = {k: archive[k] for k in archive.files}
+    except Exception as exc:  # zipfile, zlib, numpy and seek errors of a damaged file
+        raise CorruptDatabase(f'{path}: not a readable database file '
+                              f'({type(exc).__name__}: {exc})') from None
+    missing = [k for k in _FILE_KEYS + ('digest',) if k not in data]
+    if missing:
+        raise CorruptDatabase(f'{path}: not a database file (missing {", ".join(missing)})')
+    if data['format'].shape != () or int(data['format']) != FORMAT_VERSION:
+        raise CorruptDatabase(f'{path}: database format {data["format"]!r}, '
+                              f'this version reads format {FORMAT_VERSION}')
+    digest = data.pop('digest')
+    if str(digest) != file_digest(data):
+        raise CorruptDatabase(f'{path}: the arrays do not match their digest')
+    stored = str(data['fingerprint'])
+    if fingerprint is not None and str(fingerprint) != stored:
+        raise StaleDatabase(f'{path}: built for other inputs (fingerprint {stored[:12]}..., '
+                            f'expected {str(fingerprint)[:12]}...)')
+    try:
+        free = data['free']
+        goals = np.stack(np.divmod(data['goals'], free.shape[1]), axis=1)
+        straight, diagonal = (int(s) for s in data['steps'])
+        problem = validate_problem(free, data['costs'], goals, straight, diagonal)
+    except (PlannerError, ValueError, TypeError, IndexError) as exc:
+        raise CorruptDatabase(f'{path}: invalid inputs stored ({exc})') from None
+    if problem.fingerprint() != stored:
+        raise CorruptDatabase(f'{path}: the stored inputs do not match their fingerprint')
+    offsets, columns = data['offsets'], data['columns']
+    method, seconds = data['method'], data['build_seconds']
+    # Only the engine's own forms: int64 offsets, int32/int64 labels, a known method.
+    if (offsets.dtype != np.int64 or columns.dtype not in (np.int32, np.int64)
+            or method.dtype.kind != 'U' or method.shape != () or str(method) not in METHODS
+            or seconds.dtype.kind != 'f' or seconds.shape != ()):
+        raise CorruptDatabase(f'{path}: unexpected array types (offsets {offsets.dtype}, '
+                              f'labels {columns.dtype}, method {method.dtype}, '
+                              f'build_seconds {seconds.dtype})')
+    columns = np.ascontiguousarray(columns)
+    h, w = problem.shape
+    if (offsets.shape != (h * w + 1,) or columns.ndim != 2
+            or columns.shape[0] != problem.num_objectives or offsets[0] != 0
+            or offsets[-1] != columns.shape[1] or (np.diff(offsets) < 0).any()):
+        raise CorruptDatabase(f'{path}: inconsistent label index')
+    if columns.size and (columns.min() < 0 or not _sorted_by_cell(offsets, columns)):
+        raise CorruptDatabase(f'{path}: labels that no build produces (negative, or not '
+                              'in strictly increasing order within a cell)')
+    return StoredDatabase(problem, offsets, columns, str(method), float(seconds))
+
+
+def file_digest(arrays):
+    """Return the SHA-256 hex digest of named arrays (names, dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f'{key}:{a.dtype.str}:{a.shape};'.encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _sorted_by_cell(offsets, columns):
+    """Return True when the labels of every cell are in strictly increasing lex order."""
+    n = columns.shape[1]
+    if n < 2:
+        return True
+    less = lex_less(columns[:, :-1], columns[:, 1:])
+    # A pair that straddles two cells need not be ordered.
+    boundary = np.zeros(n - 1, dtype=bool)
+    starts = offsets[1:-1]
+    boundary[starts[(starts > 0) & (starts < n)] - 1] = True
+    return bool((less | boundary).all())
+
+
+def _file_path(path):
+    """Return ``path`` as a string, or raise DatabaseFileError for what is not a path."""
+    try:
+        return os.fspath(path)
+    except TypeError:
+        raise DatabaseFileError(f'expected a file path, got {path!r}') from None

@@ -1,0 +1,156 @@
+"""
+The package's layers: imports only point down, and no module imports itself in a circle.
+
+Read from the sources (every ``import`` statement, also those inside
+functions), so a late import that closes a circle counts as much as a
+top-level one.  The layers, lowest first:
+
+0. base: ``errors``, ``conventions``, ``geometry``, ``grid``, ``graph``, ``pareto``
+1. ``engine/``: the build and query kernels
+2. the database and what serves it: ``database``, ``storage``, ``db_cache``,
+   ``namoa``, ``selection``
+3. ``io/``: map files, the demo world, pictures
+4. ``service``: the ROS-free planning service
+5. ``ros/`` and ``tools/``: the ROS adapter, the CLI and the benchmarks
+6. the package's ``__init__`` and the old module paths kept as shims
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = 'cellmap_planner'
+
+LAYERS = {
+    'errors': 0, 'conventions': 0, 'geometry': 0, 'grid': 0, 'graph': 0, 'pareto': 0,
+    'engine': 1,
+    'database': 2, 'storage': 2, 'db_cache': 2, 'namoa': 2, 'selection': 2,
+    'io': 3,
+    'service': 4,
+    'ros': 5, 'tools': 5,
+}
+# The package itself and the shims of old module paths: nothing may import them.
+TOP = {'', 'compiled', 'planner_node'}
+
+
+def module_files():
+    """Return ``{dotted name below the package: path}`` of every module of the package."""
+    files = {}
+    for path in sorted((ROOT / PACKAGE).rglob('*.py')):
+        parts = list(path.relative_to(ROOT / PACKAGE).with_suffix('').parts)
+        if parts[-1] == '__init__':
+            parts = parts[:-1]
+        files['.'.join(parts)] = path
+    return files
+
+
+def imports_of(name, path, modules):
+    """Return the package modules that module ``name`` imports (as dotted names)."""
+    is_package = path.name == '__init__.py'
+    here = name.split('.') if name else []
+    package = here if is_package else here[:-1]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+            found.update(t.split('.', 1)[1] if '.' in t else ''
+                         for t in targets if t.split('.')[0] == PACKAGE)
+            continue
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        if node.level == 0:
+            if not node.module or node.module.split('.')[0] != PACKAGE:
+                continue
+            base = node.module.split('.')[1:]
+        else:
+            base = package[:len(package) - (node.level - 1)] + (
+                node.module.split('.') if node.module else [])
+        dotted = '.'.join(base)
+        # `from pkg import mod` imports the sub-module where one exists by that name.
+        subs = [f'{dotted}.{a.name}' if dotted else a.name for a in node.names]
+        hits = [s for s in subs if s in modules]
+        found.update(hits if hits else [dotted])
+    found.discard(name)
+    return found
+
+
+def layer(name):
+    if name in TOP:
+        return 6
+    return LAYERS[name.split('.')[0]]
+
+
+def graph():
+    modules = module_files()
+    return {name: imports_of(name, path, modules) for name, path in modules.items()}
+
+
+def test_every_module_has_a_layer():
+    unknown = sorted(n for n in module_files() if n not in TOP and n.split('.')[0] not in LAYERS)
+    assert not unknown, f'modules outside the layer table (add them to LAYERS): {unknown}'
+
+
+def test_imports_only_point_down():
+    upward = sorted(f'{src} (layer {layer(src)}) imports {dst} (layer {layer(dst)})'
+                    for src, dsts in graph().items() for dst in dsts
+                    if layer(dst) > layer(src) or (dst in TOP and src not in TOP))
+    assert not upward, 'imports that point up:\n' + '\n'.join(upward)
+
+
+def find_cycle(edges):
+    """Return one import circle of ``edges`` as a list of names, or None."""
+    state = {}
+    stack = []
+
+    def visit(n):
+        state[n] = 'open'
+        stack.append(n)
+        for m in sorted(edges.get(n, ())):
+            if state.get(m) == 'open':
+                return stack[stack.index(m):] + [m]
+            if m not in state:
+                cycle = visit(m)
+                if cycle:
+                    return cycle
+        stack.pop()
+        state[n] = 'done'
+        return None
+
+    for n in sorted(edges):
+        if n not in state:
+            cycle = visit(n)
+            if cycle:
+                return cycle
+    return None
+
+
+def test_no_import_cycle():
+    edges = graph()
+    # A sub-module's import of its own package (`from . import x` resolves to x) is no
+    # circle, but a package __init__ that imports a module which imports the package is.
+    cycle = find_cycle(edges)
+    assert cycle is None, 'import circle: ' + ' -> '.join(n or PACKAGE for n in cycle)
+
+
+@pytest.mark.parametrize('edges, expected', [
+    ({'a': {'b'}, 'b': {'c'}, 'c': set()}, None),
+    ({'a': {'b'}, 'b': {'c'}, 'c': {'a'}}, ['a', 'b', 'c', 'a']),
+    ({'a': {'a'}}, ['a', 'a']),
+])
+def test_find_cycle_finds_circles(edges, expected):
+    assert find_cycle(edges) == expected
+
+
+def test_imports_are_read_from_late_imports_too(tmp_path):
+    pkg = tmp_path / PACKAGE
+    (pkg / 'engine').mkdir(parents=True)
+    source = ('from ..grid import x\n'
+              'def f():\n'
+              '    from ..database import build\n'
+              '    from . import kernels\n')
+    (pkg / 'engine' / 'mod.py').write_text(source)
+    modules = {'grid': None, 'database': None, 'engine.kernels': None, 'engine.mod': None}
+    found = imports_of('engine.mod', pkg / 'engine' / 'mod.py', modules)
+    assert found == {'grid', 'database', 'engine.kernels'}
