@@ -24,7 +24,7 @@ domain of its own and prints its figures:
   Pareto-optimal route as a nav_msgs/Path, markers, the Pareto set).
 
 Every answer is checked against the library (routes re-walked by
-``reference.walk_route``).
+``common.walk_route``).
 
 Run:  python bench/bench_node.py [warmup restart fuzz storm load] [--duration 60] ...
 """
@@ -41,10 +41,11 @@ import tempfile
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'test'))
+# The node harness is still the tests' (test/support/ros_harness.py, also used by test/ros/).
+sys.path.insert(0, str(ROOT / 'test' / 'support'))
 sys.path.insert(1, str(ROOT / 'bench'))
 
-from common import machine  # noqa: E402
+from common import machine, walk_route  # noqa: E402
 import numpy as np  # noqa: E402
 from ros_harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa: E402
                          PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
@@ -379,7 +380,6 @@ class RawAnswers:
 
     def verify(self, world, goal, records):
         """Mark each record ``ok``: its routes re-walk to the library's front, in order."""
-        from reference import walk_route
         db = world.database([goal])
         free = world.free()
         for r in records:
@@ -487,7 +487,6 @@ def bench_load(args, domain, work):
 def _check_load(kind, world, goal, db, answered):
     """Return the number of answers that disagree with the library."""
     from cellmap_planner.selection import select_route
-    from reference import walk_route
     wrong = 0
     for r in answered:
         start = tuple(r['start'])

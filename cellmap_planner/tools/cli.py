@@ -126,7 +126,7 @@ def _add_plan_parser(subparsers):
 
 
 def _add_bench_parser(subparsers):
-    from .bench_suite import SECTIONS
+    from .bench import SECTIONS
     p = subparsers.add_parser(
         'bench', help='the benchmark suite: regenerate docs/results.md and its figures',
         description="Run the benchmark suite (the paper's check on random maps, many starts, "
@@ -440,7 +440,7 @@ def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names
 # --------------------------------------------------------------------------- bench
 
 def _bench(args):
-    from .bench_suite import run, SECTIONS
+    from .bench import run, SECTIONS
 
     def log(text):
         print(f'cellmap bench: {text}', file=sys.stderr, flush=True)

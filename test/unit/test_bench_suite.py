@@ -15,9 +15,10 @@ import subprocess
 import sys
 
 from cellmap_planner.errors import InvalidParameter
-from cellmap_planner.tools import bench_suite, cli
-from cellmap_planner.tools.bench_suite import (break_even, fit_power, paper_instance,
-                                               reachable_depth, SECTIONS)
+from cellmap_planner.tools import bench, cli
+from cellmap_planner.tools.bench import (break_even, fit_power, paper_instance, reachable_depth,
+                                         SECTIONS)
+from cellmap_planner.tools.bench.scaling import run_child
 import numpy as np
 from PIL import Image
 import pytest
@@ -187,7 +188,7 @@ def test_paper_instances_are_reproducible_and_valid():
 
 
 def test_scaling_child_reports_build_and_memory():
-    r = bench_suite._run_child(12, 0, 1, True)
+    r = run_child(12, 0, 1, True)
     assert r['n'] == 12 and r['labels'] > 0 and r['same'] is True
     assert r['rss_after_kb'] >= r['rss_before_kb'] > 0 and r['hwm_reset'] in (True, False)
     assert len(r['build']) == 1 and r['build'][0] > 0
@@ -195,9 +196,9 @@ def test_scaling_child_reports_build_and_memory():
 
 def test_run_rejects_bad_arguments(tmp_path):
     with pytest.raises(InvalidParameter, match='sections'):
-        bench_suite.run(['paper', 'nonsense'], tmp_path, quick=True)
+        bench.run(['paper', 'nonsense'], tmp_path, quick=True)
     with pytest.raises(InvalidParameter, match='seed'):
-        bench_suite.run(['paper'], tmp_path, quick=True, seed=-2)
+        bench.run(['paper'], tmp_path, quick=True, seed=-2)
     assert not (tmp_path / 'results.md').exists()
     with pytest.raises(SystemExit) as exc, redirect_stderr(io.StringIO()):
         cli.main(['bench', '--sections', 'nonsense', '--out', str(tmp_path)])
@@ -205,11 +206,11 @@ def test_run_rejects_bad_arguments(tmp_path):
 
 
 def test_rerun_removes_only_its_own_stale_figures(tmp_path):
-    first = bench_suite.run(['many_starts'], tmp_path, quick=True)
+    first = bench.run(['many_starts'], tmp_path, quick=True)
     assert first.mismatches == 0
     assert [os.path.basename(p) for p in first.figures] == ['many_starts.png']
     (tmp_path / 'figures' / 'mine.png').write_bytes(b'not ours')
-    second = bench_suite.run(['goal_areas'], tmp_path, quick=True)
+    second = bench.run(['goal_areas'], tmp_path, quick=True)
     assert second.mismatches == 0
     expected = ['goal_areas.png', 'goal_areas_routes.png', 'mine.png']
     assert sorted(os.listdir(tmp_path / 'figures')) == expected
