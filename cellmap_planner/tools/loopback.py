@@ -5,15 +5,17 @@ Every process that starts rclpy runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALH
 and a ``ROS_DOMAIN_ID`` of its own, so that DDS traffic never leaves the machine
 and two runs never hear each other.  A domain id in 1..100 is *claimed* by
 holding an exclusive lock on ``/tmp/cellmap_planner-ros-domain-<id>.lock``: the
-same lock files as ``run_tests.sh`` and ``run_demo.sh``, so scripts, tests and
-the demo never share a domain.  ROS-free: it only prepares environments.
+same lock files for the scripts (``run_tests.sh`` and ``run_demo.sh`` through
+:mod:`.run`), the tests and the demo, so they never share a domain; a child
+process given the lock's descriptor (:meth:`DomainClaim.fileno`) holds it too.
+ROS-free: it only prepares environments.
 """
 
 import fcntl
 import os
 import random
 
-__all__ = ['claim_domain_id', 'DomainClaim', 'ros_env']
+__all__ = ['claim_domain_id', 'DomainClaim', 'lock_path', 'ros_env']
 
 _LOCK = '/tmp/cellmap_planner-ros-domain-{}.lock'
 
@@ -25,6 +27,12 @@ class DomainClaim:
         self.domain_id = domain_id
         self._handle = handle
 
+    def fileno(self):
+        """Return the descriptor of the lock file: a child given it holds the id too."""
+        if self._handle is None:
+            raise ValueError(f'domain {self.domain_id} was released')
+        return self._handle.fileno()
+
     def release(self):
         """Give the domain id back."""
         if self._handle is not None:
@@ -32,12 +40,17 @@ class DomainClaim:
             self._handle = None
 
 
+def lock_path(domain_id):
+    """Return the lock file that holds ROS domain id ``domain_id``."""
+    return _LOCK.format(int(domain_id))
+
+
 def claim_domain_id():
     """Return a :class:`DomainClaim` of a free ROS domain id in 1..100 (RuntimeError if none)."""
     start = random.SystemRandom().randrange(100)
     for i in range(100):
         domain_id = (start + i) % 100 + 1
-        handle = open(_LOCK.format(domain_id), 'a')
+        handle = open(lock_path(domain_id), 'a')
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
