@@ -52,7 +52,7 @@ import time
 from .loopback import claim_domain_id, ros_env
 
 __all__ = ['FORWARDED_SIGNALS', 'GRACE', 'MODES', 'Mode', 'Outcome', 'SHM_DIR', 'UsageError',
-           'group_members', 'main', 'parse_domain_id', 'parse_timeout', 'run_bounded',
+           'group_members', 'main', 'messages', 'parse_domain_id', 'parse_timeout', 'run_bounded',
            'run_foreground', 'script_env', 'shm_cleanup', 'shm_snapshot']
 
 #: Signals passed on to the command's process group.
@@ -406,23 +406,30 @@ def run_foreground(argv, *, env=None, cwd=None, pass_fds=()):
 
 # --------------------------------------------------------------------------- main
 
-def _report(mode, outcome, timeout, log_dir, log):
-    """Say on stderr how the run ended (nothing after a success)."""
+def messages(mode, outcome, timeout, log_dir, grace=GRACE):
+    """
+    Return the lines that say how a run of ``mode`` ended (none after a clean success).
+
+    ``timeout`` [s] and ``grace`` [s] as the run had them; ``log_dir`` is
+    the ROS log folder, kept after a failure.
+    """
     rc = outcome.returncode
+    lines = []
     if outcome.leftovers:
-        log(f'killed {outcome.leftovers} process(es) {mode.what} left running')
+        lines.append(f'killed {outcome.leftovers} process(es) {mode.what} left running')
     if rc == 0:
-        return
+        return lines
     kept = f'ROS logs kept in {log_dir}'
     if outcome.timed_out:
-        stopped = (f'; it did not stop within {GRACE:.0f} s of SIGTERM and was killed'
+        stopped = (f'; it did not stop within {grace:g} s of SIGTERM and was killed'
                    if outcome.killed else '')
-        log(f'error: {mode.what} did not finish within {timeout} s ({mode.timeout_var})'
-            f'{stopped}; {kept}')
+        lines.append(f'error: {mode.what} did not finish within {timeout} s '
+                     f'({mode.timeout_var}){stopped}; {kept}')
     elif rc == 128 + signal.SIGKILL:
-        log(f'error: {mode.program} was killed (SIGKILL: out of memory?); {kept}')
+        lines.append(f'error: {mode.program} was killed (SIGKILL: out of memory?); {kept}')
     else:
-        log(f'{mode.failed.format(rc=rc)}; {kept}')
+        lines.append(f'{mode.failed.format(rc=rc)}; {kept}')
+    return lines
 
 
 def main(argv=None):
@@ -472,7 +479,8 @@ def main(argv=None):
                   file=sys.stderr, flush=True)
         if claim is not None:
             claim.release()
-    _report(mode, outcome, timeout, log_dir, log)
+    for line in messages(mode, outcome, timeout, log_dir):
+        log(line)
     if outcome.returncode == 0:
         shutil.rmtree(log_dir, ignore_errors=True)
     return outcome.returncode

@@ -15,9 +15,10 @@ import sys
 import time
 
 from cellmap_planner.tools import run
-from cellmap_planner.tools.run import (group_members, parse_domain_id, parse_timeout,
-                                       run_bounded, run_foreground, script_env, shm_cleanup,
-                                       shm_snapshot, UsageError)
+from cellmap_planner.tools.run import (group_members, messages, MODES, Outcome,
+                                       parse_domain_id, parse_timeout, run_bounded,
+                                       run_foreground, script_env, shm_cleanup, shm_snapshot,
+                                       UsageError)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -180,6 +181,27 @@ def test_sigint_to_the_runner_reaches_the_whole_group(tmp_path):
 def test_run_foreground_returns_the_status():
     assert run_foreground([sys.executable, '-c', 'import sys; sys.exit(7)']) == 7
     assert run_foreground(['sh', '-c', 'kill -TERM $$']) == 128 + signal.SIGTERM
+
+
+def test_messages_say_how_the_run_ended():
+    tests, demo = MODES['tests'], MODES['demo']
+    assert messages(tests, Outcome(0), 1200, '/tmp/L') == []
+    assert messages(tests, Outcome(0, leftovers=2), 1200, '/tmp/L') == [
+        'killed 2 process(es) the tests left running']
+    assert messages(tests, Outcome(1), 1200, '/tmp/L') == [
+        'tests failed (exit 1); ROS logs kept in /tmp/L']
+    assert messages(demo, Outcome(3), 600, '/tmp/L') == [
+        'the demo failed (exit 3); ROS logs kept in /tmp/L']
+    assert messages(tests, Outcome(124, timed_out=True), 1200, '/tmp/L') == [
+        'error: the tests did not finish within 1200 s (CELLMAP_TEST_TIMEOUT); ROS logs kept '
+        'in /tmp/L']
+    assert messages(demo, Outcome(124, timed_out=True, killed=True, leftovers=1), 600, '/tmp/L',
+                    grace=30.0) == [
+        'killed 1 process(es) the demo left running',
+        'error: the demo did not finish within 600 s (CELLMAP_DEMO_TIMEOUT); it did not stop '
+        'within 30 s of SIGTERM and was killed; ROS logs kept in /tmp/L']
+    assert messages(tests, Outcome(137), 1200, '/tmp/L') == [
+        'error: pytest was killed (SIGKILL: out of memory?); ROS logs kept in /tmp/L']
 
 
 # --------------------------------------------------------------------------- /dev/shm
