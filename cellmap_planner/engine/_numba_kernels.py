@@ -622,24 +622,78 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
 
 
 @numba.njit(cache=True, nogil=True)
-def count_paths(node_cell, is_goal, edge_start, edge_dst, counts):
-    """Count the paths below every node (reverse topological order); return overflow."""
-    limit = np.iinfo(np.int64).max
-    overflow = False
-    for i in range(counts.shape[0] - 1, -1, -1):
+def count_paths(node_cell, is_goal, edge_start, edge_dst, bits_step):
+    """
+    Count the paths below every node exactly, in multi-limb unsigned integers.
+
+    Returns ``(limb_start, limbs, used)``: node ``i`` owns the little-endian
+    uint64 limbs ``limbs[limb_start[i]:limb_start[i + 1]]``, as many as the
+    bound on its count asks for (the rule of
+    :func:`cellmap_planner.engine.common.count_bits`: a goal node counts 1
+    path, any other node has ``bits_step[d]`` bits more than its largest
+    successor, ``d`` its number of edges), so no carry can leave them.
+    ``used[i]`` limbs hold its count (the highest is non-zero, at least 1).
+    Nodes are taken in reverse topological order; a node's limb ``k`` is
+    the sum of its successors' limbs ``k`` plus the carry from ``k - 1``
+    (at most 8 terms: the carry fits one limb).
+    """
+    n = node_cell.shape[0]
+    bits = np.empty(n, dtype=np.int64)
+    for i in range(n - 1, -1, -1):
         if is_goal[node_cell[i]]:
-            counts[i] = 1
+            bits[i] = 1
             continue
-        s = 0
+        b = 0
         for e in range(edge_start[i], edge_start[i + 1]):
-            c = counts[edge_dst[e]]
-            if s > limit - c:
-                overflow = True
-                s = limit
-                break
-            s += c
-        counts[i] = s
-    return overflow
+            b = max(b, bits[edge_dst[e]])
+        bits[i] = b + bits_step[edge_start[i + 1] - edge_start[i]]
+    limb_start = np.empty(n + 1, dtype=np.int64)
+    limb_start[0] = 0
+    for i in range(n):
+        limb_start[i + 1] = limb_start[i] + max(1, (bits[i] + 63) // 64)
+    limbs = np.empty(limb_start[n], dtype=np.uint64)
+    used = np.empty(n, dtype=np.int64)
+    zero, one = np.uint64(0), np.uint64(1)
+    succ_at = np.empty(8, dtype=np.int64)
+    succ_used = np.empty(8, dtype=np.int64)
+    for i in range(n - 1, -1, -1):
+        s, end = limb_start[i], limb_start[i + 1]
+        if is_goal[node_cell[i]]:
+            limbs[s] = one
+            for k in range(s + 1, end):
+                limbs[k] = zero
+            used[i] = 1
+            continue
+        d = 0
+        width = 0
+        for e in range(edge_start[i], edge_start[i + 1]):
+            j = edge_dst[e]
+            succ_at[d] = limb_start[j]
+            succ_used[d] = used[j]
+            width = max(width, used[j])
+            d += 1
+        carry = zero
+        for k in range(width):
+            lo = carry
+            hi = zero
+            for t in range(d):
+                if k < succ_used[t]:
+                    x = limbs[succ_at[t] + k]
+                    lo += x
+                    if lo < x:
+                        hi += one
+            limbs[s + k] = lo
+            carry = hi
+        top = width
+        if carry != zero:
+            limbs[s + top] = carry
+            top += 1
+        for k in range(s + top, end):
+            limbs[k] = zero
+        while top > 1 and limbs[s + top - 1] == zero:
+            top -= 1
+        used[i] = max(top, 1)
+    return limb_start, limbs, used
 
 
 @numba.njit(cache=True, nogil=True)

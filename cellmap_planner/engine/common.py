@@ -8,8 +8,9 @@ Rules and helpers shared by every engine: one home each.
 - :func:`lex_less`: lexicographic comparison of label columns;
 - :class:`Dag`: the DAG of optimal labels a query explores, the one form
   that every engine's ``explore`` returns and ``count``/``routes`` take;
-- :func:`exact_counts`: path counts in Python integers, the fallback when
-  a fixed-width count may overflow.
+- :func:`count_bits` (:data:`BITS_STEP`): the bound on the bit length of
+  the exact path counts that sizes their fixed-width limbs, and
+  :func:`limbs_to_int`, their conversion to Python integers.
 """
 
 from dataclasses import dataclass
@@ -20,8 +21,8 @@ import numpy as np
 from ..conventions import label_dtype
 from ..errors import BuildCancelled, DatabaseTooLarge
 
-__all__ = ['Dag', 'Watch', 'exact_counts', 'index_dtype', 'lex_less', 'storage_dtype',
-           'working_dtype']
+__all__ = ['BITS_STEP', 'Dag', 'Watch', 'count_bits', 'index_dtype', 'lex_less',
+           'limbs_to_int', 'storage_dtype', 'working_dtype']
 
 # Seconds between two calls of the progress callback.
 PROGRESS_PERIOD = 0.25
@@ -133,19 +134,24 @@ class Dag:
         return len(self.node_ids)
 
 
-def exact_counts(dag, at_goal):
-    """
-    Return the number of paths below every node of ``dag`` as Python integers.
+#: Bits a node's path count may have beyond its largest successor's, by number of edges
+#: ``d`` (at most 8, one per move): ``ceil(log2(d))``, since d counts below ``2 ** b`` sum
+#: to less than ``2 ** (b + ceil(log2(d)))``.
+BITS_STEP = np.array([0, 0, 1, 2, 2, 3, 3, 3, 3], dtype=np.int64)
 
-    The one fallback of every engine when a fixed-width count may have
-    overflowed; ``at_goal[i]`` tells whether node ``i`` is at a goal cell.
+
+def count_bits(successor_bits, degree, at_goal):
     """
-    at_goal = np.asarray(at_goal).tolist()
-    edge_start, edge_dst = dag.edge_start.tolist(), dag.edge_dst.tolist()
-    counts = [0] * len(at_goal)
-    for i in range(len(at_goal) - 1, -1, -1):
-        if at_goal[i]:
-            counts[i] = 1
-        else:
-            counts[i] = sum(counts[j] for j in edge_dst[edge_start[i]:edge_start[i + 1]])
-    return counts
+    Return the bound on the bit length of path counts: the one rule of every engine.
+
+    A goal node counts one path (1 bit); any other node has at most
+    ``BITS_STEP[degree]`` bits more than its largest successor bound (0 bits
+    for no successor: no path).  Arrays, one entry per node.
+    """
+    return np.where(at_goal, 1, successor_bits + BITS_STEP[degree])
+
+
+def limbs_to_int(limbs):
+    """Return the Python integer of little-endian unsigned limbs (any unsigned dtype)."""
+    limbs = np.asarray(limbs)
+    return int.from_bytes(limbs.astype(limbs.dtype.newbyteorder('<')).tobytes(), 'little')

@@ -12,7 +12,8 @@ import time
 
 import numpy as np
 
-from .common import Dag, exact_counts, index_dtype, storage_dtype, Watch, working_dtype
+from .common import (BITS_STEP, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
+                     working_dtype)
 from .interface import Engine
 from ..graph import GridGraph
 from ..grid import validate_problem
@@ -349,12 +350,20 @@ def explore(offsets, columns, graph, root_ids, root_cells):
 
 
 def count_paths(dag, graph, nodes):
-    """Return the exact path counts of ``nodes`` (Python ints)."""
-    counts = np.empty(dag.num_nodes, dtype=np.int64)
-    if _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start, dag.edge_dst, counts):
-        exact = exact_counts(dag, graph.is_goal[dag.node_cells])
-        return [exact[i] for i in np.asarray(nodes).tolist()]
-    return counts[nodes].tolist()
+    """
+    Return the exact path counts of ``nodes`` (Python ints).
+
+    Every node gets the uint64 limbs its bound (:func:`~.common.count_bits`)
+    asks for; the kernel counts in them, and only the counts of ``nodes``
+    become Python integers.
+    """
+    limb_start, limbs, used = _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start,
+                                             dag.edge_dst, BITS_STEP)
+    counts = []
+    for i in np.asarray(nodes).tolist():
+        a = int(limb_start[i])
+        counts.append(limbs_to_int(limbs[a:a + int(used[i])]))
+    return counts
 
 
 def _resized(a, size):

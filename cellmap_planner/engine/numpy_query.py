@@ -2,15 +2,15 @@
 The numpy engine: its build (:mod:`.label_setting`) and its queries, vectorised.
 
 A query explores the DAG of optimal labels breadth first, one numpy batch
-per frontier; counts the paths band by band (labels whose ``f1 //
-min_step`` agree never depend on each other); and walks one route per root
-along first edges, all routes at once.
+per frontier; counts the paths exactly in vectorised multi-digit integers,
+band by band (labels whose ``f1 // min_step`` agree never depend on each
+other); and walks one route per root along first edges, all routes at once.
 """
 
 import numpy as np
 
 from . import label_setting
-from .common import Dag, exact_counts, lex_less
+from .common import count_bits, Dag, lex_less
 from .interface import Engine
 
 __all__ = ['NumpyEngine', 'count_paths', 'explore', 'find_labels', 'walk']
@@ -136,30 +136,63 @@ def _bands(dag, graph):
         yield int(bounds[k]), int(bounds[k + 1])
 
 
+# Digits of the numpy counts: 60 bits held in uint64, so that the sum of up to eight
+# digits (one per edge) and a carry cannot overflow before the carries are propagated.
+_DIGIT_BITS = 60
+_DIGIT_MASK = np.uint64((1 << _DIGIT_BITS) - 1)
+_SHIFT = np.uint64(_DIGIT_BITS)
+
+
 def count_paths(dag, graph, nodes):
     """
     Return the exact path counts of ``nodes`` (Python ints).
 
-    Counts go in int64 with a float64 shadow; if the shadow shows that int64
-    may have overflowed, the count is redone with Python integers.
+    Counts are fixed-width multi-digit unsigned integers, one row of digits
+    per node.  A first pass over the bands bounds every count
+    (:func:`~.common.count_bits`), which sizes the digits; the second adds,
+    for each band, the digits of the first, second, ... successor of its
+    nodes (no more digits than the band's bound needs) and propagates the
+    carries.  Only the counts of ``nodes`` become Python integers.
     """
+    n = dag.num_nodes
     at_goal = graph.is_goal[dag.node_cells]
-    counts = at_goal.astype(np.int64)
-    shadow = at_goal.astype(np.float64)
-    start, dst = dag.edge_start, dag.edge_dst
+    degree = np.diff(dag.edge_start)
+    # succ[i, t]: the t-th successor of node i, or n (a row of zeros) where it has none.
+    succ = np.full((n, max(1, int(degree.max(initial=0)))), n, dtype=np.int64)
+    edge_node = np.repeat(np.arange(n), degree)
+    succ[edge_node, np.arange(len(edge_node)) - dag.edge_start[edge_node]] = dag.edge_dst
+    bits = np.zeros(n + 1, dtype=np.int64)
+    bits[:n][at_goal] = 1
+    bands = []
     for a, b in _bands(dag, graph):
-        inner = np.flatnonzero(start[a + 1:b + 1] > start[a:b]) + a
+        inner = np.flatnonzero(degree[a:b]) + a
         if len(inner) == 0:
             continue
-        e0 = start[a]
-        seg = start[inner] - e0
-        succ = dst[e0:start[b]]
-        counts[inner] = np.add.reduceat(counts[succ], seg)
-        shadow[inner] = np.add.reduceat(shadow[succ], seg)
-    if shadow.max(initial=0.0) >= 2.0 ** 62:
-        exact = exact_counts(dag, at_goal)
-        return [exact[i] for i in np.asarray(nodes).tolist()]
-    return counts[nodes].tolist()
+        fan = succ[inner, :int(degree[inner].max())]
+        top = bits[fan].max(axis=1)
+        bits[inner] = count_bits(top, degree[inner], False)
+        bands.append((inner, fan, _digits_for(top.max()), _digits_for(bits[inner].max())))
+    digits = np.zeros((n + 1, _digits_for(bits.max(initial=1))), dtype=np.uint64)
+    digits[:n][at_goal, 0] = 1
+    for inner, fan, width_in, width in bands:
+        out = np.zeros((len(inner), width), dtype=np.uint64)
+        for t in range(fan.shape[1]):
+            out[:, :width_in] += digits[fan[:, t], :width_in]
+        # Carries, all digits at once: a few rounds (each carry is below 9, then 1).
+        while width > 1:
+            carry = out[:, :-1] >> _SHIFT
+            if not carry.any():
+                break
+            out[:, :-1] &= _DIGIT_MASK
+            out[:, 1:] += carry
+        digits[inner, :width] = out
+    return [sum(int(d) << (_DIGIT_BITS * k) for k, d in enumerate(row) if d)
+            for row in digits[np.asarray(nodes, dtype=np.int64)].tolist()]
+
+
+def _digits_for(bits):
+    """Return the number of digits that hold a count below ``2 ** bits`` (at least 1)."""
+    return max(1, -(-int(bits) // _DIGIT_BITS))
 
 
 def walk(dag, graph, nodes):
