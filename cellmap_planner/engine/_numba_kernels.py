@@ -178,108 +178,379 @@ def bi_run(st, g2min, cost, offset, step, qof, qstep, q_cell, q_f2, q_head, q_ta
     return code
 
 
+# Slot of a multi-objective build's state vector after NEED: the number of the first label
+# held by its working store.
+WBASE = 4
+# Above every cost value: the running minimum of an empty staircase.
+_ABOVE = np.iinfo(np.int64).max
+
+
 @numba.njit(cache=True, nogil=True)
-def multi_run(st, cost, offset, step, qof, qstep, receives, q_cell, q_vec, q_head, q_tail,
-              run_f1, run_end, r_head, r_tail, f_start, f_size, f_cap, pool, pool_used,
-              out_cell, out_vec, base, layer_f1, layer_end, pause):
+def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, slot, f_start,
+              f_size, f_cap, pool, pool_used, out_cell, out_vec, base, layer_f1, layer_end,
+              pause):
     """
     Settle layers of three or more objectives (see :func:`bi_run`).
+
+    Candidates are not queued: the layer of path length ``f1`` takes, for
+    every step length ``qstep[q]``, the labels settled in the layer of path
+    length ``f1 - qstep[q]`` (layer ``src_head[q]``, the next one that
+    queue ``q`` has not consumed) and moves them to their neighbours by the
+    moves of that step.  The labels one cell settles in one layer are a
+    *run*, in lexicographic order; a cell receives at most one run per move,
+    so its candidates of a layer are the merge of at most 8 runs, shifted by
+    its cost, and are never sorted.
+
+    The recent layers' labels are kept in a working store ``w_cell, w_vec``
+    (label ``i`` at ``i - st[WBASE]``), which drops the layers no queue
+    needs any more when it is full.
 
     ``pool`` holds, per cell, its truncated front (the cost components of
     the settled labels minus those weakly dominated by a later one) in a
     block ``pool[f_start[c] : f_start[c] + f_cap[c]]`` of which ``f_size[c]``
-    rows are used.  A full block moves to the end of the pool at twice the
-    size; the driver grows the pool when a layer could pass its end.
-    For two cost components a block is kept sorted by the first one (the
-    second then decreases), so a dominance check is one binary search.
+    rows are used, sorted lexicographically; a block that must grow moves
+    to the end of the pool at twice the size (or more), and the driver grows
+    the pool when a layer could pass its end.  With two cost components a
+    front is a staircase and a cell's layer is one linear merge of it with
+    the union of the runs (:func:`_union_runs`, :func:`_merge_front`); with
+    more, every candidate is checked against the front in merge order.
+    ``slot`` is -1 for every cell between layers.
     """
-    nq, cap = q_cell.shape
-    mask = cap - 1
-    ncost = q_vec.shape[2]
-    n, nl = st[LABELS], st[LAYERS]
+    nq = qstep.shape[0]
+    ncost = cost.shape[0]
+    n, nl, wbase = st[LABELS], st[LAYERS], st[WBASE]
     stop = n + pause
-    q_end = np.empty(nq, dtype=np.int64)
-    tail0 = np.empty(nq, dtype=np.int64)
-    run_next = np.empty(nq, dtype=np.int64)
+    wcap = w_cell.shape[0]
+    # Scratch of one layer, grown (rarely) when a layer needs more: the runs (next run of
+    # the same target, first and end label), the targets (cell, first run, candidates).
+    runs = np.empty((3, 1024), dtype=np.int64)
+    tgts = np.empty((3, 1024), dtype=np.int64)
+    # Scratch of one cell: two buffers for the union of its runs, the merged front.
+    rbuf = np.empty((2, 64, ncost), dtype=pool.dtype)
+    fbuf = np.empty((64, ncost), dtype=pool.dtype)
+    fnew = np.empty(64, dtype=np.bool_)
     code = DONE
     while True:
-        f1, m = _next_layer(run_f1, run_end, r_head, r_tail, q_head, q_end, True)
+        f1 = -1
+        for q in range(nq):
+            if src_head[q] < nl:
+                v = layer_f1[src_head[q]] + qstep[q]
+                if f1 < 0 or v < f1:
+                    f1 = v
         if f1 < 0:
             break
-        code = _room(st, q_head, q_tail, cap, r_head, r_tail, run_f1.shape[1], m,
-                     n - base + m, out_cell.shape[0], nl, layer_f1.shape[0])
-        if code != DONE:
-            break
-        # The layer's queue slots, in lexicographic order of (cell, costs): a candidate
-        # can then only be dominated by an earlier one or by a label of an earlier layer.
-        slot_q = np.empty(m, dtype=np.int64)
-        slot_i = np.empty(m, dtype=np.int64)
-        j = 0
+        # An upper bound of the candidates (and runs, and labels) of the layer.
+        bound = 0
         for q in range(nq):
-            for i in range(q_head[q], q_end[q]):
-                slot_q[j] = q
-                slot_i[j] = i & mask
-                j += 1
-        order = _layer_order(q_cell, q_vec, slot_q, slot_i)
-        # Pool rows the layer may take: a cell receiving j candidates doubles its block
-        # (see _insert) until it could hold f_size + j vectors.
+            h = src_head[q]
+            if h < nl and layer_f1[h] + qstep[q] == f1:
+                moves = 0
+                for d in range(8):
+                    if qof[d] == q:
+                        moves += 1
+                bound += moves * (layer_end[h] - (layer_end[h - 1] if h > 0 else 0))
+        if n - base + bound > out_cell.shape[0] or nl >= layer_f1.shape[0]:
+            st[NEED] = bound
+            code = GROW_OUT
+            break
+        if n - wbase + bound > wcap:
+            # Drop the layers every queue has consumed.
+            keep = n
+            for q in range(nq):
+                h = src_head[q]
+                if h < nl:
+                    keep = min(keep, layer_end[h - 1] if h > 0 else 0)
+            for i in range(keep - wbase, n - wbase):
+                w_cell[i - (keep - wbase)] = w_cell[i]
+                for a in range(ncost):
+                    w_vec[a, i - (keep - wbase)] = w_vec[a, i]
+            wbase = keep
+            if n - wbase + bound > wcap:
+                st[NEED] = n - wbase + bound
+                code = GROW_RING
+                break
+        if bound > runs.shape[1]:
+            runs = np.empty((3, max(bound, 2 * runs.shape[1])), dtype=np.int64)
+            tgts = np.empty((3, runs.shape[1]), dtype=np.int64)
+        # The runs, linked per target cell.
+        nr = 0
+        nt = 0
+        for q in range(nq):
+            h = src_head[q]
+            if h >= nl or layer_f1[h] + qstep[q] != f1:
+                continue
+            i = (layer_end[h - 1] if h > 0 else 0) - wbase
+            end = layer_end[h] - wbase
+            while i < end:
+                c = w_cell[i]
+                j = i + 1
+                while j < end and w_cell[j] == c:
+                    j += 1
+                for d in range(8):
+                    if qof[d] != q:
+                        continue
+                    p = c + offset[d]
+                    if not receives[p]:
+                        continue
+                    t = slot[p]
+                    if t < 0:
+                        t = nt
+                        nt += 1
+                        slot[p] = t
+                        tgts[0, t] = p
+                        tgts[1, t] = -1
+                        tgts[2, t] = 0
+                    runs[0, nr] = tgts[1, t]
+                    runs[1, nr] = i
+                    runs[2, nr] = j
+                    tgts[1, t] = nr
+                    tgts[2, t] += j - i
+                    nr += 1
+                i = j
+        # Pool rows the layer may take: a cell receiving k candidates doubles its block
+        # until it could hold f_size + k vectors.
         need = pool_used[0]
-        i = 0
-        while i < m:
-            c = q_cell[slot_q[order[i]], slot_i[order[i]]]
-            j = i
-            while j < m and q_cell[slot_q[order[j]], slot_i[order[j]]] == c:
-                j += 1
-            size_cap = f_cap[c]
-            while f_size[c] + (j - i) > size_cap:
+        most = 0
+        for t in range(nt):
+            p, k = tgts[0, t], tgts[2, t]
+            size_cap = f_cap[p]
+            while f_size[p] + k > size_cap:
                 size_cap = max(4, 2 * size_cap)
                 need += size_cap
-            i = j
+            most = max(most, f_size[p] + k)
         if need > pool.shape[0]:
+            for t in range(nt):
+                slot[tgts[0, t]] = -1
             st[NEED] = need
             code = GROW_POOL
             break
+        if most > fbuf.shape[0]:
+            size = max(most, 2 * fbuf.shape[0])
+            rbuf = np.empty((2, size, ncost), dtype=pool.dtype)
+            fbuf = np.empty((size, ncost), dtype=pool.dtype)
+            fnew = np.empty(size, dtype=np.bool_)
+        for q in range(nq):
+            h = src_head[q]
+            if h < nl and layer_f1[h] + qstep[q] == f1:
+                src_head[q] = h + 1
         start_n = n
-        for i in range(m):
-            q, k = slot_q[order[i]], slot_i[order[i]]
-            c = q_cell[q, k]
-            vec = q_vec[q, k]
-            if _dominated(pool, f_start[c], f_size[c], vec):
+        for t in range(nt):
+            p = tgts[0, t]
+            slot[p] = -1
+            if ncost == 2:
+                side, m = _union_runs(w_vec, runs, tgts[1, t], cost[0, p], cost[1, p], rbuf)
+                nf = _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m,
+                                  fbuf, fnew)
+                for i in range(nf):
+                    if fnew[i]:
+                        out_cell[n - base] = p
+                        w_cell[n - wbase] = p
+                        for a in range(2):
+                            out_vec[a, n - base] = fbuf[i, a]
+                            w_vec[a, n - wbase] = fbuf[i, a]
+                        n += 1
                 continue
-            _insert(pool, f_start, f_size, f_cap, pool_used, c, vec)
-            out_cell[n - base] = c
-            for a in range(ncost):
-                out_vec[a, n - base] = vec[a]
-            n += 1
-        _take_layer(r_head, q_head, q_end)
+            side, m = _merge_runs(w_vec, runs, tgts[1, t], cost[:, p], rbuf)
+            for i in range(m):
+                vec = rbuf[side, i]
+                if _dominated(pool, f_start[p], f_size[p], vec):
+                    continue
+                _insert(pool, f_start, f_size, f_cap, pool_used, p, vec)
+                out_cell[n - base] = p
+                w_cell[n - wbase] = p
+                for a in range(ncost):
+                    out_vec[a, n - base] = vec[a]
+                    w_vec[a, n - wbase] = vec[a]
+                n += 1
         if n == start_n:
             continue
-        for q in range(nq):
-            tail0[q] = q_tail[q]
-            run_next[q] = f1 + qstep[q]
-        for j in range(start_n - base, n - base):
-            c = out_cell[j]
-            for d in range(8):
-                p = c + offset[d]
-                if not receives[p]:
-                    continue
-                q = qof[d]
-                k = q_tail[q] & mask
-                for a in range(ncost):
-                    q_vec[q, k, a] = out_vec[a, j] + cost[a, p]
-                if _dominated(pool, f_start[p], f_size[p], q_vec[q, k]):
-                    continue
-                q_cell[q, k] = p
-                q_tail[q] += 1
-        _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
         layer_f1[nl] = f1
         layer_end[nl] = n
         nl += 1
         if n >= stop:
             code = PAUSE
             break
-    st[LABELS], st[LAYERS] = n, nl
+    st[LABELS], st[LAYERS], st[WBASE] = n, nl, wbase
     return code
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _union_runs(w_vec, runs, r, c0, c1, rbuf):
+    """
+    Return ``(side, m)``: the union of a target's runs is in ``rbuf[side, :m]``.
+
+    Runs of two cost components are staircases (component 0 rising,
+    component 1 falling); their union, shifted by the target's cost
+    ``(c0, c1)``, keeps in lexicographic order the vectors not weakly
+    dominated by an earlier one: a running minimum of component 1.
+    """
+    side, m = 0, 0
+    first = True
+    while r >= 0:
+        a, b = runs[1, r], runs[2, r]
+        r = runs[0, r]
+        if first:
+            for j in range(a, b):
+                rbuf[0, j - a, 0] = w_vec[0, j] + c0
+                rbuf[0, j - a, 1] = w_vec[1, j] + c1
+            m = b - a
+            first = False
+            continue
+        src, dst = side, 1 - side
+        i, j, o = 0, a, 0
+        best = _ABOVE
+        while i < m and j < b:
+            x0, x1 = rbuf[src, i, 0], rbuf[src, i, 1]
+            y0, y1 = w_vec[0, j] + c0, w_vec[1, j] + c1
+            if x0 < y0 or (x0 == y0 and x1 <= y1):
+                i += 1
+            else:
+                x0, x1 = y0, y1
+                j += 1
+            if x1 < best:
+                rbuf[dst, o, 0] = x0
+                rbuf[dst, o, 1] = x1
+                o += 1
+                best = x1
+        # What remains of either is a staircase: past its first survivor all survive.
+        while i < m and rbuf[src, i, 1] >= best:
+            i += 1
+        while i < m:
+            rbuf[dst, o, 0] = rbuf[src, i, 0]
+            rbuf[dst, o, 1] = rbuf[src, i, 1]
+            o += 1
+            i += 1
+        while j < b and w_vec[1, j] + c1 >= best:
+            j += 1
+        while j < b:
+            rbuf[dst, o, 0] = w_vec[0, j] + c0
+            rbuf[dst, o, 1] = w_vec[1, j] + c1
+            o += 1
+            j += 1
+        side, m = dst, o
+    return side, m
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf, fnew):
+    """
+    Merge the staircase ``rbuf[side, :m]`` of candidates into the front of cell ``p``.
+
+    Front and candidates are merged in lexicographic order (a front vector
+    before an equal candidate) keeping the vectors below the running
+    minimum of component 1: a candidate is settled when it survives, a front
+    vector dropped when it does not.  The merged part of the front from the
+    first candidate on is returned in ``fbuf[:k]`` (``fnew`` marks the new
+    vectors); the front before it is not touched, and after the last
+    candidate it only shifts.  Return ``k``.
+    """
+    s, size = f_start[p], f_size[p]
+    end = s + size
+    x0, x1 = rbuf[side, 0, 0], rbuf[side, 0, 1]
+    lo, hi = s, end
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if pool[mid, 0] < x0 or (pool[mid, 0] == x0 and pool[mid, 1] <= x1):
+            lo = mid + 1
+        else:
+            hi = mid
+    a = lo
+    best = pool[a - 1, 1] if a > s else _ABOVE
+    i, k = a, 0
+    for e in range(m):
+        x0, x1 = rbuf[side, e, 0], rbuf[side, e, 1]
+        while i < end and (pool[i, 0] < x0 or (pool[i, 0] == x0 and pool[i, 1] <= x1)):
+            if pool[i, 1] < best:
+                fbuf[k, 0] = pool[i, 0]
+                fbuf[k, 1] = pool[i, 1]
+                fnew[k] = False
+                k += 1
+                best = pool[i, 1]
+            i += 1
+        if x1 < best:
+            fbuf[k, 0] = x0
+            fbuf[k, 1] = x1
+            fnew[k] = True
+            k += 1
+            best = x1
+    while i < end and pool[i, 1] >= best:
+        i += 1
+    # The front becomes pool[s:a], fbuf[:k], pool[i:end].
+    tail = end - i
+    new_size = (a - s) + k + tail
+    if new_size > f_cap[p]:
+        new_cap = f_cap[p]
+        while new_cap < new_size:
+            new_cap = max(4, 2 * new_cap)
+        ns = pool_used[0]
+        pool_used[0] = ns + new_cap
+        for j in range(a - s):
+            pool[ns + j, 0] = pool[s + j, 0]
+            pool[ns + j, 1] = pool[s + j, 1]
+        for j in range(tail):
+            pool[ns + a - s + k + j, 0] = pool[i + j, 0]
+            pool[ns + a - s + k + j, 1] = pool[i + j, 1]
+        a = ns + a - s
+        s = ns
+        f_start[p] = ns
+        f_cap[p] = new_cap
+    elif a + k > i:
+        for j in range(tail - 1, -1, -1):
+            pool[a + k + j, 0] = pool[i + j, 0]
+            pool[a + k + j, 1] = pool[i + j, 1]
+    elif a + k < i:
+        for j in range(tail):
+            pool[a + k + j, 0] = pool[i + j, 0]
+            pool[a + k + j, 1] = pool[i + j, 1]
+    for j in range(k):
+        pool[a + j, 0] = fbuf[j, 0]
+        pool[a + j, 1] = fbuf[j, 1]
+    f_size[p] = new_size
+    return k
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _merge_runs(w_vec, runs, r, shift, rbuf):
+    """
+    Return ``(side, m)``: a target's runs, shifted by its cost, merged into ``rbuf[side, :m]``.
+
+    Lexicographic order, duplicates kept (they are dominated when checked).
+    """
+    ncost = w_vec.shape[0]
+    side, m = 0, 0
+    first = True
+    while r >= 0:
+        a, b = runs[1, r], runs[2, r]
+        r = runs[0, r]
+        if first:
+            for j in range(a, b):
+                for k in range(ncost):
+                    rbuf[0, j - a, k] = w_vec[k, j] + shift[k]
+            m = b - a
+            first = False
+            continue
+        src, dst = side, 1 - side
+        i, j, o = 0, a, 0
+        while i < m or j < b:
+            take_i = j >= b
+            if i < m and j < b:
+                take_i = True
+                for k in range(ncost):
+                    y = w_vec[k, j] + shift[k]
+                    if rbuf[src, i, k] != y:
+                        take_i = rbuf[src, i, k] < y
+                        break
+            if take_i:
+                for k in range(ncost):
+                    rbuf[dst, o, k] = rbuf[src, i, k]
+                i += 1
+            else:
+                for k in range(ncost):
+                    rbuf[dst, o, k] = w_vec[k, j] + shift[k]
+                j += 1
+            o += 1
+        side, m = dst, o
+    return side, m
 
 
 @numba.njit(cache=True, nogil=True)
@@ -337,19 +608,6 @@ def _layer_order(q_cell, q_vec, slot_q, slot_i):
 def _dominated(pool, start, size, vec):
     """Return True when a vector of the block is weakly below ``vec`` in every component."""
     ncost = vec.shape[0]
-    if size == 0:
-        return False
-    if ncost == 2:
-        # Sorted by component 0 ascending (component 1 descending): only the last
-        # entry whose component 0 is <= vec[0] can dominate.
-        lo, hi = start, start + size
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if pool[mid, 0] <= vec[0]:
-                lo = mid + 1
-            else:
-                hi = mid
-        return lo > start and pool[lo - 1, 1] <= vec[1]
     for i in range(start, start + size):
         ok = True
         for k in range(ncost):
@@ -366,39 +624,6 @@ def _insert(pool, f_start, f_size, f_cap, pool_used, c, vec):
     """Add ``vec`` (not dominated) to the front of cell ``c``, dropping what it makes redundant."""
     ncost = vec.shape[0]
     s, size = f_start[c], f_size[c]
-    if ncost == 2:
-        # Staircase: the vectors vec weakly dominates are the run from the first one
-        # with component 0 >= vec[0] while component 1 >= vec[1].
-        lo, hi = s, s + size
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if pool[mid, 0] < vec[0]:
-                lo = mid + 1
-            else:
-                hi = mid
-        end = lo
-        while end < s + size and pool[end, 1] >= vec[1]:
-            end += 1
-        gone = end - lo
-        if gone == 0 and size == f_cap[c]:
-            old = s
-            s = _move_block(pool, f_start, f_cap, pool_used, c, size)
-            lo = s + (lo - old)
-        tail = s + size
-        if gone == 0:
-            # Open one row at lo.
-            for i in range(tail, lo, -1):
-                pool[i, 0] = pool[i - 1, 0]
-                pool[i, 1] = pool[i - 1, 1]
-        elif gone > 1:
-            # Close gone - 1 rows after lo.
-            for i in range(end, tail):
-                pool[i - gone + 1, 0] = pool[i, 0]
-                pool[i - gone + 1, 1] = pool[i, 1]
-        pool[lo, 0] = vec[0]
-        pool[lo, 1] = vec[1]
-        f_size[c] = size + 1 - gone
-        return
     # Compact away the entries vec makes redundant (order is kept).
     w = s
     for i in range(s, s + size):

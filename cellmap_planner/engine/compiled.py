@@ -260,29 +260,42 @@ def _build_multi(graph, watch):
     buffers.cell[:len(goals)] = goals
     buffers.vec[:, :len(goals)] = cost[:, goals]
     buffers.layer_f1[0], buffers.layer_end[0] = 0, len(goals)
+    # One queue per distinct step length; the goals' labels are layer 0 of the working store.
+    qstep = np.unique(graph.step).astype(np.int64)
+    qof = np.searchsorted(qstep, graph.step).astype(np.int64)
+    store = max(1 << 16, 2 * len(goals))
     w = {
-        'queues': _Queues(graph, [(ct, ()), (vt, (ncost,))]),
+        'src_head': np.zeros(len(qstep), dtype=np.int64),
+        'w_cell': np.empty(store, dtype=ct),
+        'w_vec': np.empty((ncost, store), dtype=vt),
+        'slot': np.full(graph.size, -1, dtype=np.int64),
         'f_start': np.zeros(graph.size, dtype=np.int64),
         'f_size': np.zeros(graph.size, dtype=np.int64),
         'f_cap': np.zeros(graph.size, dtype=np.int64),
         'pool': np.empty((max(1 << 16, 16 * n_free), ncost), dtype=vt),
         'pool_used': np.zeros(1, dtype=np.int64),
     }
-    _seed(graph, w['queues'], cost[:, goals].astype(np.int64),
-          lambda to, vec: graph.receives[to])
-    st = np.array([len(goals), 1, 0, 0], dtype=np.int64)
-    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    w['w_cell'][:len(goals)] = goals
+    w['w_vec'][:, :len(goals)] = cost[:, goals]
+    st = np.array([len(goals), 1, 0, 0, 0], dtype=np.int64)
+    offset = graph.offset.astype(np.int64)
 
     def run(pause):
-        q, b = w['queues'], buffers
-        return _k.multi_run(st, cost, offset, step, q.qof, q.qstep, graph.receives,
-                            *q.kernel_args(), w['f_start'], w['f_size'], w['f_cap'],
-                            w['pool'], w['pool_used'], b.cell, b.vec, b.base, b.layer_f1,
-                            b.layer_end, pause)
+        b = buffers
+        return _k.multi_run(st, cost, offset, qof, qstep, graph.receives, w['src_head'],
+                            w['w_cell'], w['w_vec'], w['slot'], w['f_start'], w['f_size'],
+                            w['f_cap'], w['pool'], w['pool_used'], b.cell, b.vec, b.base,
+                            b.layer_f1, b.layer_end, pause)
 
     def grow(code):
         if code == _k.GROW_RING:
-            w['queues'].grow(st[_k.NEED])
+            # The working store of recent layers: keep its first n - WBASE labels.
+            used = int(st[_k.LABELS] - st[_k.WBASE])
+            size = max(2 * len(w['w_cell']), int(st[_k.NEED]))
+            for key in ('w_cell', 'w_vec'):
+                old = w[key]
+                w[key] = np.empty(old.shape[:-1] + (size,), dtype=old.dtype)
+                w[key][..., :used] = old[..., :used]
             return
         if code == _k.GROW_OUT:
             buffers.grow(st)
