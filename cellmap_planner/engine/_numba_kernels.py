@@ -228,7 +228,6 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
     # Scratch of one cell: two buffers for the union of its runs, the merged front.
     rbuf = np.empty((2, 64, ncost), dtype=pool.dtype)
     fbuf = np.empty((64, ncost), dtype=pool.dtype)
-    fnew = np.empty(64, dtype=np.bool_)
     code = DONE
     while True:
         f1 = -1
@@ -328,7 +327,6 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
             size = max(most, 2 * fbuf.shape[0])
             rbuf = np.empty((2, size, ncost), dtype=pool.dtype)
             fbuf = np.empty((size, ncost), dtype=pool.dtype)
-            fnew = np.empty(size, dtype=np.bool_)
         for q in range(nq):
             h = src_head[q]
             if h < nl and layer_f1[h] + qstep[q] == f1:
@@ -339,16 +337,8 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
             slot[p] = -1
             if ncost == 2:
                 side, m = _union_runs(w_vec, runs, tgts[1, t], cost[0, p], cost[1, p], rbuf)
-                nf = _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m,
-                                  fbuf, fnew)
-                for i in range(nf):
-                    if fnew[i]:
-                        out_cell[n - base] = p
-                        w_cell[n - wbase] = p
-                        for a in range(2):
-                            out_vec[a, n - base] = fbuf[i, a]
-                            w_vec[a, n - wbase] = fbuf[i, a]
-                        n += 1
+                n = _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf,
+                                 out_cell, out_vec, n - base, w_cell, w_vec, n - wbase) + n
                 continue
             side, m = _merge_runs(w_vec, runs, tgts[1, t], cost[:, p], rbuf)
             for i in range(m):
@@ -432,17 +422,18 @@ def _union_runs(w_vec, runs, r, c0, c1, rbuf):
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf, fnew):
+def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf, out_cell,
+                 out_vec, o, w_cell, w_vec, wo):
     """
     Merge the staircase ``rbuf[side, :m]`` of candidates into the front of cell ``p``.
 
     Front and candidates are merged in lexicographic order (a front vector
     before an equal candidate) keeping the vectors below the running
-    minimum of component 1: a candidate is settled when it survives, a front
-    vector dropped when it does not.  The merged part of the front from the
-    first candidate on is returned in ``fbuf[:k]`` (``fnew`` marks the new
-    vectors); the front before it is not touched, and after the last
-    candidate it only shifts.  Return ``k``.
+    minimum of component 1: a candidate that survives is settled (written
+    at ``out_*[o]`` and ``w_*[wo]`` on), a front vector that does not is
+    dropped.  The front before the first candidate is not touched, the
+    merged part goes through ``fbuf``, and what follows only shifts.
+    Return the number of labels settled.
     """
     s, size = f_start[p], f_size[p]
     end = s + size
@@ -456,23 +447,28 @@ def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf
             hi = mid
     a = lo
     best = pool[a - 1, 1] if a > s else _ABOVE
-    i, k = a, 0
+    i, k, settled = a, 0, 0
     for e in range(m):
         x0, x1 = rbuf[side, e, 0], rbuf[side, e, 1]
         while i < end and (pool[i, 0] < x0 or (pool[i, 0] == x0 and pool[i, 1] <= x1)):
             if pool[i, 1] < best:
                 fbuf[k, 0] = pool[i, 0]
                 fbuf[k, 1] = pool[i, 1]
-                fnew[k] = False
                 k += 1
                 best = pool[i, 1]
             i += 1
         if x1 < best:
             fbuf[k, 0] = x0
             fbuf[k, 1] = x1
-            fnew[k] = True
             k += 1
             best = x1
+            out_cell[o + settled] = p
+            out_vec[0, o + settled] = x0
+            out_vec[1, o + settled] = x1
+            w_cell[wo + settled] = p
+            w_vec[0, wo + settled] = x0
+            w_vec[1, wo + settled] = x1
+            settled += 1
     while i < end and pool[i, 1] >= best:
         i += 1
     # The front becomes pool[s:a], fbuf[:k], pool[i:end].
@@ -491,7 +487,6 @@ def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf
             pool[ns + a - s + k + j, 0] = pool[i + j, 0]
             pool[ns + a - s + k + j, 1] = pool[i + j, 1]
         a = ns + a - s
-        s = ns
         f_start[p] = ns
         f_cap[p] = new_cap
     elif a + k > i:
@@ -506,7 +501,7 @@ def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf
         pool[a + j, 0] = fbuf[j, 0]
         pool[a + j, 1] = fbuf[j, 1]
     f_size[p] = new_size
-    return k
+    return settled
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
