@@ -238,7 +238,7 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
                     f1 = v
         if f1 < 0:
             break
-        # An upper bound of the candidates (and runs, and labels) of the layer.
+        # An upper bound of the runs and candidates of the layer.
         bound = 0
         for q in range(nq):
             h = src_head[q]
@@ -248,10 +248,6 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
                     if qof[d] == q:
                         moves += 1
                 bound += moves * (layer_end[h] - (layer_end[h - 1] if h > 0 else 0))
-        if n - base + bound > out_cell.shape[0] or nl >= layer_f1.shape[0]:
-            st[NEED] = bound
-            code = GROW_OUT
-            break
         if n - wbase + bound > wcap:
             # Drop the layers every queue has consumed.
             keep = n
@@ -274,6 +270,7 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
         # The runs, linked per target cell.
         nr = 0
         nt = 0
+        cands = 0
         for q in range(nq):
             h = src_head[q]
             if h >= nl or layer_f1[h] + qstep[q] != f1:
@@ -304,6 +301,7 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
                     runs[2, nr] = j
                     tgts[1, t] = nr
                     tgts[2, t] += j - i
+                    cands += j - i
                     nr += 1
                 i = j
         # Pool rows the layer may take: a cell receiving k candidates doubles its block
@@ -317,11 +315,15 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
                 size_cap = max(4, 2 * size_cap)
                 need += size_cap
             most = max(most, f_size[p] + k)
-        if need > pool.shape[0]:
-            for t in range(nt):
-                slot[tgts[0, t]] = -1
+        if n - base + cands > out_cell.shape[0] or nl >= layer_f1.shape[0]:
+            st[NEED] = cands
+            code = GROW_OUT
+        elif need > pool.shape[0]:
             st[NEED] = need
             code = GROW_POOL
+        if code != DONE:
+            for t in range(nt):
+                slot[tgts[0, t]] = -1
             break
         if most > fbuf.shape[0]:
             size = max(most, 2 * fbuf.shape[0])

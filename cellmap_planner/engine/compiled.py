@@ -248,6 +248,12 @@ def _build_bi(graph, watch):
     return buffers.to_csr(graph, st)
 
 
+# First capacities of a multi-objective build: labels of its working store of recent layers,
+# and rows of its pool of fronts (at least 16 per free cell).
+_STORE_LABELS = 1 << 16
+_POOL_ROWS = 1 << 16
+
+
 def _build_multi(graph, watch):
     ncost = graph.cost.shape[0]
     n_free = int(graph.free.sum())
@@ -263,7 +269,7 @@ def _build_multi(graph, watch):
     # One queue per distinct step length; the goals' labels are layer 0 of the working store.
     qstep = np.unique(graph.step).astype(np.int64)
     qof = np.searchsorted(qstep, graph.step).astype(np.int64)
-    store = max(1 << 16, 2 * len(goals))
+    store = max(_STORE_LABELS, len(goals))
     w = {
         'src_head': np.zeros(len(qstep), dtype=np.int64),
         'w_cell': np.empty(store, dtype=ct),
@@ -272,7 +278,7 @@ def _build_multi(graph, watch):
         'f_start': np.zeros(graph.size, dtype=np.int64),
         'f_size': np.zeros(graph.size, dtype=np.int64),
         'f_cap': np.zeros(graph.size, dtype=np.int64),
-        'pool': np.empty((max(1 << 16, 16 * n_free), ncost), dtype=vt),
+        'pool': np.empty((max(_POOL_ROWS, 16 * n_free), ncost), dtype=vt),
         'pool_used': np.zeros(1, dtype=np.int64),
     }
     w['w_cell'][:len(goals)] = goals
