@@ -50,7 +50,7 @@ def anti_correlated(rng, n, top):
 
 
 def random_grid(rng, n_layers, side=12):
-    """Return ``(free, costs, goals, straight, diagonal)`` of a random problem up to side x side."""
+    """Return ``(free, costs, goals, straight, diagonal)``, sides at most ``side`` cells."""
     h, w = (int(x) for x in rng.integers(1, side + 1, size=2))
     free = rng.random((h, w)) >= rng.uniform(0.0, 0.4)
     if not free.any():
