@@ -194,16 +194,17 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
 
     Candidates are not queued: the layer of path length ``f1`` takes, for
     every step length ``qstep[q]``, the labels settled in the layer of path
-    length ``f1 - qstep[q]`` (layer ``src_head[q]``, the next one that
-    queue ``q`` has not consumed) and moves them to their neighbours by the
-    moves of that step.  The labels one cell settles in one layer are a
-    *run*, in lexicographic order; a cell receives at most one run per move,
-    so its candidates of a layer are the merge of at most 8 runs, shifted by
-    its cost, and are never sorted.
+    length ``f1 - qstep[q]`` (layer ``src_head[q]``: the first layer that
+    step ``q`` has not moved yet) and moves them to their neighbours by the
+    moves ``d`` of that step (``qof[d] == q``).  The labels one cell settles
+    in one layer are a *run*, in lexicographic order; a cell receives at
+    most one run per move, so its candidates of a layer are the merge of at
+    most 8 runs, shifted by its cost, and are never sorted, queued or
+    checked twice.
 
     The recent layers' labels are kept in a working store ``w_cell, w_vec``
-    (label ``i`` at ``i - st[WBASE]``), which drops the layers no queue
-    needs any more when it is full.
+    (label ``i`` at ``i - st[WBASE]``), which drops the layers every step
+    has moved when it is full; GROW_RING asks the driver for a larger one.
 
     ``pool`` holds, per cell, its truncated front (the cost components of
     the settled labels minus those weakly dominated by a later one) in a
@@ -249,7 +250,7 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
                         moves += 1
                 bound += moves * (layer_end[h] - (layer_end[h - 1] if h > 0 else 0))
         if n - wbase + bound > wcap:
-            # Drop the layers every queue has consumed.
+            # Drop the layers every step has moved.
             keep = n
             for q in range(nq):
                 h = src_head[q]

@@ -266,7 +266,7 @@ def _build_multi(graph, watch):
     buffers.cell[:len(goals)] = goals
     buffers.vec[:, :len(goals)] = cost[:, goals]
     buffers.layer_f1[0], buffers.layer_end[0] = 0, len(goals)
-    # One queue per distinct step length; the goals' labels are layer 0 of the working store.
+    # Moves by step length (as _Queues); the goals' labels are layer 0 of the working store.
     qstep = np.unique(graph.step).astype(np.int64)
     qof = np.searchsorted(qstep, graph.step).astype(np.int64)
     store = max(_STORE_LABELS, len(goals))
