@@ -209,13 +209,14 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
     ``pool`` holds, per cell, its truncated front (the cost components of
     the settled labels minus those weakly dominated by a later one) in a
     block ``pool[f_start[c] : f_start[c] + f_cap[c]]`` of which ``f_size[c]``
-    rows are used, sorted lexicographically; a block that must grow moves
-    to the end of the pool at twice the size (or more), and the driver grows
-    the pool when a layer could pass its end.  With two cost components a
-    front is a staircase and a cell's layer is one linear merge of it with
-    the union of the runs (:func:`_union_runs`, :func:`_merge_front`); with
-    more, every candidate is checked against the front in merge order.
-    ``slot`` is -1 for every cell between layers.
+    rows are used; a block that must grow moves to the end of the pool at
+    twice the size (or more), and the driver grows the pool when a layer
+    could pass its end.  With two cost components a front is a staircase,
+    sorted, and a cell's layer is one linear merge of it with the union of
+    the runs (:func:`_union_runs`, :func:`_merge_front`); with more, the
+    runs are merged in lexicographic order and every candidate is checked
+    against the front (in insertion order), as it stands after the earlier
+    ones.  ``slot`` is -1 for every cell between layers.
     """
     nq = qstep.shape[0]
     ncost = cost.shape[0]
