@@ -49,15 +49,16 @@ import traceback
 import numpy as np
 
 from .database import build_database, database_fingerprint
-from .errors import (BuildCancelled, DatabaseTooLarge, InvalidGoal, InvalidGrid,
-                     InvalidParameter, NAV2_TIMEOUT, NoValidPath, PlannerError)
+from .errors import (BuildCancelled, DatabaseTooLarge, GridTooLarge, InvalidGoal, InvalidGrid,
+                     InvalidParameter, NotReady, NoValidPath, PlannerError, PlannerTimedOut,
+                     RequestDropped)
 from .grid import as_cells
 
 __all__ = [
     'BuildResult', 'BuildWorker', 'COST_FORMATS', 'Composition', 'DatabaseBuilder', 'Event',
     'GridInput', 'GridRules', 'Goal', 'KernelWarmup', 'NAV2_COSTMAP_INSCRIBED',
-    'NAV2_COSTMAP_LETHAL', 'NotReady', 'Outcome', 'PlanningService', 'Provenance', 'Request',
-    'RequestDropped', 'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
+    'NAV2_COSTMAP_LETHAL', 'Outcome', 'PlanningService', 'Provenance', 'Request',
+    'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
     'inputs_text', 'nav2_costmap_layer', 'parse_inputs', 'precompile', 'saturating_float',
 ]
 
@@ -71,17 +72,6 @@ COST_FORMATS = ('occupancy', 'nav2_costmap')
 
 _GRID_MIN, _GRID_MAX = -1, 100
 _MAX_GOALS_SHOWN = 4
-
-
-# Until errors.py holds every error class (issue 10), the two the service raises live here.
-class NotReady(PlannerError):
-    """A request could not be answered: no database of the current inputs (in time)."""
-
-    error_code = NAV2_TIMEOUT
-
-
-class RequestDropped(PlannerError):
-    """A waiting request was dropped because the request queue was full."""
 
 
 # --------------------------------------------------------------------------- plain data
@@ -116,8 +106,8 @@ class GridInput:
     ----------
     geometry : GridGeometry
         Its placement (``width``, ``height``, ``resolution``, ``frame_id``,
-        ``shape``, ``same_as()``, ``describe()``), as
-        :class:`cellmap_planner.ros.convert.GridGeometry`.
+        ``shape``, ``same_as()``, ``describe()``): a
+        :class:`cellmap_planner.geometry.GridGeometry`.
     data : ndarray of int, shape (height, width)
         The values as in ``OccupancyGrid.data``: -1 (unknown) or 0..100.
     stamp : Stamp
@@ -537,8 +527,8 @@ def _check_grid(grid, name, max_cells):
     if width < 1 or height < 1:
         raise InvalidGrid(f'{name}: the grid is empty ({width} x {height} cells)')
     if max_cells is not None and width * height > max_cells:
-        raise InvalidGrid(f'{name}: {width} x {height} = {width * height} cells exceed the '
-                          f'max_cells limit of {max_cells}')
+        raise GridTooLarge(f'{name}: {width} x {height} = {width * height} cells exceed the '
+                           f'max_cells limit of {max_cells}')
     if not (math.isfinite(res) and res > 0.0):
         raise InvalidGrid(f'{name}: resolution must be a positive number [m], got {res}')
     if not all(math.isfinite(v) for v in origin):
@@ -935,7 +925,7 @@ class PlanningService:
                 self._waiting.remove(req)
                 why = self._reason or ('building' if self._pending or self._building
                                        else 'no database')
-                self._finish(Outcome(req, error=NotReady(
+                self._finish(Outcome(req, error=PlannerTimedOut(
                     f'{req.source}: no database of the current map and goal within '
                     f'{req.timeout if req.timeout is not None else self.config.request_timeout:g}'
                     f' s ({why})')))

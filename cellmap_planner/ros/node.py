@@ -64,9 +64,11 @@ What an answer carries (documented for clients):
 
 Each field of an answer is converted on its own: one that cannot be
 converted is reported and the others are published.  Paths and markers go
-out as CDR bytes written by :func:`~cellmap_planner.ros.convert.serialize_path`
-and :func:`~cellmap_planner.ros.convert.serialize_markers` (message objects
-of thousands of poses would cost 20 times more).
+out as CDR bytes written by :mod:`cellmap_planner.ros.fast_cdr` (message
+objects of thousands of poses would cost 20 times more); at *configure*
+:func:`~cellmap_planner.ros.fast_cdr.verify` compares them with rclpy's own
+serialisation, and on any difference the node logs a warning and publishes
+message objects instead (``diagnostics``: ``answer_writer``).
 
 Threads: callbacks run in a pool of three threads (inputs; requests, which
 are only handed over; get_plan, which waits); answers are computed and
@@ -114,13 +116,15 @@ from visualization_msgs.msg import MarkerArray
 from . import params
 from .convert import (clear_markers, cost_layer, coverage_to_grid, database_tag, decode_grid,
                       diagnostic_array, front_to_array, goal_cells, grid_from_array,
-                      occupancy_to_free, pose_to_cell, route_markers, route_to_path,
-                      serialize_markers, serialize_path)
-from ..errors import DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, PlannerError
+                      pose_to_cell, route_markers, route_to_path)
+from .fast_cdr import Writers
+from ..conventions import occupancy_to_free
+from ..errors import (DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, NotReady,
+                      PlannerError, PlannerTimedOut)
 from ..selection import select_route
 from ..service import (BuildWorker, DatabaseBuilder, exact_decimal, Goal, GridInput, GridRules,
-                       inputs_text, KernelWarmup, nav2_costmap_layer, NotReady,
-                       PlanningService, Request, saturating_float, ServiceConfig, Stamp)
+                       inputs_text, KernelWarmup, nav2_costmap_layer, PlanningService, Request,
+                       saturating_float, ServiceConfig, Stamp)
 
 __all__ = ['CallbackPool', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL', 'MAP_QOS',
            'NODE_NAME', 'PARAMETERS', 'PlannerNode', 'front_exact_counts', 'front_inputs',
@@ -256,6 +260,7 @@ class PlannerNode(LifecycleNode):
         self._p = None
         self._service = None
         self._builder = None
+        self._writers = None
         self._warmup = None
         self._worker = None
         self._answerer = None
@@ -347,6 +352,12 @@ class PlannerNode(LifecycleNode):
                                max_queued=p.max_queued_requests, max_ready=_REQUEST_QOS.depth,
                                request_timeout=p.request_timeout, max_cells=p.max_cells)
         self._service = PlanningService(config, rules, self._deliver, self._on_event)
+        # The hand-written CDR of paths and markers, checked against rclpy once: on any
+        # difference the answers go out as message objects (slower, always right).
+        self._writers = Writers.checked()
+        if not self._writers.verified:
+            self.get_logger().warning(f'{self._writers.detail}: publishing message objects '
+                                      'instead of the hand-written CDR')
         cache = self._open_cache(p)
         self._warmup = KernelWarmup(config.num_costs)
         self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
@@ -596,7 +607,7 @@ class PlannerNode(LifecycleNode):
             service.submit(req, goal=goal)
             # The service fails the request at its timeout; this bound is a last resort.
             if not call.done.wait(self._p.get_plan_timeout + 5.0):
-                service.withdraw(req, NotReady('get_plan: no answer in time'))
+                service.withdraw(req, PlannerTimedOut('get_plan: no answer in time'))
             outcome = call.outcome
             if outcome is not None and outcome.ok:
                 response.plan = outcome.payload
@@ -661,17 +672,16 @@ class PlannerNode(LifecycleNode):
             .rstrip(), size=1, stride=1))
         return msg
 
-    @staticmethod
-    def _path_bytes(route, geometry, stamp):
+    def _path_bytes(self, route, geometry, stamp):
         try:
-            return serialize_path(route, geometry, stamp)
+            return self._writers.path(route, geometry, stamp)
         except Exception:  # the message objects then (slower, same message)
             return route_to_path(route, geometry, stamp)
 
     def _markers(self, result, geometry, stamp, tag):
         args = (result.routes, result.front, result.counts, geometry, self._p.straight, stamp)
         try:
-            return serialize_markers(*args, database=tag)
+            return self._writers.markers(*args, database=tag)
         except Exception:
             return route_markers(*args, database=tag)
 
@@ -843,6 +853,8 @@ class PlannerNode(LifecycleNode):
             'errors': self._counters['errors'],
             'last_error': self._last_error,
             'selection': params.selection_text(self._selection),
+            'answer_writer': ('cdr' if self._writers.verified else 'objects')
+            if self._writers is not None else '',
             'cost_format': self._p.cost_format,
             'kernel': self._kernel_text(),
             'numba': w.detail if w is not None and w.state in ('unavailable', 'failed')

@@ -34,7 +34,8 @@ import subprocess
 import sys
 
 from cellmap_planner.database import build_database, database_fingerprint
-from cellmap_planner.ros.convert import GridGeometry, path_to_cells
+from cellmap_planner.geometry import GridGeometry
+from cellmap_planner.ros.convert import path_to_cells
 from cellmap_planner.selection import select_route
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np

@@ -648,13 +648,13 @@ class World:
 
     @property
     def geometry(self):
-        from cellmap_planner.ros.convert import GridGeometry
+        from cellmap_planner.geometry import GridGeometry
         h, w = self.occupancy.shape
         return GridGeometry(w, h, self.resolution, self.origin[0], self.origin[1], 0.0,
                             self.frame_id)
 
     def free(self, occupied_threshold=65):
-        from cellmap_planner.ros.convert import occupancy_to_free
+        from cellmap_planner.conventions import occupancy_to_free
         return occupancy_to_free(self.occupancy, occupied_threshold)
 
     def centre(self, cell):
@@ -879,7 +879,8 @@ def hostile_messages(world, goal, rng, unreachable=None):
             ox += 0.5 * res
         else:
             frame = 'odom'
-        from cellmap_planner.ros.convert import encode_grid, GridGeometry
+        from cellmap_planner.geometry import GridGeometry
+        from cellmap_planner.ros.convert import encode_grid
         msg = encode_grid(np.zeros((h, w), dtype=np.int8),
                           GridGeometry(w, h, res, ox, oy, 0.0, frame))
         return Hostile(f'cost_map_geometry_{kind}', 'cost_map', msg, 'cost_map', 'InvalidGrid')

@@ -1,9 +1,10 @@
 """
 The ROS-free planning service (issue 11): inputs in any order, builds, answers.
 
-Plain data only (no DDS): grids are numpy arrays with a small geometry
-class of this module, goals and starts are cells, builds run where the test
-says (synchronously, with the numpy kernels), the clock is a fake one.
+Plain data only (no DDS): grids are numpy arrays with their
+:class:`~cellmap_planner.geometry.GridGeometry`, goals and starts are cells,
+builds run where the test says (synchronously, with the numpy kernels), the
+clock is a fake one.
 
 * targeted cases of the issue: a cost grid before the map is kept and used;
   a cost-only update never cancels the running build, a map or goal change
@@ -22,17 +23,18 @@ says (synchronously, with the numpy kernels), the clock is a fake one.
   never replaces a good one.
 """
 
-from dataclasses import dataclass
 import math
 
 from cellmap_planner.database import build_database
 from cellmap_planner.errors import (BuildCancelled, DatabaseTooLarge, GoalOccupied,
-                                    GoalOutsideMap, InvalidGrid, InvalidParameter, NoValidPath,
-                                    PlannerError, StartOccupied, StartOutsideMap)
+                                    GoalOutsideMap, InvalidGrid, InvalidParameter, NotReady,
+                                    NoValidPath, PlannerError, PlannerTimedOut, RequestDropped,
+                                    StartOccupied, StartOutsideMap)
+from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.service import (DatabaseBuilder, exact_decimal, Goal, GridInput, GridRules,
-                                     inputs_text, nav2_costmap_layer, NotReady, parse_inputs,
-                                     PlanningService, Provenance, Request, RequestDropped,
-                                     saturating_float, ServiceConfig, Stamp)
+                                     inputs_text, nav2_costmap_layer, parse_inputs,
+                                     PlanningService, Provenance, Request, saturating_float,
+                                     ServiceConfig, Stamp)
 from hypothesis import event, HealthCheck, settings, strategies as st
 from hypothesis.stateful import (initialize, invariant, precondition, rule,
                                  RuleBasedStateMachine)
@@ -44,28 +46,10 @@ OCCUPIED = 65
 UNKNOWN_COST = 100
 
 
-@dataclass(frozen=True)
-class Geo:
-    """A grid geometry as the service needs one (the node passes GridGeometry)."""
-
-    width: int
-    height: int
-    resolution: float = 1.0
-    origin_x: float = 0.0
-    origin_y: float = 0.0
-    origin_yaw: float = 0.0
-    frame_id: str = 'map'
-
-    @property
-    def shape(self):
-        return (self.height, self.width)
-
-    def same_as(self, other):
-        return self == other
-
-    def describe(self):
-        return (f'{self.width} x {self.height} cells of {self.resolution:g} m, origin '
-                f'({self.origin_x:g}, {self.origin_y:g})')
+def Geo(width, height, resolution=1.0, origin_x=0.0, origin_y=0.0, origin_yaw=0.0,  # noqa: N802
+        frame_id='map'):
+    """Return a GridGeometry with defaults (a grid of 1 m cells at the origin)."""
+    return GridGeometry(width, height, resolution, origin_x, origin_y, origin_yaw, frame_id)
 
 
 def free_rule(data):
@@ -343,7 +327,8 @@ def test_requests_before_any_input_wait_and_time_out():
     service.submit(Request((2, 0), timeout=20.0))
     clock.now = 6.0
     assert service.expire() == 1
-    assert isinstance(rec.outcomes[0].error, NotReady)
+    assert isinstance(rec.outcomes[0].error, PlannerTimedOut)
+    assert rec.outcomes[0].error.error_code == PlannerTimedOut.error_code
     assert 'within 5 s (waiting for a map)' in str(rec.outcomes[0].error)
     service.set_map(grid(MAP))
     service.set_cost('cost_map', grid(COST))
@@ -919,5 +904,6 @@ def test_database_builder_uses_the_cache(tmp_path):
 
 def test_planner_errors_carry_codes():
     # What the node reports: every error the service raises is a typed PlannerError.
-    for exc in (NotReady('x'), RequestDropped('x')):
+    for exc in (NotReady('x'), PlannerTimedOut('x'), RequestDropped('x')):
         assert isinstance(exc, PlannerError) and isinstance(exc.error_code, int)
+    assert PlannerTimedOut.error_code != NotReady.error_code     # Nav2's TIMEOUT
