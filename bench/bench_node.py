@@ -16,6 +16,12 @@ domain of its own and prints its figures:
 * ``storm``: goal changes at random times while requests keep coming
   (``ros_harness.run_storm``): stale answers, builds and cancelled builds,
   threads and RSS before/after;
+* ``live``: a cost grid that changes every second on an N x N map (400 by
+  default, builds with the numba kernels) while requests keep coming:
+  answers per second, latency p50/p99, builds and cancelled builds (a
+  cost-only update never cancels one), how old the cost grid of an answer
+  was; a sample of the answers is checked against the library database of
+  the very cost grid each names (its inputs tag);
 * ``load``: two client nodes (two processes) send requests at a fixed total
   rate for a fixed time against the ready demo database: every request
   answered?  latency p50/p99/max, and RSS and threads of the node over time.
@@ -26,7 +32,7 @@ domain of its own and prints its figures:
 Every answer is checked against the library (routes re-walked by
 ``common.walk_route``).
 
-Run:  python bench/bench_node.py [warmup restart fuzz storm load] [--duration 60] ...
+Run:  python bench/bench_node.py [warmup restart fuzz storm live load] [--duration 60] ...
 """
 
 import argparse
@@ -47,11 +53,11 @@ sys.path.insert(1, str(ROOT / 'bench'))
 
 from common import machine, walk_route  # noqa: E402
 import numpy as np  # noqa: E402
-from ros_harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa: E402
-                         PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
-                         run_storm, terrain_world, World)
+from ros_harness import (check_answer, claim_domain_id, GraphClient,  # noqa: E402
+                         LibraryDatabases, PlannerProcess, process_resources, publish_world,
+                         ros_env, run_fuzz, run_storm, terrain_world, World)
 
-PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'load')
+PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
 # Waits of this benchmark [s]: a cold numba compile on a loaded machine takes a while.
 LONG = 300.0
@@ -245,6 +251,103 @@ def bench_storm(args, domain, work):
     return result
 
 
+# --------------------------------------------------------------------------- live cost grid
+
+def bench_live(args, domain, work):
+    n = args.live_size
+    print(f'\n== live: a cost grid changing every {args.live_period:g} s on a {n} x {n} map, '
+          f'{args.live_rate:g} path_request/s for {args.live_seconds:g} s')
+    world = terrain_world(n, seed=args.seed + 40, obstacle_p=0.05)
+    goal = (n // 2, n - 3)
+    rng = np.random.default_rng(args.seed + 41)
+    proc = PlannerProcess(domain, work / 'live', parameters=dict(
+        BASE, max_queued_requests=1000)).start()
+    costs = {(0, 0): world.cost}
+    sent = []
+    try:
+        with GraphClient(domain) as c:
+            c.wait_for_planner(proc, timeout=LONG)
+            # The default fast path: wait for the compiled kernels (a child compiles them).
+            _, warm = c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
+                                        or 'unavailable' in v.get('kernel', ''), 0, LONG,
+                                        'the numba kernels', proc)
+            values = publish_world(c, proc, world, goal)
+            first_build = float(values['build_seconds'])
+            db = world.database([goal])
+            near = [cell for cell in world.free_cells() if cell != goal
+                    and 40 <= abs(cell[1] - goal[1]) <= 120 and len(db.front(cell))]
+            starts = [near[i] for i in rng.choice(len(near), min(50, len(near)), replace=False)]
+            t0 = time.monotonic()
+            next_cost = t0
+            next_request = t0
+            k = 0
+            while time.monotonic() - t0 < args.live_seconds:
+                now = time.monotonic()
+                if now >= next_cost:
+                    # Inflation around a moving obstacle: a patch of the grid costs more.
+                    k += 1
+                    cost = world.cost.copy()
+                    r, col = (int(v) for v in rng.integers(0, n - 30, 2))
+                    cost[r:r + 30, col:col + 30] = np.minimum(cost[r:r + 30, col:col + 30] + 40,
+                                                              100)
+                    msg = World(world.occupancy, cost, world.resolution, world.origin).cost_msg()
+                    msg.header.stamp.sec = 10_000 + k
+                    costs[(10_000 + k, 0)] = cost
+                    c.publish_grid('cost_map', msg)
+                    next_cost += args.live_period
+                if now >= next_request:
+                    start = starts[len(sent) % len(starts)]
+                    sent.append((c.send_request(*world.centre(start))[0], start, now))
+                    next_request += 1.0 / args.live_rate
+                c.executor.spin_once(timeout_sec=0.002)
+                c.drain()
+            t_end = time.monotonic()
+            answers = []
+            for stamp, start, t in sent:
+                answer = c.wait_answer(stamp, None, LONG, proc)
+                answers.append((answer, start, t))
+            values = c.last_values()
+            builds = [float(kv.value) for st in c.statuses for kv in st.values
+                      if kv.key == 'build_seconds' and kv.value]
+    finally:
+        code = proc.stop()
+    routes = [a for a, _, _ in answers if a.paths]
+    lat = [(a.received - t) * 1e3 for a, _, t in answers]
+    in_time = [a for a, _, t in answers if a.received <= t_end]
+
+    def published_at(t):
+        """Return the number of the latest cost grid published before time ``t``."""
+        return min(k, int((t - t0) / args.live_period) + 1)
+
+    def used(answer):
+        sec = answer.inputs['cost_map'].sec
+        return sec - 10_000 if sec >= 10_000 else 0
+
+    # How far behind the latest published cost grid each answer's cost grid was.
+    behind = [max(0, published_at(a.received) - used(a)) for a, _, _ in answers if a.inputs]
+    library = {}
+    checked = 0
+    for answer, start, _ in answers[::max(1, len(answers) // args.live_check)]:
+        key = tuple(answer.inputs['cost_map'])
+        grid = World(world.occupancy, costs[key], world.resolution, world.origin)
+        if key not in library:
+            library[key] = grid.database([goal])
+        check_answer(grid, [goal], start, answer, library[key])
+        checked += 1
+    print(f'  cost grids published: {k}; first build {first_build:.2f} s ({warm["kernel"]}), '
+          f'builds reported {int(values["builds"])}, cancelled {values["cancelled_builds"]}, '
+          f'build time p50 {percentile(builds, 50):.2f} s')
+    print(f'  requests: {len(sent)} sent, {len(answers)} answered '
+          f'({len(in_time) / args.live_seconds:.1f} answers/s while the cost grid changed), '
+          f'{len(answers) - len(routes)} empty; {checked} checked against the library')
+    print(f'  latency [ms]: p50 {percentile(lat, 50):.1f}, p99 {percentile(lat, 99):.1f}, '
+          f'max {max(lat, default=float("nan")):.1f}')
+    print(f'  cost grid an answer used: p50 {percentile(behind, 50):.0f}, max '
+          f'{max(behind, default=0)} updates behind the latest published')
+    print(f'  crashes: {0 if code == 0 else 1}')
+    return answers
+
+
 # --------------------------------------------------------------------------- load
 
 def load_client(argv):
@@ -405,7 +508,8 @@ def bench_load(args, domain, work):
     starts = [cells[i] for i in rng.choice(len(cells), min(500, len(cells)), replace=False)]
     folder = Path(tempfile.mkdtemp(prefix='load-', dir=work))
     (folder / 'starts.json').write_text(json.dumps(starts))
-    proc = PlannerProcess(domain, work / 'load', parameters={'diagnostics_period': 1.0}).start()
+    proc = PlannerProcess(domain, work / 'load', parameters={'diagnostics_period': 1.0,
+                                                             'map_yaml': 'demo'}).start()
     clients = []
     samples = []
     try:
@@ -517,6 +621,13 @@ def main(argv=None):
     ap.add_argument('--storm-rate', type=float, default=10.0, help='requests/s in the storm')
     ap.add_argument('--storm-size', type=int, default=200)
     ap.add_argument('--restart-size', type=int, default=300)
+    ap.add_argument('--live-size', type=int, default=400, help='live: map side [cells]')
+    ap.add_argument('--live-period', type=float, default=1.0,
+                    help='live: seconds between cost grids')
+    ap.add_argument('--live-rate', type=float, default=20.0, help='live: requests/s')
+    ap.add_argument('--live-seconds', type=float, default=30.0, help='live: duration [s]')
+    ap.add_argument('--live-check', type=int, default=20,
+                    help='live: answers checked against the library')
     ap.add_argument('--kind', default='get_plan', choices=['get_plan', 'path_request'])
     ap.add_argument('--rate', type=float, default=50.0, help='load requests/s, both clients')
     ap.add_argument('--duration', type=float, default=60.0, help='load duration [s]')

@@ -3,6 +3,12 @@ Launch the cellmap_planner node with its parameters file (a real ROS 2 Jazzy ins
 
     ros2 launch cellmap_planner planner.launch.py
     ros2 launch cellmap_planner planner.launch.py params_file:=/path/to/my.yaml log_level:=debug
+    ros2 launch cellmap_planner planner.launch.py autostart:=false   # for a lifecycle manager
+
+The node is a managed (lifecycle) node: with ``autostart`` true (the default)
+it configures and activates itself; with ``autostart:=false`` it waits in
+*unconfigured* for ``nav2_lifecycle_manager`` (list ``cellmap_planner`` in its
+``node_names``) or any ``change_state`` client.
 
 The parameters file is keyed by the node name (``cellmap_planner:``), which
 matches the node in the root namespace only; to run it in a namespace, key
@@ -18,6 +24,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
@@ -29,11 +36,16 @@ def generate_launch_description():
                               description='Parameters file of the cellmap_planner node'),
         DeclareLaunchArgument('log_level', default_value='info',
                               description='Logging level (debug, info, warn, error)'),
+        DeclareLaunchArgument('autostart', default_value='true',
+                              description='Configure and activate the lifecycle node at once '
+                                          '(false: leave it to a lifecycle manager)'),
         Node(
             package='cellmap_planner',
             executable='planner_node',
             name='cellmap_planner',
-            parameters=[LaunchConfiguration('params_file')],
+            parameters=[LaunchConfiguration('params_file'),
+                        {'autostart': ParameterValue(LaunchConfiguration('autostart'),
+                                                     value_type=bool)}],
             ros_arguments=['--log-level', LaunchConfiguration('log_level')],
             output='screen',
             emulate_tty=True,

@@ -19,7 +19,8 @@ The planner node in a robot's graph (issue 11), each case on a node process of i
   blocked, the node starts with its defaults, says which kernel runs and
   answers; a map image without Pillow fails in one line naming the package;
 * exact counts beyond float64 (case 7): an open strip whose counts have 332
-  digits: the float column saturates to inf, the exact counts come as text.
+  digits: the float column saturates to inf, the exact counts come as text;
+* a failed start-up check of the hand-written CDR: answers as message objects.
 """
 
 import os
@@ -465,6 +466,32 @@ def test_the_node_runs_with_only_the_cards_dependencies(domain, tmp_path):
     assert code == 1, log
     lines = [line for line in log.splitlines() if 'cannot start' in line]
     assert len(lines) == 1 and 'Pillow' in lines[0] and 'Traceback' not in log, log
+
+
+# --------------------------------------------------------------------------- fast_cdr
+
+def test_a_failed_cdr_check_makes_the_node_publish_message_objects(domain, tmp_path):
+    """fast_cdr.verify() fails (forced): a warning, and answers as message objects."""
+    patch = tmp_path / 'patch'
+    patch.mkdir()
+    # Runs at the child's start-up, before the node: its check reports a difference.
+    (patch / 'sitecustomize.py').write_text(
+        'from cellmap_planner.ros import fast_cdr\n'
+        "fast_cdr.verify = lambda: (False, 'hand-written CDR differs (forced by the test)')\n")
+    w = random_world(12, 20, 24, 0.5, (0.0, 0.0))
+    goal = (19, 23)
+    proc = PlannerProcess(domain, tmp_path, parameters=BASE,
+                          env={'PYTHONPATH': str(patch)}).start()
+    try:
+        with GraphClient(domain) as c:
+            c.wait_for_planner(proc)
+            values = publish_world(c, proc, w, goal)
+            assert values['answer_writer'] == 'objects'
+            start = reachable(w, goal)[0]
+            check_answer(w, [goal], start, c.request(*w.centre(start), process=proc))
+    finally:
+        stopped(proc)
+    assert 'forced by the test): publishing message objects instead' in proc.log()
 
 
 # --------------------------------------------------------------------------- exact counts
