@@ -53,9 +53,9 @@ sys.path.insert(1, str(ROOT / 'bench'))
 
 from common import machine, walk_route  # noqa: E402
 import numpy as np  # noqa: E402
-from ros_harness import (check_answer, claim_domain_id, GraphClient,  # noqa: E402
-                         LibraryDatabases, PlannerProcess, process_resources, publish_world,
-                         ros_env, run_fuzz, run_storm, terrain_world, World)
+from ros_harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa: E402
+                         PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
+                         run_storm, terrain_world, World)
 
 PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
@@ -254,6 +254,10 @@ def bench_storm(args, domain, work):
 # --------------------------------------------------------------------------- live cost grid
 
 def bench_live(args, domain, work):
+    from cellmap_planner.ros.node import front_exact_counts, front_inputs
+    from cellmap_planner.service import parse_inputs
+    from std_msgs.msg import Float64MultiArray
+
     n = args.live_size
     print(f'\n== live: a cost grid changing every {args.live_period:g} s on a {n} x {n} map, '
           f'{args.live_rate:g} path_request/s for {args.live_seconds:g} s')
@@ -262,10 +266,17 @@ def bench_live(args, domain, work):
     rng = np.random.default_rng(args.seed + 41)
     proc = PlannerProcess(domain, work / 'live', parameters=dict(
         BASE, max_queued_requests=1000)).start()
-    costs = {(0, 0): world.cost}
-    sent = []
+    costs = {0: world.cost}             # cost_map stamp (sec) -> cost grid
+    sent = {}                           # request stamp -> (start, time sent)
+    fronts, received = [], {}           # fronts in arrival order; stamp -> time complete
+    answers = RawAnswers(world.geometry)
     try:
-        with GraphClient(domain) as c:
+        # Answers arrive as bytes (paths, markers): the client measures the node, not rclpy.
+        with GraphClient(domain, raw_answers=True) as c:
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
+                                       QoSProfile(depth=1000,
+                                                  reliability=ReliabilityPolicy.RELIABLE))
             c.wait_for_planner(proc, timeout=LONG)
             # The default fast path: wait for the compiled kernels (a child compiles them).
             _, warm = c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
@@ -278,9 +289,17 @@ def bench_live(args, domain, work):
                     and 40 <= abs(cell[1] - goal[1]) <= 120 and len(db.front(cell))]
             starts = [near[i] for i in rng.choice(len(near), min(50, len(near)), replace=False)]
             t0 = time.monotonic()
-            next_cost = t0
-            next_request = t0
+            next_cost = next_request = t0
             k = 0
+
+            def collect():
+                c.drain()
+                answers.take(c)
+                now = time.monotonic()
+                for stamp in sent:
+                    if stamp not in received and answers.complete(stamp):
+                        received[stamp] = now
+
             while time.monotonic() - t0 < args.live_seconds:
                 now = time.monotonic()
                 if now >= next_cost:
@@ -292,60 +311,74 @@ def bench_live(args, domain, work):
                                                               100)
                     msg = World(world.occupancy, cost, world.resolution, world.origin).cost_msg()
                     msg.header.stamp.sec = 10_000 + k
-                    costs[(10_000 + k, 0)] = cost
+                    costs[10_000 + k] = cost
                     c.publish_grid('cost_map', msg)
                     next_cost += args.live_period
                 if now >= next_request:
                     start = starts[len(sent) % len(starts)]
-                    sent.append((c.send_request(*world.centre(start))[0], start, now))
+                    stamp, _ = c.send_request(*world.centre(start))
+                    sent[stamp] = (start, time.monotonic())
                     next_request += 1.0 / args.live_rate
                 c.executor.spin_once(timeout_sec=0.002)
-                c.drain()
+                collect()
             t_end = time.monotonic()
-            answers = []
-            for stamp, start, t in sent:
-                answer = c.wait_answer(stamp, None, LONG, proc)
-                answers.append((answer, start, t))
+            deadline = t_end + LONG
+            while len(received) < len(sent) and time.monotonic() < deadline:
+                c.executor.spin_once(timeout_sec=0.01)
+                collect()
+            c.spin_for(0.5)
             values = c.last_values()
             builds = [float(kv.value) for st in c.statuses for kv in st.values
                       if kv.key == 'build_seconds' and kv.value]
     finally:
         code = proc.stop()
-    routes = [a for a, _, _ in answers if a.paths]
-    lat = [(a.received - t) * 1e3 for a, _, t in answers]
-    in_time = [a for a, _, t in answers if a.received <= t_end]
+    # Each answer goes out (front, paths, markers) under the service's lock: the i-th front
+    # belongs to the i-th markers array (indexed in arrival order).
+    order = list(answers.routes)
+    lat = [(received[s] - sent[s][1]) * 1e3 for s in sent if s in received]
+    in_time = [s for s in sent if received.get(s, float('inf')) <= t_end]
+    used = [parse_inputs(front_inputs(f)).get('cost_map') for f in fronts]
 
     def published_at(t):
         """Return the number of the latest cost grid published before time ``t``."""
         return min(k, int((t - t0) / args.live_period) + 1)
 
-    def used(answer):
-        sec = answer.inputs['cost_map'].sec
-        return sec - 10_000 if sec >= 10_000 else 0
-
-    # How far behind the latest published cost grid each answer's cost grid was.
-    behind = [max(0, published_at(a.received) - used(a)) for a, _, _ in answers if a.inputs]
+    behind = [max(0, published_at(received[s]) - max(0, u.sec - 10_000))
+              for s, u in zip(order, used) if u is not None and s in received]
     library = {}
     checked = 0
-    for answer, start, _ in answers[::max(1, len(answers) // args.live_check)]:
-        key = tuple(answer.inputs['cost_map'])
-        grid = World(world.occupancy, costs[key], world.resolution, world.origin)
-        if key not in library:
-            library[key] = grid.database([goal])
-        check_answer(grid, [goal], start, answer, library[key])
+    step = max(1, len(order) // max(1, args.live_check))
+    for stamp, front in list(zip(order, fronts))[::step]:
+        start = sent[stamp][0]
+        sec = parse_inputs(front_inputs(front))['cost_map'].sec
+        if sec not in library:
+            library[sec] = build_database_of(world, costs[sec], goal)
+        free, cost, ref = library[sec]
+        walked = [walk_route(free, cost, [goal], answers.cells(p), start=start)
+                  for p in answers.paths[stamp]]
+        if walked != [tuple(int(v) for v in row) for row in ref.front(start)] \
+                or front_exact_counts(front) != ref.path_counts(start):
+            raise RuntimeError(f'live: the answer to {stamp} from {start} differs from the '
+                               f'library database of cost grid {sec}')
         checked += 1
     print(f'  cost grids published: {k}; first build {first_build:.2f} s ({warm["kernel"]}), '
-          f'builds reported {int(values["builds"])}, cancelled {values["cancelled_builds"]}, '
-          f'build time p50 {percentile(builds, 50):.2f} s')
-    print(f'  requests: {len(sent)} sent, {len(answers)} answered '
-          f'({len(in_time) / args.live_seconds:.1f} answers/s while the cost grid changed), '
-          f'{len(answers) - len(routes)} empty; {checked} checked against the library')
+          f'builds {values["builds"]}, cancelled {values["cancelled_builds"]}, build time '
+          f'p50 {percentile(builds, 50):.2f} s, max {max(builds, default=float("nan")):.2f} s')
+    print(f'  requests: {len(sent)} sent, {len(received)} answered, '
+          f'{len(in_time) / args.live_seconds:.1f} answers/s while the cost grid changed; '
+          f'{checked} checked against the library database of the cost grid they name')
     print(f'  latency [ms]: p50 {percentile(lat, 50):.1f}, p99 {percentile(lat, 99):.1f}, '
           f'max {max(lat, default=float("nan")):.1f}')
-    print(f'  cost grid an answer used: p50 {percentile(behind, 50):.0f}, max '
-          f'{max(behind, default=0)} updates behind the latest published')
+    print(f'  cost grid of an answer: p50 {percentile(behind, 50):.0f}, max '
+          f'{max(behind, default=0)} updates behind the latest published when it arrived')
     print(f'  crashes: {0 if code == 0 else 1}')
-    return answers
+    return lat
+
+
+def build_database_of(world, cost, goal):
+    """Return ``(free, cost, library database)`` of ``world`` with another cost grid."""
+    grid = World(world.occupancy, cost, world.resolution, world.origin)
+    return grid.free(), grid.cost, grid.database([goal])
 
 
 # --------------------------------------------------------------------------- load

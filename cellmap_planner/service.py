@@ -600,6 +600,7 @@ class PlanningService:
         self._building = None
         self._pending = None
         self._failed = None         # (composition key, error) of the last failed build
+        self._goal_warned = None    # the input versions a kept goal was reported invalid in
         self._waiting = collections.deque()
         self._ready = collections.deque()
         self._counters = collections.Counter()
@@ -769,7 +770,13 @@ class PlanningService:
             goals = tuple(sorted({tuple(int(v) for v in c)
                                   for c in self._goal.goal.resolve(geometry, free)}))
         except PlannerError as exc:
-            return f'waiting for a goal: {self._goal.goal.source}: {type(exc).__name__}: {exc}'
+            text = f'{self._goal.goal.source}: {type(exc).__name__}: {exc}'
+            seen = (m.version, tuple(s.version for _, s in layers), self._goal.version)
+            if self._goal_warned != seen:   # once per input set, not at every re-delivery
+                self._goal_warned = seen
+                self._notify(Event('goal', f'{text} (the goal is kept; waiting for a goal '
+                                   'valid in these inputs)', 'warn', exc))
+            return f'waiting for a goal: {text}'
         if not goals:
             return 'waiting for a goal: no goal cell'
         free.setflags(write=False)

@@ -464,6 +464,11 @@ def test_a_goal_made_invalid_by_a_new_map_is_kept_for_the_next_one():
     service.set_map(grid(blocked))
     status = service.status()
     assert status.state == 'empty' and 'GoalOccupied' in status.reason
+    [warning] = [e for e in rec.events if e.where == 'goal']
+    assert warning.level == 'warn' and isinstance(warning.error, GoalOccupied)
+    assert 'the goal is kept' in warning.message
+    service.set_map(grid(blocked, stamp=3))     # the same map again: no second warning
+    assert len([e for e in rec.events if e.where == 'goal']) == 1
     service.set_map(grid(MAP))      # the goal is free again: the goal was kept, and the
     assert build_all(service) == 0  # database of this very map and goal answers again
     assert service.status().state == 'ready'
