@@ -58,7 +58,7 @@ __all__ = [
     'BuildResult', 'BuildWorker', 'COST_FORMATS', 'Composition', 'DatabaseBuilder', 'Event',
     'GridInput', 'GridRules', 'Goal', 'KernelWarmup', 'NAV2_COSTMAP_INSCRIBED',
     'NAV2_COSTMAP_LETHAL', 'Outcome', 'PlanningService', 'Provenance', 'Request',
-    'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
+    'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal', 'exact_int',
     'inputs_text', 'nav2_costmap_layer', 'parse_inputs', 'precompile', 'saturating_float',
 ]
 
@@ -310,6 +310,25 @@ def exact_decimal(value):
         parts.append(low)
     text = str(parts[-1]) + ''.join(f'{p:01000d}' for p in reversed(parts[:-1]))
     return sign + text
+
+
+def exact_int(text):
+    """
+    Return the int of decimal digits of any length (the inverse of :func:`exact_decimal`).
+
+    ``int()`` refuses strings of more than ``sys.get_int_max_str_digits()``
+    digits; this converts them in chunks.  Raises ValueError for anything but
+    an optional ``-`` and digits.
+    """
+    text = text.strip()
+    digits = text[1:] if text.startswith('-') else text
+    if not digits.isdigit() or not digits.isascii():
+        raise ValueError(f'not a decimal integer: {text[:40]!r}')
+    value = 0
+    for at in range(0, len(digits), 1000):
+        part = digits[at:at + 1000]
+        value = value * 10 ** len(part) + int(part)
+    return -value if text.startswith('-') else value
 
 
 # --------------------------------------------------------------------------- configuration

@@ -122,9 +122,9 @@ from ..conventions import occupancy_to_free
 from ..errors import (DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, NotReady,
                       PlannerError, PlannerTimedOut)
 from ..selection import select_route
-from ..service import (BuildWorker, DatabaseBuilder, exact_decimal, Goal, GridInput, GridRules,
-                       inputs_text, KernelWarmup, nav2_costmap_layer, PlanningService, Request,
-                       saturating_float, ServiceConfig, Stamp)
+from ..service import (BuildWorker, DatabaseBuilder, exact_decimal, exact_int, Goal, GridInput,
+                       GridRules, inputs_text, KernelWarmup, nav2_costmap_layer,
+                       PlanningService, Request, saturating_float, ServiceConfig, Stamp)
 
 __all__ = ['CallbackPool', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL', 'MAP_QOS',
            'NODE_NAME', 'PARAMETERS', 'PlannerNode', 'front_exact_counts', 'front_inputs',
@@ -985,7 +985,7 @@ def front_exact_counts(msg):
     for dim in msg.layout.dim[2:]:
         word, _, rest = dim.label.partition(' ')
         if word == FRONT_EXACT_COUNTS_LABEL:
-            return [int(v) for v in rest.split(',')] if rest else []
+            return [exact_int(v) for v in rest.split(',')] if rest else []
     return None
 
 

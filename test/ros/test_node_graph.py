@@ -20,6 +20,8 @@ The planner node in a robot's graph (issue 11), each case on a node process of i
   answers; a map image without Pillow fails in one line naming the package;
 * exact counts beyond float64 (case 7): an open strip whose counts have 332
   digits: the float column saturates to inf, the exact counts come as text;
+  counts of 4450 digits: the marker labels fail (reported), the other fields
+  of the answer are published;
 * a failed start-up check of the hand-written CDR: answers as message objects.
 """
 
@@ -530,5 +532,33 @@ def test_exact_counts_beyond_float_range(domain, tmp_path):
                       f'column {floats[0]:g}')
             assert len(str(db.path_counts((h // 2, 0))[0])) > 308
             assert 2 ** 53 < db.path_counts((h // 2, w - 101))[0] < 2 ** 1024
+
+            # Counts beyond str()'s 4300 digits: the markers cannot say them (their labels
+            # fail, reported), the rest of the answer is published, the counts exactly.
+            long = World(np.zeros((12, 9500), dtype=np.int8),
+                         np.zeros((12, 9500), dtype=np.int64), 0.05, (0.0, 0.0))
+            far = (6, 9499)
+            lfree, lcost = long.free(), long.cost
+            ldb = build_database(lfree, lcost, [far], straight=1, diagonal=1)
+            mark = c.status_mark()
+            c.publish_grid('map', long.map_msg())
+            c.publish_grid('cost_map', long.cost_msg())
+            wait_map(c, proc, long, mark)
+            c.publish_goal(*long.centre(far))
+            c.wait_ready(database_fingerprint(lfree, lcost, [far], 1, 1), mark, process=proc)
+            start = (6, 0)
+            answer = c.request(*long.centre(start), process=proc)
+            counts = ldb.path_counts(start)
+            assert counts[0].bit_length() > 14000            # about 4450 digits
+            assert answer.exact_counts == counts
+            assert answer.table[:, -1].tolist() == [float('inf')]
+            assert len(answer.markers.markers) == 1 and answer.tag is not None
+            c.spin_until(lambda: [p for p in c.paths if stamp_of(p) == answer.stamp],
+                         process=proc)
+            path = next(p for p in c.paths if stamp_of(p) == answer.stamp)
+            assert walk_route(lfree, lcost, [far], path_to_cells(path, long.geometry), 1, 1,
+                              start=start) == tuple(int(v) for v in ldb.front(start)[0])
+            c.wait_for_error('ValueError', mark, process=proc)
     finally:
         stopped(proc)
+    assert 'the other fields of the answer were published' in proc.log()

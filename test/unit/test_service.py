@@ -31,8 +31,8 @@ from cellmap_planner.errors import (BuildCancelled, DatabaseTooLarge, GoalOccupi
                                     NoValidPath, PlannerError, PlannerTimedOut, RequestDropped,
                                     StartOccupied, StartOutsideMap)
 from cellmap_planner.geometry import GridGeometry
-from cellmap_planner.service import (DatabaseBuilder, exact_decimal, Goal, GridInput, GridRules,
-                                     inputs_text, nav2_costmap_layer, parse_inputs,
+from cellmap_planner.service import (DatabaseBuilder, exact_decimal, exact_int, Goal, GridInput,
+                                     GridRules, inputs_text, nav2_costmap_layer, parse_inputs,
                                      PlanningService, Provenance, Request, saturating_float,
                                      ServiceConfig, Stamp)
 from hypothesis import event, HealthCheck, settings, strategies as st
@@ -547,6 +547,11 @@ def test_exact_counts_as_text_and_saturating_floats():
     assert len(text) == 9543 and int(text[:20]) == int(str(big // 10 ** 9523))
     assert exact_decimal(-big)[0] == '-' and exact_decimal(0) == '0'
     assert exact_decimal(10 ** 4500) == '1' + '0' * 4500
+    for value in (0, 7, -12, 2 ** 64, big, -big, 10 ** 4500):
+        assert exact_int(exact_decimal(value)) == value
+    for bad in ('', '-', '1.5', '12a', '\u0661'):
+        with pytest.raises(ValueError):
+            exact_int(bad)
     assert saturating_float(2 ** 53 + 1) == 2.0 ** 53
     assert saturating_float(10 ** 400) == math.inf and saturating_float(-10 ** 400) == -math.inf
 
