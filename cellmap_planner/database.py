@@ -15,6 +15,7 @@ form a DAG over the stored labels, where label ``(n, v)`` leads to label
 """
 
 from dataclasses import dataclass
+import os
 import threading
 import time
 
@@ -28,8 +29,8 @@ from .graph import GridGraph
 from .grid import as_cells, validate_problem
 from .pareto import lex_order, nondominated_mask
 
-__all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'build_database',
-           'database_fingerprint']
+__all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'available_cores',
+           'build_database', 'database_fingerprint']
 
 #: Default limit on the number of stored labels: about 1.6 GB of database and
 #: a few GB at the peak of a build, comfortable on a machine with 8 GB or more.
@@ -64,13 +65,22 @@ class ParetoQuery:
     coverage: np.ndarray
 
 
+def available_cores():
+    """Return the number of cores this process may run on (its CPU affinity where known)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def database_fingerprint(free, costs, goals, straight=10, diagonal=14):
     """Return the fingerprint a database built from these inputs carries."""
     return validate_problem(free, costs, goals, straight, diagonal).fingerprint()
 
 
 def build_database(free, costs, goals, *, straight=10, diagonal=14, method='label_setting',
-                   max_labels=DEFAULT_MAX_LABELS, cancel=None, progress=None, kernel='auto'):
+                   max_labels=DEFAULT_MAX_LABELS, cancel=None, progress=None, kernel='auto',
+                   threads=None, max_bytes=None):
     """
     Build the global Pareto database of a grid map for a goal set.
 
@@ -102,6 +112,18 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         Engine of the label-setting build and of the queries: the compiled
         numba kernels (``'auto'`` when numba imports) or the numpy ones.
         The iterative method always runs in numpy.
+    threads : int, optional
+        Threads the build may use (default: every core this process may run
+        on).  The compiled two-objective build splits each layer over them;
+        the other builds, and small maps, use one.  The database is the same
+        for any number of threads.
+    max_bytes : int, optional
+        Memory budget of the database [bytes]: labels plus index, as
+        :attr:`ParetoDatabase.nbytes` counts them (default: no budget; the
+        build itself peaks at about 1.2 times that with the compiled
+        two-objective build).  A build that would pass it stops with
+        :class:`~cellmap_planner.errors.DatabaseTooLarge` before it
+        allocates the database, saying how large it would be.
 
     Returns
     -------
@@ -114,15 +136,31 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     if isinstance(max_labels, bool) or not isinstance(max_labels, (int, np.integer)) \
             or max_labels < 1:
         raise InvalidParameter(f'max_labels: expected a positive integer, got {max_labels!r}')
+    if threads is None:
+        threads = available_cores()
+    elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise InvalidParameter(f'threads: expected a positive integer or None, got {threads!r}')
+    if max_bytes is not None and (isinstance(max_bytes, bool)
+                                  or not isinstance(max_bytes, (int, np.integer))
+                                  or max_bytes < 1):
+        raise InvalidParameter(f'max_bytes: expected a positive integer (bytes) or None, got '
+                               f'{max_bytes!r}')
     for name, fn in (('cancel', cancel), ('progress', progress)):
         if fn is not None and not callable(fn):
             raise InvalidParameter(f'{name}: expected a callable or None, got {fn!r}')
     engine = get_engine(kernel)
     t0 = time.perf_counter()
+    h, w = problem.shape
+    watch = Watch(int(max_labels), cancel, progress,
+                  max_bytes=None if max_bytes is None else int(max_bytes),
+                  label_bytes=4 * problem.num_objectives, fixed_bytes=8 * (h * w + 1))
+    # Refused before anything is allocated when the index and the goals' labels pass it.
+    watch.check(len(problem.goals))
     graph = GridGraph(problem)
-    watch = Watch(int(max_labels), cancel, progress)
-    build = engine.build if method == 'label_setting' else iterative
-    offsets, columns = build(graph, watch)
+    if method == 'label_setting':
+        offsets, columns = engine.build(graph, watch, threads=int(threads))
+    else:
+        offsets, columns = iterative(graph, watch)
     if progress is not None:
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,

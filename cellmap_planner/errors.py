@@ -177,12 +177,15 @@ class NoValidPath(PlannerError):
 
 
 class DatabaseTooLarge(PlannerError):
-    """A build stopped because it reached its ``max_labels`` limit."""
+    """A build stopped because it reached its ``max_labels`` or ``max_bytes`` limit."""
 
-    def __init__(self, message, labels=None, max_labels=None):
+    def __init__(self, message, labels=None, max_labels=None, max_bytes=None,
+                 estimated_bytes=None):
         super().__init__(message)
         self.labels = labels
         self.max_labels = max_labels
+        self.max_bytes = max_bytes
+        self.estimated_bytes = estimated_bytes
 
 
 class BuildCancelled(PlannerError):

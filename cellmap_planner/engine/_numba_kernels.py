@@ -25,7 +25,13 @@ in inner loops are inlined: arrays passed to calls or rebound in loops cost
 atomic reference counting, which dominated the queries.
 """
 
+import sys
+
+from llvmlite import ir
 import numba
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 import numpy as np
 
 # Return codes of the resumable kernels.
@@ -463,6 +469,336 @@ def scatter(out_cell, out_vec, base, layer_f1, layer_end, li, flat_of_padded, co
         else:
             column[p] = out_vec[row - 1, i]
     return li
+
+
+# -- the two-objective build, on one thread or several ------------------------------------
+#
+# The rows of the map are cut into stripes, owned in turn by the threads (stripe s by
+# thread s % T); a thread settles the labels of its own cells only.  A layer *pulls* its
+# candidates from the layers one step length before it (nothing is queued): each thread
+# moves its own labels of those layers into its own cells, and the labels of the last
+# (first) row of the stripes above (below) its own ones down (up) into them.  Each thread
+# keeps the labels of the recent layers in three rings (the inner, first and last rows of
+# its stripes); a barrier ends every layer, and the last thread to reach it commits the
+# layer and plans the next one (bi_plan).  Every settled label also goes to the stream of
+# its stripe (chunks of an arena, where a marker word (-1, layer) opens each layer), which
+# bi_assemble turns into the CSR database stripe by stripe.  The database is the same for
+# any number of threads: the labels of a cell are what they are, and its CSR row lists
+# them by f1, the order in which they are settled.
+
+# Columns of ``info``, one row per padded cell: cost, smallest f2 settled so far (-1 where
+# a cell never receives a label), the layer that last touched it, and its stripe * 4 + ring.
+I_COST, I_G2, I_STAMP, I_CODE = range(4)
+# Slots of the control vector of a build (the labels first, as the other state vectors):
+# labels, the planned layer (f1, stamp, number), the stop code (RUNNING, DONE, PAUSE or
+# what to grow), where to pause, the ring size asked for; per step length, the source layer
+# of the planned layer (-1: none) and the first layer that step has not moved yet.
+C_LABELS, C_F1, C_LID, C_NL, C_STOP, C_STOP_AT, C_NEED = range(7)
+C_SRC, C_HEAD = 8, 12
+RUNNING, GROW_ARENA, GROW_LAYERS = -1, 5, 6
+# Columns of a thread's status row (one cache line each): labels it settled in the layer,
+# the largest f2 it has settled.
+S_COUNT, S_MAXF2 = 0, 1
+# Columns of a stream's row (one cache line each): first and last chunk, words in the last
+# one, layer of its last marker, labels.
+B_FIRST, B_LAST, B_FILL, B_LAYER, B_COUNT = range(5)
+# Slots of the barrier vector (one cache line each): arrivals, generation, abort flag.
+BAR_COUNT, BAR_GEN, BAR_ABORT = 0, 8, 16
+# Ring kinds: the inner rows of a thread's stripes, their first rows, their last rows.
+RING_INNER, RING_FIRST, RING_LAST = range(3)
+
+
+@intrinsic
+def _atomic_add(typingctx, array, index, value):
+    """Add ``value`` to ``array[index]`` (int64) atomically; return the old value."""
+    if not (isinstance(array, types.Array) and array.dtype == types.int64):
+        return None
+    sig = types.int64(array, index, value)
+
+    def codegen(context, builder, signature, args):
+        aryty, idxty, valty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = context.cast(builder, args[1], idxty, types.intp)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        val = context.cast(builder, args[2], valty, types.int64)
+        return builder.atomic_rmw('add', ptr, val, 'seq_cst')
+    return sig, codegen
+
+
+@intrinsic
+def _atomic_load(typingctx, array, index):
+    """Return ``array[index]`` (int64), loaded atomically with acquire ordering."""
+    if not (isinstance(array, types.Array) and array.dtype == types.int64):
+        return None
+    sig = types.int64(array, index)
+
+    def codegen(context, builder, signature, args):
+        aryty, idxty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = context.cast(builder, args[1], idxty, types.intp)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        return builder.load_atomic(ptr, 'acquire', 8)
+    return sig, codegen
+
+
+@intrinsic
+def _yield_cpu(typingctx):
+    """Let another thread run (``sched_yield``; nothing on Windows)."""
+    sig = types.int32()
+
+    def codegen(context, builder, signature, args):
+        if sys.platform == 'win32':
+            return context.get_constant(types.int32, 0)
+        fnty = ir.FunctionType(ir.IntType(32), [])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, 'sched_yield')
+        return builder.call(fn, [])
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _put(arena, chunk_next, bstate, alloc, b, a, v):
+    """Append the word ``(a, v)`` to stream ``b``, opening a chunk of the arena when needed."""
+    last, fill = bstate[b, B_LAST], bstate[b, B_FILL]
+    if last < 0 or fill == arena.shape[1]:
+        ch = _atomic_add(alloc, 0, 1)
+        chunk_next[ch] = -1
+        if last < 0:
+            bstate[b, B_FIRST] = ch
+        else:
+            chunk_next[last] = ch
+        last, fill = ch, 0
+        bstate[b, B_LAST] = ch
+    arena[last, fill, 0] = a
+    arena[last, fill, 1] = v
+    bstate[b, B_FILL] = fill + 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate, alloc):
+    """Record label ``(p, v)`` of ``layer`` in thread ``t``'s ring and its stripe's stream."""
+    code = info[p, I_CODE]
+    rk, b = code & 3, code >> 2
+    pos = rpos[rk]
+    k = pos & (ring_cell.shape[2] - 1)
+    ring_cell[t, rk, k] = p
+    ring_f2[t, rk, k] = v
+    rpos[rk] = pos + 1
+    if bstate[b, B_LAYER] != layer:
+        _put(arena, chunk_next, bstate, alloc, b, -1, layer)
+        bstate[b, B_LAYER] = layer
+    _put(arena, chunk_next, bstate, alloc, b, p, v)
+    bstate[b, B_COUNT] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_seed(goals, info, ring_cell, ring_f2, rtail, ring_end, status, arena, chunk_next,
+            bstate, alloc):
+    """Settle the goals' labels (f1 = 0, f2 = their cost) as layer 0, each by its owner."""
+    nthr = status.shape[0]
+    rpos = np.empty(3, dtype=np.int64)
+    for t in range(nthr):
+        rpos[:] = rtail[t]
+        for g in goals:
+            if (info[g, I_CODE] >> 2) % nthr == t:
+                v = info[g, I_COST]
+                _settle(t, g, v, 0, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
+                        alloc)
+                status[t, S_COUNT] += 1
+                status[t, S_MAXF2] = max(status[t, S_MAXF2], v)
+        rtail[t] = rpos
+        ring_end[t, :, 0] = rpos
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_plan(ctrl, qstep, layer_f1, layer_n, status, rtail, ring_end, ring_cap, ncells, nrecv,
+            alloc, nchunks, headroom, chunk_words):
+    """
+    Commit the layer just settled (its labels are counted in ``status``) and plan the next.
+
+    Run by the last thread to reach the barrier, and once after the seed.  A
+    layer is recorded when it holds labels; the next one is the smallest
+    ``f1 + step`` over the first layer each step has not moved yet.  Sets
+    ``ctrl[C_STOP]`` to DONE when nothing is left, or stops the threads before
+    that layer when a buffer may be too small for it (GROW_LAYERS, GROW_RING:
+    ``ctrl[C_NEED]`` entries, GROW_ARENA) or when the labels have reached
+    ``ctrl[C_STOP_AT]`` (PAUSE).
+    """
+    nthr, nq = status.shape[0], qstep.shape[0]
+    total = 0
+    for t in range(nthr):
+        total += status[t, S_COUNT]
+        status[t, S_COUNT] = 0
+    nl = ctrl[C_NL]
+    if total > 0:
+        layer_f1[nl] = ctrl[C_F1]
+        layer_n[nl] = total
+        nl += 1
+        ctrl[C_NL] = nl
+        ctrl[C_LABELS] += total
+    f1 = -1
+    oldest = nl
+    for q in range(nq):
+        h = ctrl[C_HEAD + q]
+        oldest = min(oldest, h)
+        if h < nl and (f1 < 0 or layer_f1[h] + qstep[q] < f1):
+            f1 = layer_f1[h] + qstep[q]
+    if f1 < 0:
+        ctrl[C_STOP] = DONE
+        return
+    sources = 0
+    for q in range(nq):
+        h = ctrl[C_HEAD + q]
+        ctrl[C_SRC + q] = -1
+        if h < nl and layer_f1[h] + qstep[q] == f1:
+            ctrl[C_SRC + q] = h
+            ctrl[C_HEAD + q] = h + 1
+            sources += layer_n[h]
+    ctrl[C_F1] = f1
+    ctrl[C_LID] += 1
+    # A layer settles at most one label per cell and eight per source label; the rings
+    # keep every layer from the oldest source on.
+    need = 0
+    for t in range(nthr):
+        for k in range(3):
+            live = rtail[t, k] - (ring_end[t, k, oldest - 1] if oldest > 0 else 0)
+            need = max(need, live + min(ncells[t, k], 8 * sources))
+    chunks = alloc[0] + headroom + min(nrecv, 8 * sources) // chunk_words
+    if nl + 1 >= layer_f1.shape[0]:
+        ctrl[C_STOP] = GROW_LAYERS
+    elif need > ring_cap:
+        ctrl[C_NEED] = need
+        ctrl[C_STOP] = GROW_RING
+    elif chunks > nchunks:
+        ctrl[C_NEED] = chunks
+        ctrl[C_STOP] = GROW_ARENA
+    elif ctrl[C_LABELS] >= ctrl[C_STOP_AT]:
+        ctrl[C_STOP] = PAUSE
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_layers(t, info, offs, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status, ring_cell,
+              ring_f2, rtail, ring_end, ncells, nrecv, touched, arena, chunk_next, bstate,
+              alloc, headroom):
+    """
+    Settle two-objective layers as thread ``t`` of ``status.shape[0]`` until they all stop.
+
+    ``offs[kind, q, :nmoves[kind, q]]`` are the offsets of the moves of step
+    ``qstep[q]`` that a label of ring ``kind`` makes into the thread's cells:
+    kinds 0-2 are its own rings (inner, first and last rows), 3 the last-row
+    ring of the thread above, 4 the first-row ring of the thread below.
+    Returns when ``ctrl[C_STOP]`` is no longer RUNNING (set by bi_plan) or the
+    driver sets the abort flag.
+    """
+    nthr, nq = status.shape[0], qstep.shape[0]
+    rmask = ring_cell.shape[2] - 1
+    kinds = 5 if nthr > 1 else 1
+    up, down = (t + nthr - 1) % nthr, (t + 1) % nthr
+    rpos = np.empty(3, dtype=np.int64)
+    while ctrl[C_STOP] == RUNNING:
+        lid, layer = ctrl[C_LID], ctrl[C_NL]
+        # Pass 1: the smallest f2 each own cell receives, and the cells it lowers.
+        nt = 0
+        for q in range(nq):
+            src = ctrl[C_SRC + q]
+            if src < 0:
+                continue
+            for kind in range(kinds):
+                owner, rk = t, kind
+                if kind == 3:
+                    owner, rk = up, RING_LAST
+                elif kind == 4:
+                    owner, rk = down, RING_FIRST
+                lo = ring_end[owner, rk, src - 1] if src > 0 else 0
+                hi = ring_end[owner, rk, src]
+                nm = nmoves[kind, q]
+                for i in range(lo, hi):
+                    c = ring_cell[owner, rk, i & rmask]
+                    v = ring_f2[owner, rk, i & rmask]
+                    for j in range(nm):
+                        p = c + offs[kind, q, j]
+                        nv = v + info[p, I_COST]
+                        if nv < info[p, I_G2]:
+                            info[p, I_G2] = nv
+                            if info[p, I_STAMP] != lid:
+                                info[p, I_STAMP] = lid
+                                touched[t, nt] = p
+                                nt += 1
+        # Pass 2: settle one label per lowered cell.
+        rpos[:] = rtail[t]
+        top = status[t, S_MAXF2]
+        for j in range(nt):
+            p = touched[t, j]
+            v = info[p, I_G2]
+            _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
+                    alloc)
+            top = max(top, v)
+        rtail[t] = rpos
+        ring_end[t, :, layer] = rpos
+        status[t, S_COUNT] = nt
+        status[t, S_MAXF2] = top
+        # The barrier; the last thread to reach it plans the next layer.
+        gen = _atomic_load(bar, BAR_GEN)
+        if _atomic_add(bar, BAR_COUNT, 1) == nthr - 1:
+            bar[BAR_COUNT] = 0
+            bi_plan(ctrl, qstep, layer_f1, layer_n, status, rtail, ring_end, rmask + 1, ncells,
+                    nrecv, alloc, chunk_next.shape[0], headroom, arena.shape[1])
+            _atomic_add(bar, BAR_GEN, 1)
+        else:
+            spins = 0
+            while _atomic_load(bar, BAR_GEN) == gen:
+                if _atomic_load(bar, BAR_ABORT) != 0:
+                    return
+                spins += 1
+                if spins > 64:
+                    _yield_cpu()
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_assemble(arena, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, base, offsets,
+                columns, fill, chunks):
+    """
+    Write the labels of one stripe's stream (flat cells ``f0:f_end``) into the CSR database.
+
+    Its labels take ``columns[:, base:]``; sets ``offsets[f0:f_end]``.  A
+    cell's labels come in the order they were settled (f1 increasing), so
+    each cell ends sorted.  Writes the stream's chunks to ``chunks`` and
+    returns their number (the driver gives their memory back).
+    """
+    k = arena.shape[1]
+    ncell = f_end - f0
+    fill[:ncell] = 0
+    nch = 0
+    ch = brow[B_FIRST]
+    while ch >= 0:
+        end = brow[B_FILL] if ch == brow[B_LAST] else k
+        for i in range(end):
+            a = arena[ch, i, 0]
+            if a >= 0:
+                fill[flat_of_padded[a] - f0] += 1
+        chunks[nch] = ch
+        nch += 1
+        ch = chunk_next[ch]
+    pos = base
+    for i in range(ncell):
+        c = fill[i]
+        fill[i] = pos
+        offsets[f0 + i] = pos
+        pos += c
+    f1 = 0
+    for j in range(nch):
+        ch = chunks[j]
+        end = brow[B_FILL] if ch == brow[B_LAST] else k
+        for i in range(end):
+            a = arena[ch, i, 0]
+            if a < 0:
+                f1 = layer_f1[arena[ch, i, 1]]
+            else:
+                c = flat_of_padded[a] - f0
+                p = fill[c]
+                fill[c] = p + 1
+                columns[0, p] = f1
+                columns[1, p] = arena[ch, i, 1]
+    return nch
 
 
 @numba.njit(cache=True, nogil=True, inline='always')

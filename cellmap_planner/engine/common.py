@@ -30,15 +30,24 @@ _INT32_MAX = int(np.iinfo(np.int32).max)
 
 class Watch:
     """
-    Polls the cancel callback, reports progress and enforces ``max_labels``.
+    Polls the cancel callback, reports progress and enforces ``max_labels`` and ``max_bytes``.
 
     Every build calls :meth:`check` with the number of labels settled so
-    far, between two slices of its work.
+    far, between two slices of its work, and before it allocates the
+    database.  The size of the database is estimated as ``labels *
+    label_bytes + fixed_bytes`` (the index); a build raises ``label_bytes``
+    when its values need int64, so the estimate never exceeds the real size.
     """
 
-    def __init__(self, max_labels, cancel=None, progress=None):
+    def __init__(self, max_labels, cancel=None, progress=None, *, max_bytes=None,
+                 label_bytes=8, fixed_bytes=0):
         self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
+        self.max_bytes, self.label_bytes, self.fixed_bytes = max_bytes, label_bytes, fixed_bytes
         self.next_report = time.monotonic() + PROGRESS_PERIOD
+
+    def database_bytes(self, labels):
+        """Return the size of a database of ``labels`` labels as estimated now [bytes]."""
+        return int(labels) * self.label_bytes + self.fixed_bytes
 
     def check(self, labels):
         """Raise DatabaseTooLarge or BuildCancelled, or report progress now and then."""
@@ -47,6 +56,16 @@ class Watch:
                 f'build stopped at {labels} labels, over max_labels={self.max_labels}; '
                 'the Pareto sets of this map, cost grid and goal are too large to store',
                 labels=labels, max_labels=self.max_labels)
+        size = self.database_bytes(labels)
+        if self.max_bytes is not None and size > self.max_bytes:
+            raise DatabaseTooLarge(
+                f'the database would take {size / 2 ** 20:.1f} MB or more ({labels} labels '
+                f'of {self.label_bytes} B so far and an index of {self.fixed_bytes} B), over '
+                f'max_bytes={self.max_bytes} ({self.max_bytes / 2 ** 20:.1f} MB); allow more '
+                'memory (max_bytes, the node\'s max_database_mb) or make the problem smaller: '
+                'a smaller or coarser map, fewer cost layers, costs with fewer distinct values',
+                labels=labels, max_labels=self.max_labels, max_bytes=self.max_bytes,
+                estimated_bytes=size)
         if self.cancel is not None and self.cancel():
             raise BuildCancelled(f'build cancelled after {labels} labels')
         if self.progress is not None and time.monotonic() >= self.next_report:

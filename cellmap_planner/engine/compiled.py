@@ -8,12 +8,16 @@ them all on a tiny grid, so that a long-running process (the ROS node) pays
 the compile time at start-up rather than on its first goal.
 """
 
+import mmap
+import os
+import threading
 import time
 
 import numpy as np
 
 from .common import Dag, exact_counts, index_dtype, storage_dtype, Watch, working_dtype
 from .interface import Engine
+from ..conventions import motion_steps
 from ..graph import GridGraph
 from ..grid import validate_problem
 
@@ -40,9 +44,10 @@ class CompiledEngine(Engine):
 
     name = 'numba'
 
-    def build(self, graph, watch):
+    def build(self, graph, watch, threads=1):
+        # Two objectives build on up to ``threads`` threads, more objectives on one.
         if graph.cost.shape[0] == 1:
-            return _build_bi(graph, watch)
+            return _build_bi(graph, watch, threads)
         return _build_multi(graph, watch)
 
     def explore(self, offsets, columns, graph, root_ids, root_cells):
@@ -212,7 +217,7 @@ def _drive(run, st, watch, grow):
     while True:
         pause = max(1, min(_PAUSE_LABELS, watch.max_labels + 1 - int(st[_k.LABELS])))
         code = run(pause)
-        if code in (_k.GROW_RING, _k.GROW_OUT, _k.GROW_POOL):
+        if code not in (_k.DONE, _k.PAUSE):
             grow(code)
         else:
             watch.check(int(st[_k.LABELS]))
@@ -220,43 +225,321 @@ def _drive(run, st, watch, grow):
                 return
 
 
-def _build_bi(graph, watch):
+# Rows per stripe of a two-objective build: at least this many, and enough for about
+# _STRIPE_CELLS cells per stripe; threads get four stripes each or more.
+_STRIPE_ROWS = 16
+_STRIPE_CELLS = 4096
+# Maps of fewer cells than this are built on one thread (starting threads costs more).
+_THREADED_CELLS = 1 << 14
+# Words (label or layer marker) per chunk of a stripe's stream: 32 KB of int32 pairs.
+_CHUNK_WORDS = 1 << 12
+# First capacities of the rings (entries per thread and kind) and of the layer table.
+_RING_ENTRIES = 1 << 12
+_LAYERS = 1 << 12
+
+
+class _Stripes:
+    """
+    How a two-objective build cuts the map into stripes of rows, and which thread owns which.
+
+    Stripe ``s`` holds rows ``s * rows`` up to the next stripe (the last one
+    takes the rest, so none has fewer than ``rows`` rows unless the map does),
+    and belongs to thread ``s % threads``.
+    """
+
+    def __init__(self, height, width, threads):
+        rows = max(_STRIPE_ROWS, -(-_STRIPE_CELLS // max(width, 1)))
+        threads = max(1, int(threads)) if height * width >= _THREADED_CELLS else 1
+        if threads > 1:
+            # Four stripes per thread or more, of two rows or more.
+            rows = max(2, min(rows, height // (4 * threads)))
+            threads = min(threads, height // (2 * rows))
+        self.rows = rows if threads > 1 else min(rows, height)
+        self.count = max(1, height // self.rows)
+        self.threads = max(1, threads)
+        self.height, self.width = height, width
+
+    def bounds(self, s):
+        """Return the first row of stripe ``s`` and the row after it."""
+        return s * self.rows, (self.height if s == self.count - 1 else (s + 1) * self.rows)
+
+    def codes(self):
+        """Return ``stripe * 4 + ring`` per row (the ring of a row: inner, first or last)."""
+        stripe = np.minimum(np.arange(self.height) // self.rows, self.count - 1)
+        ring = np.full(self.height, _k.RING_INNER, dtype=np.int64)
+        if self.threads > 1:
+            first = np.r_[False, stripe[1:] != stripe[:-1]]
+            last = np.r_[stripe[1:] != stripe[:-1], False]
+            ring[first] = _k.RING_FIRST
+            ring[last] = _k.RING_LAST
+        return stripe * 4 + ring
+
+
+class _Arena:
+    """
+    Chunks of stream words in one anonymous memory map, given back to the system as they go.
+
+    The map reserves address space for the largest build the limits allow;
+    only the pages written take memory.  ``words`` is its view, shape
+    ``(chunks, _CHUNK_WORDS, 2)``.  :meth:`release` returns the pages of
+    chunks already moved into the database (``madvise(MADV_DONTNEED)``; a
+    no-op where the platform lacks it).
+    """
+
+    def __init__(self, chunks, dtype):
+        self.dtype = np.dtype(dtype)
+        self.chunk_bytes = _CHUNK_WORDS * 2 * self.dtype.itemsize
+        while True:
+            try:
+                self._map = mmap.mmap(-1, chunks * self.chunk_bytes)
+                break
+            except (OSError, OverflowError, ValueError):
+                if chunks <= 1024:
+                    raise
+                chunks //= 2
+        self.words = np.frombuffer(self._map, dtype=self.dtype).reshape(chunks, _CHUNK_WORDS, 2)
+
+    @property
+    def chunks(self):
+        return self.words.shape[0]
+
+    def grown(self, chunks, used):
+        """Return a larger arena holding the first ``used`` chunks of this one (then closed)."""
+        bigger = _Arena(chunks, self.dtype)
+        bigger.words[:used] = self.words[:used]
+        self.close()
+        return bigger
+
+    def release(self, chunks):
+        """Give back the memory of ``chunks`` (chunk numbers); they must not be read again."""
+        if not hasattr(self._map, 'madvise') or not len(chunks):
+            return
+        chunks = np.sort(chunks)
+        breaks = np.flatnonzero(np.diff(chunks) != 1) + 1
+        for run in np.split(chunks, breaks):
+            self._map.madvise(mmap.MADV_DONTNEED, int(run[0]) * self.chunk_bytes,
+                              len(run) * self.chunk_bytes)
+
+    def close(self):
+        self.words = None
+        try:
+            self._map.close()
+        except BufferError:   # a view is still alive: the map goes with it
+            pass
+
+
+def _arena_chunks(watch, receiving, streams):
+    """Return the chunks to reserve: room for the most labels ``watch`` allows, and markers."""
+    labels = watch.max_labels
+    if watch.max_bytes is not None:
+        labels = min(labels, max(0, watch.max_bytes - watch.fixed_bytes) // watch.label_bytes)
+    # One layer past the limit, a marker per label at worst, a part-filled chunk per stream.
+    words = 2 * (labels + receiving)
+    chunks = words // _CHUNK_WORDS + 2 * streams + 2
+    try:
+        memory = os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES')
+    except (AttributeError, OSError, ValueError):
+        memory = 1 << 33
+    return int(max(2 * streams + 2, min(chunks, memory // (_CHUNK_WORDS * 8))))
+
+
+def _move_tables(graph, qstep):
+    """
+    Return ``(offs, nmoves)``: per ring kind and step length, the offsets of its moves.
+
+    Kinds (see ``bi_layers``): own inner rows (every move), own first rows
+    (not up), own last rows (not down), the last rows of the thread above
+    (down only), the first rows of the thread below (up only).
+    """
+    d_row, _, step = motion_steps(graph.straight, graph.diagonal)
+    keep = (d_row == d_row, d_row >= 0, d_row <= 0, d_row == 1, d_row == -1)
+    offs = np.zeros((5, len(qstep), 8), dtype=np.int64)
+    nmoves = np.zeros((5, len(qstep)), dtype=np.int64)
+    for kind, mask in enumerate(keep):
+        for q, s in enumerate(qstep):
+            moves = graph.offset[mask & (step == s)]
+            offs[kind, q, :len(moves)] = moves
+            nmoves[kind, q] = len(moves)
+    return offs, nmoves
+
+
+def _run_threads(kernel, threads, args_of, bar):
+    """
+    Run ``kernel(*args_of(t))`` on ``threads`` threads (the calling one when there is one).
+
+    An error in one thread sets the abort flag, so that the others leave their
+    barrier, and is raised here; so is an interruption of the wait.
+    """
+    if threads == 1:
+        kernel(*args_of(0))
+        return
+    errors = []
+
+    def target(t):
+        try:
+            kernel(*args_of(t))
+        except BaseException as exc:  # noqa: B902 - handed over to the caller
+            errors.append(exc)
+            bar[_k.BAR_ABORT] = 1
+
+    workers = [threading.Thread(target=target, args=(t,), name=f'cellmap-build-{t}',
+                                daemon=True) for t in range(threads)]
+    for worker in workers:
+        worker.start()
+    try:
+        for worker in workers:
+            worker.join()
+    except BaseException:
+        bar[_k.BAR_ABORT] = 1
+        for worker in workers:
+            worker.join()
+        raise
+    if errors:
+        raise errors[0]
+
+
+def _build_bi(graph, watch, threads=1):
+    """
+    Build a two-objective database with ``bi_layers`` on ``threads`` threads.
+
+    The working arrays are a few per cell and the rings of recent layers; the
+    labels go to the stripes' streams, then stripe by stripe into the CSR,
+    each stream's memory given back once it is moved: the peak stays close to
+    the size of the database.
+    """
     vt = working_dtype(graph)
     ct = index_dtype(graph)
-    cost = graph.cost[0].astype(vt)
-    goals = graph.goals
-    buffers = _Buffers(graph, 1, vt, len(goals))
-    buffers.cell[:len(goals)] = goals
-    buffers.vec[0, :len(goals)] = cost[goals]
-    buffers.layer_f1[0], buffers.layer_end[0] = 0, len(goals)
-    # Working arrays, released before the CSR is assembled.
-    g2min = np.where(graph.receives, np.iinfo(vt).max, -1).astype(vt)
-    w = {
-        'g2min': g2min,
-        'queues': _Queues(graph, [(ct, ()), (vt, ())]),
-        'stamp': np.zeros(graph.size, dtype=np.int64),
-        'touched': np.empty(graph.size, dtype=ct),
-    }
-    _seed(graph, w['queues'], cost[goals][None, :].astype(np.int64),
-          lambda to, vec: vec[0] < g2min[to])
-    st = np.array([len(goals), 1, 0, 0], dtype=np.int64)
-    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    h, w = graph.height, graph.width
+    stripes = _Stripes(h, w, threads)
+    nthr, ns = stripes.threads, stripes.count
+    # Working arrays (s), released before the CSR is assembled.
+    s = {'info': np.zeros((graph.size, 4), dtype=vt)}
+    info = s['info']
+    info[:, _k.I_COST] = graph.cost[0]
+    info[:, _k.I_G2] = np.where(graph.receives, np.iinfo(vt).max, -1)
+    codes = stripes.codes()
+    info.reshape(h + 2, w + 2, 4)[1:-1, 1:-1, _k.I_CODE] = codes[:, None]
+    # Receiving cells per thread and ring kind: a layer settles at most that many there.
+    recv_rows = graph.receives.reshape(h + 2, w + 2)[1:-1].sum(axis=1)
+    ncells = np.zeros((nthr, 3), dtype=np.int64)
+    np.add.at(ncells, ((codes >> 2) % nthr, codes & 3), recv_rows)
+    nrecv = int(recv_rows.sum())
+    qstep = np.unique(graph.step).astype(np.int64)
+    offs, nmoves = _move_tables(graph, qstep)
+    wt = np.promote_types(ct, vt)
+    arena = _Arena(_arena_chunks(watch, nrecv, ns), wt)
+    s.update({
+        'ctrl': np.zeros(16, dtype=np.int64),
+        'bar': np.zeros(24, dtype=np.int64),
+        'status': np.zeros((nthr, 8), dtype=np.int64),
+        'layer_f1': np.zeros(_LAYERS, dtype=np.int64),
+        'layer_n': np.zeros(_LAYERS, dtype=np.int64),
+        'ring_cell': np.empty((nthr, 3, _RING_ENTRIES), dtype=ct),
+        'ring_f2': np.empty((nthr, 3, _RING_ENTRIES), dtype=vt),
+        'rtail': np.zeros((nthr, 3), dtype=np.int64),
+        'ring_end': np.zeros((nthr, 3, _LAYERS), dtype=np.int64),
+        'touched': np.empty((nthr, max(1, int(ncells.sum(axis=1).max()))), dtype=ct),
+        'chunk_next': np.empty(arena.chunks, dtype=np.int64),
+        'bstate': np.zeros((ns, 8), dtype=np.int64),
+        'alloc': np.zeros(8, dtype=np.int64),
+    })
+    ctrl = s['ctrl']
+    s['bstate'][:, [_k.B_FIRST, _k.B_LAST, _k.B_LAYER]] = -1
+    ctrl[_k.C_STOP] = _k.RUNNING
+    ctrl[_k.C_STOP_AT] = np.iinfo(np.int64).max
+    headroom = 2 * ns + 2
+
+    def plan():
+        _k.bi_plan(ctrl, qstep, s['layer_f1'], s['layer_n'], s['status'], s['rtail'],
+                   s['ring_end'], s['ring_cell'].shape[2], ncells, nrecv, s['alloc'],
+                   arena.chunks, headroom, _CHUNK_WORDS)
+
+    _k.bi_seed(graph.goals.astype(np.int64), s['info'], s['ring_cell'], s['ring_f2'], s['rtail'],
+               s['ring_end'], s['status'], arena.words, s['chunk_next'], s['bstate'],
+               s['alloc'])
+    plan()
+
+    def args_of(t):
+        return (t, s['info'], offs, nmoves, qstep, ctrl, s['bar'], s['layer_f1'], s['layer_n'],
+                s['status'], s['ring_cell'], s['ring_f2'], s['rtail'], s['ring_end'], ncells,
+                nrecv, s['touched'], arena.words, s['chunk_next'], s['bstate'], s['alloc'],
+                headroom)
 
     def run(pause):
-        q, b = w['queues'], buffers
-        return _k.bi_run(st, w['g2min'], cost, offset, step, q.qof, q.qstep, *q.kernel_args(),
-                         w['stamp'], w['touched'], b.cell, b.vec[0], b.base, b.layer_f1,
-                         b.layer_end, pause)
+        # The planned layer runs unless planning said DONE or asked for a larger buffer.
+        if ctrl[_k.C_STOP] in (_k.RUNNING, _k.PAUSE):
+            ctrl[_k.C_STOP_AT] = ctrl[_k.C_LABELS] + pause
+            ctrl[_k.C_STOP] = _k.RUNNING
+            _run_threads(_k.bi_layers, nthr, args_of, s['bar'])
+        return int(ctrl[_k.C_STOP])
 
     def grow(code):
-        if code == _k.GROW_RING:
-            w['queues'].grow(st[_k.NEED])
+        nonlocal arena
+        if code == _k.GROW_LAYERS:
+            for key in ('layer_f1', 'layer_n', 'ring_end'):
+                old = s[key]
+                s[key] = np.zeros(old.shape[:-1] + (2 * old.shape[-1],), dtype=old.dtype)
+                s[key][..., :old.shape[-1]] = old
+        elif code == _k.GROW_RING:
+            cap = s['ring_cell'].shape[2]
+            new_cap = max(2 * cap, 1 << (int(ctrl[_k.C_NEED]) - 1).bit_length())
+            for key in ('ring_cell', 'ring_f2'):
+                s[key] = _regrown_ring(s[key], s['rtail'], new_cap)
         else:
-            buffers.grow(st)
+            used = int(s['alloc'][0])
+            arena = arena.grown(max(2 * arena.chunks, int(ctrl[_k.C_NEED])), used)
+            chunk_next = np.empty(arena.chunks, dtype=np.int64)
+            chunk_next[:used] = s['chunk_next'][:used]
+            s['chunk_next'] = chunk_next
+        ctrl[_k.C_STOP] = _k.RUNNING
 
-    _drive(run, st, watch, grow)
-    w.clear()
-    return buffers.to_csr(graph, st)
+    try:
+        _drive(run, ctrl, watch, grow)
+        n, nl = int(ctrl[_k.C_LABELS]), int(ctrl[_k.C_NL])
+        top = max(int(s['layer_f1'][nl - 1]), int(s['status'][:, _k.S_MAXF2].max()))
+        dtype = storage_dtype(top)
+        # The one big allocation: refused here when it passes the memory budget.
+        watch.label_bytes = 2 * np.dtype(dtype).itemsize
+        watch.check(n)
+        kept = (s['chunk_next'], s['bstate'], s['layer_f1'][:nl], int(s['alloc'][0]))
+        s.clear()
+        return _assemble(stripes, graph, arena, *kept, n, dtype)
+    finally:
+        arena.close()
+
+
+def _regrown_ring(ring, rtail, new_cap):
+    """Return ``ring`` (threads, kinds, cap) at capacity ``new_cap``, entries at their places."""
+    cap = ring.shape[2]
+    grown = np.empty(ring.shape[:2] + (new_cap,), dtype=ring.dtype)
+    for t in range(ring.shape[0]):
+        for k in range(ring.shape[1]):
+            pos = np.arange(max(0, int(rtail[t, k]) - cap), int(rtail[t, k]))
+            grown[t, k, pos & (new_cap - 1)] = ring[t, k, pos & (cap - 1)]
+    return grown
+
+
+def _assemble(stripes, graph, arena, chunk_next, bstate, layer_f1, used, n, dtype):
+    """Move the stripes' streams into the CSR database, on the build's threads."""
+    h, w = stripes.height, stripes.width
+    offsets = np.empty(h * w + 1, dtype=np.int64)
+    offsets[-1] = n
+    columns = np.empty((2, n), dtype=dtype)
+    base = np.concatenate([[0], np.cumsum(bstate[:, _k.B_COUNT])])
+    widest = max(np.diff(stripes.bounds(i))[0] for i in range(stripes.count)) * w
+
+    def assemble(t):
+        fill = np.empty(widest, dtype=np.int64)
+        chunks = np.empty(max(1, used), dtype=np.int64)
+        for stripe in range(t, stripes.count, stripes.threads):
+            r0, r1 = stripes.bounds(stripe)
+            nch = _k.bi_assemble(arena.words, chunk_next, bstate[stripe], layer_f1,
+                                 graph.flat_of_padded, r0 * w, r1 * w, base[stripe], offsets,
+                                 columns, fill, chunks)
+            arena.release(chunks[:nch])
+
+    _run_threads(assemble, stripes.threads, lambda t: (t,), np.zeros(24, dtype=np.int64))
+    return offsets, columns
 
 
 def _build_multi(graph, watch):

@@ -23,9 +23,12 @@ class Engine(abc.ABC):
     name = None
 
     @abc.abstractmethod
-    def build(self, graph, watch):
+    def build(self, graph, watch, threads=1):
         """
         Build the database of ``graph`` by label setting; return ``(offsets, columns)``.
+
+        ``threads`` (a positive int) is how many threads the build may use;
+        an engine may use fewer (the database is the same).
 
         ``offsets`` (int64, H * W + 1) delimits the labels of each flat cell
         in ``columns`` (shape (1 + K, n), int32 or int64 by

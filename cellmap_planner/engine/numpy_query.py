@@ -21,7 +21,7 @@ class NumpyEngine(Engine):
 
     name = 'numpy'
 
-    def build(self, graph, watch):
+    def build(self, graph, watch, threads=1):
         return label_setting.build(graph, watch)
 
     def explore(self, offsets, columns, graph, root_ids, root_cells):
