@@ -556,26 +556,14 @@ def _yield_cpu(typingctx):
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _put(arena, chunk_next, bstate, alloc, b, a, v):
-    """Append the word ``(a, v)`` to stream ``b``, opening a chunk of the arena when needed."""
-    last, fill = bstate[b, B_LAST], bstate[b, B_FILL]
-    if last < 0 or fill == arena.shape[1]:
-        ch = _atomic_add(alloc, 0, 1)
-        chunk_next[ch] = -1
-        if last < 0:
-            bstate[b, B_FIRST] = ch
-        else:
-            chunk_next[last] = ch
-        last, fill = ch, 0
-        bstate[b, B_LAST] = ch
-    arena[last, fill, 0] = a
-    arena[last, fill, 1] = v
-    bstate[b, B_FILL] = fill + 1
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
 def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate, alloc):
-    """Record label ``(p, v)`` of ``layer`` in thread ``t``'s ring and its stripe's stream."""
+    """
+    Record label ``(p, v)`` of ``layer`` in thread ``t``'s ring and in its stripe's stream.
+
+    The stream gets a marker word first when ``layer`` is new to it, and a new
+    chunk of the arena when its last one is full.  (No helper calls here: an
+    array passed to a call in this loop costs atomic reference counting.)
+    """
     code = info[p, I_CODE]
     rk, b = code & 3, code >> 2
     pos = rpos[rk]
@@ -583,10 +571,29 @@ def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, b
     ring_cell[t, rk, k] = p
     ring_f2[t, rk, k] = v
     rpos[rk] = pos + 1
+    first = 1
     if bstate[b, B_LAYER] != layer:
-        _put(arena, chunk_next, bstate, alloc, b, -1, layer)
         bstate[b, B_LAYER] = layer
-    _put(arena, chunk_next, bstate, alloc, b, p, v)
+        first = 0
+    last, fill = bstate[b, B_LAST], bstate[b, B_FILL]
+    for word in range(first, 2):
+        if last < 0 or fill == arena.shape[1]:
+            ch = _atomic_add(alloc, 0, 1)
+            chunk_next[ch] = -1
+            if last < 0:
+                bstate[b, B_FIRST] = ch
+            else:
+                chunk_next[last] = ch
+            last, fill = ch, 0
+            bstate[b, B_LAST] = ch
+        if word == 0:
+            arena[last, fill, 0] = -1
+            arena[last, fill, 1] = layer
+        else:
+            arena[last, fill, 0] = p
+            arena[last, fill, 1] = v
+        fill += 1
+    bstate[b, B_FILL] = fill
     bstate[b, B_COUNT] += 1
 
 

@@ -297,6 +297,9 @@ class _Arena:
                 if chunks <= 1024:
                     raise
                 chunks //= 2
+        if hasattr(mmap, 'MADV_HUGEPAGE'):
+            # Huge pages where the system offers them: 512 times fewer page faults.
+            self._map.madvise(mmap.MADV_HUGEPAGE)
         self.words = np.frombuffer(self._map, dtype=self.dtype).reshape(chunks, _CHUNK_WORDS, 2)
 
     @property
