@@ -44,7 +44,7 @@ def _status_kb(key):
 
 
 def instance(kind, n):
-    """Return ``(free, cost, goal)`` of an instance (see the module docstring)."""
+    """Return the map, cost and goal of instance ``kind`` of side ``n`` (see the module)."""
     if kind == 'smooth':
         from cellmap_planner.io.demo_world import smooth_terrain
         return np.ones((n, n), bool), smooth_terrain((n, n), seed=0), (n // 2, n - 5)
@@ -110,7 +110,8 @@ def main(argv=None):
         child(json.loads(args.child))
         return
     with open('/proc/loadavg', encoding='ascii') as stream:
-        print(f'{os.cpu_count()} cores; load average before: {" ".join(stream.read().split()[:3])}')
+        load = ' '.join(stream.read().split()[:3])
+    print(f'{os.cpu_count()} cores; load average before: {load}')
     print(f'{"instance":<16} {"python":<28} {"thr":>3} {"labels":>10} {"build s":>8} '
           f'{"Mlab/s":>7} {"DB MB":>7} {"peak MB":>8} {"peak/DB":>7}', flush=True)
     for item in args.instances:
@@ -190,9 +191,9 @@ def inflation_cost(obstacles, resolution=NAV2_RESOLUTION, *, inscribed_radius=IN
     if not (resolution > 0 and inscribed_radius >= 0 and cost_scaling > 0
             and (inflation_radius is None or inflation_radius >= inscribed_radius)):
         raise ValueError(f'inflation_cost: resolution {resolution!r} and cost_scaling '
-                               f'{cost_scaling!r} must be positive, inscribed_radius '
-                               f'{inscribed_radius!r} not negative and inflation_radius '
-                               f'{inflation_radius!r} None or not below it')
+                         f'{cost_scaling!r} must be positive, inscribed_radius '
+                         f'{inscribed_radius!r} not negative and inflation_radius '
+                         f'{inflation_radius!r} None or not below it')
     obstacles = np.asarray(obstacles, dtype=bool)
     # Beyond this distance the cost is 0: cut off, or truncated.
     reach = inscribed_radius + math.log(99.0) / cost_scaling
@@ -207,9 +208,9 @@ def inflation_cost(obstacles, resolution=NAV2_RESOLUTION, *, inscribed_radius=IN
 
 
 def _warehouse_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, rack_depth=1.0,
-                  aisle_width=2.5, segment_length=8.0, cross_aisle=3.0, margin=2.5,
-                  wall=0.2, pillar_spacing=10.0, clutter_per_100m2=1.5,
-                  inflation_radius=INFLATION_RADIUS):
+                   aisle_width=2.5, segment_length=8.0, cross_aisle=3.0, margin=2.5,
+                   wall=0.2, pillar_spacing=10.0, clutter_per_100m2=1.5,
+                   inflation_radius=INFLATION_RADIUS):
     """
     Return a warehouse floor as a :class:`RobotMap` (deterministic for a seed).
 

@@ -27,7 +27,6 @@ atomic reference counting, which dominated the queries.
 
 import sys
 
-from llvmlite import ir
 import numba
 from numba import types
 from numba.core import cgutils
@@ -549,6 +548,7 @@ def _yield_cpu(typingctx):
     def codegen(context, builder, signature, args):
         if sys.platform == 'win32':
             return context.get_constant(types.int32, 0)
+        ir = cgutils.ir   # llvmlite's, as numba imports it
         fnty = ir.FunctionType(ir.IntType(32), [])
         fn = cgutils.get_or_insert_function(builder.module, fnty, 'sched_yield')
         return builder.call(fn, [])

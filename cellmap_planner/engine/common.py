@@ -62,7 +62,8 @@ class Watch:
                 f'the database would take {size / 2 ** 20:.1f} MB or more ({labels} labels '
                 f'of {self.label_bytes} B so far and an index of {self.fixed_bytes} B), over '
                 f'max_bytes={self.max_bytes} ({self.max_bytes / 2 ** 20:.1f} MB); allow more '
-                'memory (max_bytes, the node\'s max_database_mb) or make the problem smaller: '
+                'memory (max_bytes; the node parameter max_database_mb) or make the problem '
+                'smaller: '
                 'a smaller or coarser map, fewer cost layers, costs with fewer distinct values',
                 labels=labels, max_labels=self.max_labels, max_bytes=self.max_bytes,
                 estimated_bytes=size)
