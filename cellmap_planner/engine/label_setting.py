@@ -25,14 +25,22 @@ __all__ = ['build']
 
 
 class _Settled:
-    """Labels in the order they are settled, turned into a CSR database at the end."""
+    """
+    Labels in the order they are settled, one batch per layer, streamed into the CSR at the end.
+
+    A batch keeps the padded cells and cost values of its labels (no per-label
+    rank or f1: a cell's labels are numbered as the batches are moved, and f1
+    is the batch's), so the settled labels take about as much memory as the
+    database; :meth:`to_csr` moves them batch by batch, dropping each one.
+    """
 
     def __init__(self, graph, num_objectives):
         self.graph = graph
         self.num_objectives = num_objectives
         self.count = 0
+        self.top = 0
         self.per_cell = np.zeros(graph.size, dtype=np.int32)
-        self._f1, self._sizes, self._cells, self._rank, self._costs = [], [], [], [], []
+        self._batches = []
 
     def add(self, f1, cells, costs, distinct=False):
         """
@@ -41,42 +49,47 @@ class _Settled:
         Labels of one cell must be contiguous and in lexicographic order;
         ``distinct`` says that every cell appears once.
         """
-        rank = self.per_cell[cells]
         if distinct:
-            self.per_cell[cells] = rank + 1
+            self.per_cell[cells] += 1
         else:
-            run = np.ones(len(cells), dtype=bool)
-            run[1:] = cells[1:] != cells[:-1]
-            if not run.all():
-                first = np.maximum.accumulate(np.where(run, np.arange(len(cells)), 0))
-                rank = rank + (np.arange(len(cells)) - first).astype(np.int32)
             np.add.at(self.per_cell, cells, 1)
-        self._f1.append(f1)
-        self._sizes.append(len(cells))
-        self._cells.append(cells)
-        self._rank.append(rank)
-        self._costs.append(costs)
+        self._batches.append((f1, cells, costs, distinct))
         self.count += len(cells)
+        if len(cells):
+            self.top = max(self.top, int(f1), int(costs.max()))
 
-    def to_csr(self):
-        """Return ``(offsets, columns)``: per cell, labels sorted lexicographically."""
+    def to_csr(self, watch):
+        """
+        Return ``(offsets, columns)``: per cell, labels sorted lexicographically.
+
+        ``watch`` sees the exact size of the database before it is allocated.
+        """
         g = self.graph
-        flat = g.flat_of_padded[np.concatenate(self._cells)]
-        self._cells = None
-        counts = np.bincount(flat, minlength=g.height * g.width)
-        offsets = np.zeros(len(counts) + 1, dtype=np.int64)
-        np.cumsum(counts, out=offsets[1:])
-        pos = offsets[flat]
-        del flat
-        pos += np.concatenate(self._rank)
-        self._rank = None
-        f1 = np.repeat(np.array(self._f1, dtype=np.int64), self._sizes)
-        costs = np.concatenate(self._costs, axis=-1).reshape(self.num_objectives - 1, -1)
-        self._costs = None
-        dtype = storage_dtype(int(f1.max()) if len(f1) else 0, costs)
-        columns = np.empty((self.num_objectives, len(pos)), dtype=dtype)
-        columns[0, pos] = f1
-        columns[1:, pos] = costs
+        flat_counts = self.per_cell[g.flat_of_padded >= 0]
+        offsets = np.zeros(g.height * g.width + 1, dtype=np.int64)
+        np.cumsum(flat_counts, out=offsets[1:])
+        dtype = storage_dtype(self.top)
+        watch.label_bytes = self.num_objectives * np.dtype(dtype).itemsize
+        watch.check(self.count)
+        columns = np.empty((self.num_objectives, self.count), dtype=dtype)
+        # Next free slot of every padded cell, in padded order (as offsets, flat order).
+        fill = np.zeros(g.size, dtype=np.int64)
+        fill[g.flat_of_padded >= 0] = offsets[:-1]
+        batches, self._batches = self._batches, []
+        for i, (f1, cells, costs, distinct) in enumerate(batches):
+            batches[i] = None
+            pos = fill[cells]
+            if distinct:
+                fill[cells] = pos + 1
+            else:
+                # A cell's labels are contiguous: number them along the run.
+                run = np.ones(len(cells), dtype=bool)
+                run[1:] = cells[1:] != cells[:-1]
+                first = np.maximum.accumulate(np.where(run, np.arange(len(cells)), 0))
+                pos = pos + (np.arange(len(cells)) - first)
+                np.add.at(fill, cells, 1)
+            columns[0, pos] = f1
+            columns[1:, pos] = np.reshape(costs, (self.num_objectives - 1, -1))
         return offsets, columns
 
 
@@ -87,8 +100,8 @@ def build(graph, watch):
     See :meth:`cellmap_planner.engine.interface.Engine.build`.
     """
     if graph.cost.shape[0] == 1:
-        return _bi_objective(graph, watch).to_csr()
-    return _multi_objective(graph, watch).to_csr()
+        return _bi_objective(graph, watch).to_csr(watch)
+    return _multi_objective(graph, watch).to_csr(watch)
 
 
 class _Ring:
