@@ -26,7 +26,8 @@ import numpy as np
 
 from ..errors import InvalidParameter
 
-__all__ = ['RobotMap', 'distance_to_obstacles', 'inflation_cost', 'warehouse_map']
+__all__ = ['RobotMap', 'distance_to_obstacles', 'inflation_cost', 'office_map',
+           'warehouse_map']
 
 #: Cell side of a Nav2 map [m].
 NAV2_RESOLUTION = 0.05
@@ -195,6 +196,71 @@ def warehouse_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, rack_
     start = _open_cell_near(free, cost, (m // 2, w - 1 - m // 2))
     return RobotMap(free, cost, float(resolution), goal, start,
                     f'warehouse {h} x {w} cells of {resolution:g} m, seed {seed}')
+
+
+def office_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, room=(4.0, 5.0),
+               corridor=2.0, wall=0.15, door=0.9, connecting_doors=0.4, desks_per_room=2,
+               inflation_radius=INFLATION_RADIUS):
+    """
+    Return an office floor as a :class:`RobotMap` (deterministic for a seed).
+
+    Rows of rooms ``room`` = (depth, width) [m] on both sides of corridors
+    ``corridor`` [m] wide, walls ``wall`` [m] thick; every room has a door
+    ``door`` [m] wide to its corridor, and a door to the next room of its
+    row with probability ``connecting_doors``; corridors of the same width
+    along the left and right walls join them all.  Desks (0.8 x 1.6 m) stand
+    in the middle part of a room, away from its walls, so doors stay passable.
+    The cost is :func:`inflation_cost`; goal and start are open cells near
+    opposite corners (in the corridors or rooms there).
+    """
+    h, w = (int(v) for v in shape)
+    if h < 40 or w < 40:
+        raise InvalidParameter(f'office_map: shape {shape!r} is too small (40 x 40 at least)')
+    rng = np.random.default_rng(seed)
+
+    def cells(metres):
+        return max(1, int(round(metres / resolution)))
+
+    obstacles = np.zeros((h, w), dtype=bool)
+    t = cells(wall)
+    obstacles[:t], obstacles[-t:], obstacles[:, :t], obstacles[:, -t:] = True, True, True, True
+    depth, width, hall, gap = cells(room[0]), cells(room[1]), cells(corridor), cells(door)
+    # Down the map: a row of rooms (doors in its bottom wall), a corridor, a row of rooms
+    # (doors in its top wall), and again.
+    top = t
+    while top + 2 * depth + hall <= h - t:
+        for band, door_at_bottom in ((top, True), (top + depth + hall, False)):
+            obstacles[band:band + t] = True
+            obstacles[band + depth - t:band + depth] = True
+            wall_row = band + depth - t if door_at_bottom else band
+            for c in range(t, w - t, width):
+                right = min(c + width, w - t)
+                obstacles[band:band + depth, c:c + t] = True
+                if right - c > gap + 2 * t:
+                    d = c + t + int(rng.integers(0, right - c - gap - 2 * t + 1))
+                    obstacles[wall_row:wall_row + t, d:d + gap] = False
+                if c > t and rng.random() < connecting_doors and depth > gap + 2 * t:
+                    r = band + t + int(rng.integers(0, depth - gap - 2 * t + 1))
+                    obstacles[r:r + gap, c:c + t] = False
+                for _ in range(int(desks_per_room)):
+                    dh, dw = (cells(0.8), cells(1.6)) if rng.random() < 0.5 else \
+                        (cells(1.6), cells(0.8))
+                    lo_r, hi_r = band + cells(1.0), band + depth - cells(1.0) - dh
+                    lo_c, hi_c = c + cells(1.0), right - cells(1.0) - dw
+                    if hi_r > lo_r and hi_c > lo_c:
+                        r0 = int(rng.integers(lo_r, hi_r))
+                        c0 = int(rng.integers(lo_c, hi_c))
+                        obstacles[r0:r0 + dh, c0:c0 + dw] = True
+        top += 2 * depth + hall
+    # Side corridors join the corridors (and the rooms cut by them) on both ends.
+    obstacles[t:h - t, t:t + hall] = False
+    obstacles[t:h - t, w - t - hall:w - t] = False
+    free = ~obstacles
+    cost = inflation_cost(obstacles, resolution, inflation_radius=inflation_radius)
+    goal = _open_cell_near(free, cost, (h - 1 - t, t))
+    start = _open_cell_near(free, cost, (t, w - 1 - t))
+    return RobotMap(free, cost, float(resolution), goal, start,
+                    f'office {h} x {w} cells of {resolution:g} m, seed {seed}')
 
 
 def _far_from(obstacles, cells):
