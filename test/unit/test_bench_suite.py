@@ -30,6 +30,7 @@ SECTION_TITLES = {
     'scenes': "## The paper's two scenes",
     'scaling': '## Scaling',
     'real_maps': '## Real maps',
+    'robot_maps': '## Robot maps',
 }
 
 

@@ -27,6 +27,9 @@ disagreed):
     fitted exponent of build time against labels.
 ``real_maps`` (:mod:`.real_maps`)
     The MovingAI maps shipped in ``config/maps/`` with synthetic terrain.
+``robot_maps`` (:mod:`.robot_maps`)
+    Nav2-like warehouse and office costmaps and the MovingAI maps inflated:
+    labels, build, peak memory, query parts, each map in a fresh process.
 
 What the sections share lives in :mod:`.common` (presets, result types,
 machine facts, timing, formats, figures), the maps in :mod:`.instances`,
@@ -49,6 +52,7 @@ from .instances import Instance, paper_instance, reachable_depth, scaling_instan
 from .many_starts import section_many_starts
 from .paper import section_paper
 from .real_maps import section_real_maps
+from .robot_maps import section_robot_maps
 from .scaling import section_scaling
 from .scenes import section_scenes
 from .suite import run
@@ -57,5 +61,5 @@ __all__ = [
     'Config', 'Figure', 'Instance', 'Report', 'SECTIONS', 'Section', 'Table', 'break_even',
     'fit_power', 'machine', 'paper_instance', 'reachable_depth', 'run', 'scaling_instance',
     'section_goal_areas', 'section_many_starts', 'section_paper', 'section_real_maps',
-    'section_scaling', 'section_scenes',
+    'section_robot_maps', 'section_scaling', 'section_scenes',
 ]

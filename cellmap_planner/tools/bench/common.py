@@ -34,7 +34,8 @@ __all__ = [
 ]
 
 #: Section names, in the order they run and appear in the report.
-SECTIONS = ('paper', 'many_starts', 'goal_areas', 'scenes', 'scaling', 'real_maps')
+SECTIONS = ('paper', 'many_starts', 'goal_areas', 'scenes', 'scaling', 'real_maps',
+            'robot_maps')
 
 #: The heuristic of every NAMOA* run of the suite.
 NAMOA_HEURISTIC = 'dijkstra'
@@ -87,6 +88,10 @@ class Config:
         The exponent is fitted over the sizes with N >= this.
     real_pairs : int
         Goal/start pairs per MovingAI map.
+    robot_sizes : tuple of int
+        Sides N of the warehouse and office costmaps of the robot-maps section.
+    robot_check_max : int
+        Robot maps of at most this side are cross-checked (NAMOA*, numpy counts).
 
     """
 
@@ -109,6 +114,8 @@ class Config:
     scaling_namoa_max: int = 500
     scaling_fit_min: int = 150
     real_pairs: int = 5
+    robot_sizes: tuple = (400, 1000, 2000)
+    robot_check_max: int = 400
 
     @classmethod
     def full(cls, seed=0):
@@ -123,7 +130,7 @@ class Config:
                    many_namoa=10, goal_world='small', goal_sides=(1, 3), goal_starts=2,
                    goal_repeat=1, goal_iterative=True, scene_iterative=False,
                    scaling_sizes=(16, 24, 32), scaling_repeat=1, scaling_namoa_max=32,
-                   scaling_fit_min=0, real_pairs=1)
+                   scaling_fit_min=0, real_pairs=1, robot_sizes=(48,), robot_check_max=64)
 
 
 # --------------------------------------------------------------------------- results

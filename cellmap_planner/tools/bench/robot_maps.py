@@ -1,0 +1,170 @@
+"""
+Section ``robot_maps``: Nav2-like warehouse and office costmaps and the MovingAI maps, inflated.
+
+Every instance runs in a fresh Python process (:func:`robot_child`), so that
+its peak memory belongs to it: it compiles the kernels, makes the map,
+resets the peak resident size, builds the database (label setting, the
+default kernel and threads), and times the query parts from the map's start
+cell.  On maps up to ``cfg.robot_check_max`` cells a side the front is
+checked against NAMOA* and the path counts against the numpy query engine
+(the same database read back with ``kernel='numpy'``).
+"""
+
+import glob
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from .common import Checker, fmt_cell, fmt_count, fmt_ms, fmt_sec, NAMOA_HEURISTIC, Section, Table
+from .instances import movingai_dir, pick_pair
+from ...database import build_database, ParetoDatabase
+from ...engine import compiled
+from ...io.maps import load_movingai
+from ...io.robot_maps import inflation_cost, office_map, warehouse_map
+from ...namoa import namoa_star
+
+__all__ = ['robot_child', 'robot_instance', 'section_robot_maps']
+
+
+def robot_instance(kind, n, seed):
+    """
+    Return ``(name, free, cost, goal, start)`` of a robot-map instance.
+
+    ``kind`` is ``'warehouse'`` or ``'office'`` (an n x n map of that
+    generator, ``seed``) or the file name of a MovingAI map of
+    ``config/maps/`` (its obstacles inflated with Nav2's rule at 0.05 m per
+    cell, a goal and a far start picked with ``seed``).
+    """
+    if kind in ('warehouse', 'office'):
+        m = (warehouse_map if kind == 'warehouse' else office_map)((n, n), seed=seed)
+        return m.name, m.free, m.cost, m.goal, m.start
+    free = load_movingai(os.path.join(movingai_dir(), kind)).free()
+    cost = inflation_cost(~free)
+    goal, start = pick_pair(np.random.default_rng([seed, 12]), free)
+    return f'{kind} inflated', free, cost, goal, start
+
+
+def _status_kb(key):
+    try:
+        with open('/proc/self/status', encoding='ascii') as stream:
+            for line in stream:
+                if line.startswith(key + ':'):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def robot_child(kind, n, seed, check):
+    """Measure one instance (see the module docstring) and print the result as JSON."""
+    compiled.warmup()
+    name, free, cost, goal, start = robot_instance(kind, n, seed)
+    try:
+        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
+            stream.write('5')
+        reset = True
+    except OSError:
+        reset = False
+    before = _status_kb('VmRSS')
+    t0 = time.perf_counter()
+    db = build_database(free, cost, [goal])
+    build = time.perf_counter() - t0
+    peak = (_status_kb('VmHWM') or 0) - (before or 0)
+    parts = {}
+    db.query(start)      # the graph the queries share is set up once
+    for part in ('front', 'path_counts', 'routes', 'coverage', 'query'):
+        t0 = time.perf_counter()
+        result = getattr(db, part)(start)
+        parts[part] = time.perf_counter() - t0
+        if part == 'query':
+            q = result
+    out = {'name': name, 'shape': list(free.shape), 'free': int(free.sum()),
+           'labels': db.num_labels, 'nbytes': db.nbytes, 'build': build, 'peak_kb': peak,
+           'reset': reset, 'parts': parts, 'front': len(q.front),
+           'digits': max([len(str(c)) for c in q.counts] or [0]), 'goal': list(goal),
+           'start': list(start), 'namoa_same': None, 'counts_same': None}
+    if check:
+        front, _ = namoa_star(free, cost, start, [goal], heuristic=NAMOA_HEURISTIC)
+        out['namoa_same'] = bool(np.array_equal(front, q.front))
+        with tempfile.TemporaryDirectory() as folder:
+            path = os.path.join(folder, 'db.npz')
+            db.save(path)
+            other = ParetoDatabase.load(path, kernel='numpy')
+            out['counts_same'] = [int(c) for c in other.path_counts(start)] == list(q.counts)
+    print(json.dumps(out), flush=True)
+
+
+def _run_child(kind, n, seed, check):
+    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))))
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    code = ('from cellmap_planner.tools.bench.robot_maps import robot_child; '
+            f'robot_child({kind!r}, {int(n)}, {int(seed)}, {bool(check)})')
+    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                          text=True, check=False)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
+    if proc.returncode != 0 or not lines:
+        return {'error': f'exit {proc.returncode}: {proc.stderr.strip()[-300:]}'}
+    return json.loads(lines[-1])
+
+
+def section_robot_maps(cfg, ctx):
+    """Measure build and query on Nav2-like costmaps (warehouse, office, MovingAI inflated)."""
+    check = Checker()
+    jobs = [(kind, n) for n in cfg.robot_sizes for kind in ('warehouse', 'office')]
+    jobs += [(os.path.basename(p), 0) for p in sorted(glob.glob(os.path.join(movingai_dir(),
+                                                                              '*.map')))]
+    rows, failed = [], []
+    for kind, n in jobs:
+        small = n <= cfg.robot_check_max
+        r = _run_child(kind, n, cfg.seed, small)
+        label = f'{kind} {n} x {n}' if n else kind
+        if 'error' in r:
+            failed.append(f'{label}: {r["error"]}')
+            rows.append((label,) + ('-',) * 13 + (r['error'][:60],))
+            ctx.log(f'[robot_maps] {label}: failed ({r["error"][:80]})')
+            continue
+        where = f'robot_instance({kind!r}, {n}, {cfg.seed}), start {fmt_cell(r["start"])}'
+        if r['namoa_same'] is not None:
+            check.equal(r['namoa_same'], True, f'database front != NAMOA* on {where}')
+            check.equal(r['counts_same'], True, f'numba counts != numpy counts on {where}')
+        p = r['parts']
+        rows.append((label, str(r['labels']), f'{r["labels"] / max(r["free"], 1):.1f}',
+                     fmt_sec(r['build']), f'{r["peak_kb"] / 1024:.0f}',
+                     f'{r["nbytes"] / 2 ** 20:.0f}', fmt_ms(p['front']),
+                     fmt_ms(p['path_counts']), fmt_ms(p['routes']), fmt_ms(p['coverage']),
+                     fmt_ms(p['query']), str(r['front']), str(r['digits']),
+                     '-' if r['namoa_same'] is None else
+                     ('yes' if r['namoa_same'] and r['counts_same'] else 'NO'), ''))
+        ctx.log(f'[robot_maps] {label}: {r["labels"]} labels, build {r["build"]:.2f} s, '
+                f'peak +{r["peak_kb"] / 1024:.0f} MB')
+    table = Table(('map', 'labels', 'labels / free cell', 'build [s]', 'peak RSS +MB',
+                   'database MB', 'front [ms]', 'counts [ms]', 'routes [ms]', 'coverage [ms]',
+                   'full query [ms]', 'front size', 'count digits', 'exact (NAMOA*, numpy)',
+                   'note'), tuple(rows),
+                  'Wall-clock build (default threads) and query parts from the start cell.')
+    text = (
+        'Nav2-like costmaps at 0.05 m per cell: `warehouse_map` and `office_map` of '
+        f'`cellmap_planner.io.robot_maps` (seed {cfg.seed}) at '
+        f'{", ".join(f"{n} x {n}" for n in cfg.robot_sizes)}, and the MovingAI maps of '
+        '`config/maps/` with their obstacles inflated by `inflation_cost` (a goal and a far '
+        f'start picked with seed {cfg.seed}; `robot_instance(kind, n, seed)` rebuilds any '
+        'row).  Each map runs in a fresh process; the peak is the resident size reached '
+        'during the build (`VmHWM` reset just before it) minus the size before it.  Times are '
+        'wall-clock, the build on every core the process may use.  Maps of at most '
+        f'{cfg.robot_check_max} cells a side are cross-checked: the front against NAMOA*, the '
+        f'path counts against the numpy query engine: {check.checks} comparisons, '
+        f'{len(check.problems)} mismatches.'
+        + (f'\n\nFailed: {"; ".join(failed)}.' if failed else ''))
+    summary = tuple((f'robot_maps: {row[0]}: labels, build, peak RSS',
+                     f'{row[1]} labels, {row[3]} s, +{row[4]} MB') for row in rows
+                    if row[1] != '-' and 'x' in row[0])
+    return Section('robot_maps', 'Robot maps: Nav2-like costmaps', text, (table,), (),
+                   check.checks, len(check.problems), tuple(check.problems), summary)
