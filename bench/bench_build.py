@@ -7,9 +7,9 @@ Every measurement runs in a fresh Python process of the interpreter given
 compiles the kernels, makes the instance, resets the peak resident size
 (``/proc/self/clear_refs``), builds once and reads ``VmHWM`` minus the
 resident size before the build (the peak), then builds ``--repeat`` more
-times for the median wall time (and CPU time of the process).  ``--threads`` lists the thread counts to
-measure (an interpreter whose ``build_database`` has no ``threads``
-argument runs each once, single-threaded).
+times for the median wall time (and CPU time of the process).
+``--threads`` lists the thread counts to measure (an interpreter whose
+``build_database`` has no ``threads`` argument runs each once, single-threaded).
 
 Instances: ``smooth N`` is the N x N all-free grid of ``smooth_terrain((N,
 N), seed=0)`` with the goal (N // 2, N - 5), as bench/bench_speed.py;

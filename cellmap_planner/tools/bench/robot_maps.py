@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from .common import Checker, fmt_cell, fmt_count, fmt_ms, fmt_sec, NAMOA_HEURISTIC, Section, Table
+from .common import Checker, fmt_cell, fmt_ms, fmt_sec, NAMOA_HEURISTIC, Section, Table
 from .instances import movingai_dir, pick_pair
 from ...database import build_database, ParetoDatabase
 from ...engine import compiled
@@ -49,6 +49,12 @@ def robot_instance(kind, n, seed):
     return f'{kind} inflated', free, cost, goal, start
 
 
+# Limits of the section's builds: above the library's default max_labels (100 M, which
+# refuses the 2000 x 2000 maps), a memory budget instead.
+_MAX_LABELS = 2 ** 40
+_MAX_BYTES = 6 * 2 ** 30
+
+
 def _status_kb(key):
     try:
         with open('/proc/self/status', encoding='ascii') as stream:
@@ -72,7 +78,7 @@ def robot_child(kind, n, seed, check):
         reset = False
     before = _status_kb('VmRSS')
     t0 = time.perf_counter()
-    db = build_database(free, cost, [goal])
+    db = build_database(free, cost, [goal], max_labels=_MAX_LABELS, max_bytes=_MAX_BYTES)
     build = time.perf_counter() - t0
     peak = (_status_kb('VmHWM') or 0) - (before or 0)
     parts = {}
@@ -111,7 +117,8 @@ def _run_child(kind, n, seed, check):
                           text=True, check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
     if proc.returncode != 0 or not lines:
-        return {'error': f'exit {proc.returncode}: {proc.stderr.strip()[-300:]}'}
+        last = (proc.stderr.strip().splitlines() or [''])[-1]
+        return {'error': f'exit {proc.returncode}: {last[-300:]}'}
     return json.loads(lines[-1])
 
 
@@ -119,8 +126,8 @@ def section_robot_maps(cfg, ctx):
     """Measure build and query on Nav2-like costmaps (warehouse, office, MovingAI inflated)."""
     check = Checker()
     jobs = [(kind, n) for n in cfg.robot_sizes for kind in ('warehouse', 'office')]
-    jobs += [(os.path.basename(p), 0) for p in sorted(glob.glob(os.path.join(movingai_dir(),
-                                                                              '*.map')))]
+    maps = sorted(glob.glob(os.path.join(movingai_dir(), '*.map')))
+    jobs += [(os.path.basename(p), 0) for p in maps]
     rows, failed = [], []
     for kind, n in jobs:
         small = n <= cfg.robot_check_max
@@ -161,7 +168,9 @@ def section_robot_maps(cfg, ctx):
         'wall-clock, the build on every core the process may use.  Maps of at most '
         f'{cfg.robot_check_max} cells a side are cross-checked: the front against NAMOA*, the '
         f'path counts against the numpy query engine: {check.checks} comparisons, '
-        f'{len(check.problems)} mismatches.'
+        f'{len(check.problems)} mismatches.  The builds run with `max_bytes` = '
+        f'{_MAX_BYTES / 2 ** 30:.0f} GB instead of the default `max_labels` (100 M labels, '
+        'which the 2000 x 2000 maps pass).'
         + (f'\n\nFailed: {"; ".join(failed)}.' if failed else ''))
     summary = tuple((f'robot_maps: {row[0]}: labels, build, peak RSS',
                      f'{row[1]} labels, {row[3]} s, +{row[4]} MB') for row in rows
