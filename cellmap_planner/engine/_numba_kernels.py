@@ -6,9 +6,12 @@ says so, and the package uses the numpy engine otherwise.  The kernels
 compute exactly what the numpy ones do (the tests require identical
 databases); they only replace numpy batches by loops.
 
-Candidates wait in one FIFO queue per distinct step length (two: straight
-and diagonal): a label of path length f1 pushes its moves with f1 + step,
-and layers are taken in increasing f1 (decreasing in the query walk), so
+The builds pull a layer's candidates from the layers one step length
+before it (the two-objective build on one or more threads: see
+:func:`bi_layers`).  The query walk queues them instead: candidates wait
+in one FIFO queue per distinct step length (two: straight and diagonal):
+a label of path length f1 pushes its moves with f1 - step,
+and layers are taken in decreasing f1, so
 every queue stays sorted by f1 and the next layer is at the heads.  Memory
 follows the pending candidates only, whatever the step lengths, and empty
 f1 values are never visited.  All the pushes of one layer into one queue
@@ -86,103 +89,6 @@ def _close_runs(run_f1, run_end, r_tail, q_tail, tail0, f1):
             r_tail[q] += 1
 
 
-@numba.njit(cache=True, nogil=True, inline='always')
-def _room(st, q_head, q_tail, cap, r_head, r_tail, rcap, m, out_need, out_size, nl,
-          layer_size):
-    """
-    Return DONE when the buffers can take the worst case of a layer of ``m`` candidates.
-
-    Otherwise return GROW_RING (queues or runs, ``st[NEED]`` entries) or GROW_OUT
-    (``st[NEED]`` labels): a layer pushes at most 8 moves per candidate into a queue,
-    one run per queue, and settles at most ``m`` labels.
-    """
-    need = 0
-    full = False
-    for q in range(q_head.shape[0]):
-        need = max(need, q_tail[q] - q_head[q] + 8 * m)
-        full = full or r_tail[q] - r_head[q] + 1 > rcap
-    if need > cap or full:
-        st[NEED] = need
-        return GROW_RING
-    if out_need > out_size or nl >= layer_size:
-        st[NEED] = m
-        return GROW_OUT
-    return DONE
-
-
-@numba.njit(cache=True, nogil=True)
-def bi_run(st, g2min, cost, offset, step, qof, qstep, q_cell, q_f2, q_head, q_tail, run_f1,
-           run_end, r_head, r_tail, stamp, touched, out_cell, out_f2, base, layer_f1,
-           layer_end, pause):
-    """
-    Settle bi-objective layers until done, a buffer is full or ``pause`` labels are added.
-
-    Move ``d`` goes to queue ``qof[d]`` of step length ``qstep[qof[d]]``.
-    Settled labels go to the output chunk ``out_cell, out_f2``, whose first
-    entry is label number ``base``.
-    """
-    nq, cap = q_cell.shape
-    mask = cap - 1
-    n, nl, lid = st[LABELS], st[LAYERS], st[STAMP]
-    stop = n + pause
-    q_end = np.empty(nq, dtype=np.int64)
-    tail0 = np.empty(nq, dtype=np.int64)
-    run_next = np.empty(nq, dtype=np.int64)
-    code = DONE
-    while True:
-        f1, m = _next_layer(run_f1, run_end, r_head, r_tail, q_head, q_end, True)
-        if f1 < 0:
-            break
-        code = _room(st, q_head, q_tail, cap, r_head, r_tail, run_f1.shape[1], m,
-                     n - base + m, out_cell.shape[0], nl, layer_f1.shape[0])
-        if code != DONE:
-            break
-        lid += 1
-        # Pass 1: the smallest f2 per cell among the live candidates of the layer.
-        nt = 0
-        for q in range(nq):
-            for i in range(q_head[q], q_end[q]):
-                c = q_cell[q, i & mask]
-                v = q_f2[q, i & mask]
-                if v < g2min[c]:
-                    g2min[c] = v
-                    if stamp[c] != lid:
-                        stamp[c] = lid
-                        touched[nt] = c
-                        nt += 1
-        _take_layer(r_head, q_head, q_end)
-        if nt == 0:
-            continue
-        # Pass 2: settle one label per touched cell and push its moves.
-        for q in range(nq):
-            tail0[q] = q_tail[q]
-            run_next[q] = f1 + qstep[q]
-        for j in range(nt):
-            c = touched[j]
-            v = g2min[c]
-            out_cell[n - base] = c
-            out_f2[n - base] = v
-            n += 1
-            for d in range(8):
-                p = c + offset[d]
-                nv = v + cost[p]
-                if nv < g2min[p]:
-                    q = qof[d]
-                    k = q_tail[q] & mask
-                    q_cell[q, k] = p
-                    q_f2[q, k] = nv
-                    q_tail[q] += 1
-        _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
-        layer_f1[nl] = f1
-        layer_end[nl] = n
-        nl += 1
-        if n >= stop:
-            code = PAUSE
-            break
-    st[LABELS], st[LAYERS], st[STAMP] = n, nl, lid
-    return code
-
-
 # Slot of a multi-objective build's state vector after NEED: the number of the first label
 # held by its working store.
 WBASE = 4
@@ -195,7 +101,7 @@ def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, s
               f_size, f_cap, pool, pool_used, out_cell, out_vec, base, layer_f1, layer_end,
               pause):
     """
-    Settle layers of three or more objectives (see :func:`bi_run`).
+    Settle layers of three or more objectives (see :func:`bi_layers`).
 
     Candidates are not queued: the layer of path length ``f1`` takes, for
     every step length ``qstep[q]``, the labels settled in the layer of path

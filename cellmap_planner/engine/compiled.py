@@ -194,17 +194,6 @@ class _Queues:
                 self.r_tail[q] = 1
 
 
-def _seed(graph, queues, goal_vecs, keep):
-    """Queue the moves out of the goal cells (the labels of f1 = 0)."""
-    goals = graph.goals
-    for d in range(8):
-        to = goals + graph.offset[d]
-        vec = goal_vecs + graph.cost[:, to]
-        ok = keep(to, vec)
-        queues.seed(d, [to[ok], vec[0, ok] if queues.arrays[1].ndim == 2 else vec[:, ok].T])
-    queues.close_seed(0)
-
-
 def _drive(run, st, watch, grow):
     """
     Call a resumable build kernel until it is done.
