@@ -982,7 +982,7 @@ class PlanningService:
             req = self._ready.popleft()
             served = self._served
             if not self._answers(served, req):
-                self._waiting.appendleft(req)
+                self._requeue(req)
                 self._dispatch()
                 return True
         outcome = self._compute(req, served, render)
@@ -990,9 +990,18 @@ class PlanningService:
             if self._answers(served, req):
                 self._finish(outcome)
             elif not self._stopped:
-                self._waiting.appendleft(req)    # the inputs changed meanwhile: the next one
+                self._requeue(req)      # the inputs changed meanwhile: the next database
                 self._dispatch()
         return True
+
+    def _requeue(self, req):
+        """Put a request taken for an answer back first in the queue (still bounded)."""
+        self._waiting.appendleft(req)
+        while len(self._waiting) > self.config.max_queued:
+            old = self._waiting.popleft()
+            self._finish(Outcome(old, error=RequestDropped(
+                f'{old.source}: dropped from the full request queue (max_queued_requests '
+                f'{self.config.max_queued})')))
 
     def _compute(self, req, served, render):
         comp = served.composition

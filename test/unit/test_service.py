@@ -630,6 +630,15 @@ class ServiceMachine(RuleBasedStateMachine):
     def outstanding(self):
         return [r for r in self.requests if r.outcome is None]
 
+    def take_goal(self, cells):
+        """Set the model's goal; requests bound to another goal see it replaced."""
+        if cells != self.goal:
+            for req in self.outstanding():
+                info = self.requests[req]
+                if info['goal'] is not None and info['goal'] != cells:
+                    info['replaced'] = True
+        self.goal = cells
+
     # -- what the service delivers --------------------------------------------------
 
     def on_outcome(self, outcome):
@@ -651,7 +660,7 @@ class ServiceMachine(RuleBasedStateMachine):
             if 'within' in text:
                 assert self.clock.now >= info['submitted'] + TIMEOUT
             elif 'replaced' in text:
-                assert info['goal'] is not None and self.goal != info['goal']
+                assert info['goal'] is not None and info['replaced']
             else:
                 assert 'failed' in text and self.failures > 0, text
         elif isinstance(err, (StartOutsideMap, StartOccupied, NoValidPath)):
@@ -741,10 +750,10 @@ class ServiceMachine(RuleBasedStateMachine):
                 self.costs_seen.append(self.cost)
                 self.service.set_cost('cost_map', GridInput(*self.cost))
             elif self.map is None or self.goal_ok(goal, self.composed_free()):
-                self.goal = goal
+                self.take_goal(goal)
                 self.service.set_goal(Goal.cells(goal))
         if self.goal != goal:       # refused against the previous map: send it again
-            self.goal = goal
+            self.take_goal(goal)
             self.service.set_goal(Goal.cells(goal))
 
     def valid_map_of(self, geo, arr):
@@ -797,10 +806,10 @@ class ServiceMachine(RuleBasedStateMachine):
         if self.map is None:
             if not all(0 <= r < 3 and 0 <= c < 3 for r, c in cells):
                 return      # the model cannot tell before a map; keep to cells every map has
-            self.goal = cells
+            self.take_goal(cells)
             self.service.set_goal(Goal.cells(cells))
         elif self.goal_ok(cells, self.composed_free()):
-            self.goal = cells
+            self.take_goal(cells)
             self.service.set_goal(Goal.cells(cells))
         else:
             with pytest.raises((GoalOccupied, GoalOutsideMap)):
@@ -810,14 +819,14 @@ class ServiceMachine(RuleBasedStateMachine):
     def request(self, data, with_goal):
         start = self.draw_cells(data, 1)[0]
         req = Request(start)
-        info = {'submitted': self.clock.now, 'goal': None}
+        info = {'submitted': self.clock.now, 'goal': None, 'replaced': False}
         self.requests[req] = info
         if with_goal and self.map is not None:
             cells = self.draw_cells(data, 1)
             ok = self.goal_ok(cells, self.composed_free())
             info['goal'] = cells
             if ok:
-                self.goal = cells
+                self.take_goal(cells)
             self.service.submit(req, goal=Goal.cells(cells))
             if not ok:
                 assert isinstance(req.outcome.error, (GoalOccupied, GoalOutsideMap))
