@@ -1204,15 +1204,17 @@ class DatabaseBuilder:
 
     ``kernel`` (``'numba'`` or ``'numpy'``) may change between builds (the
     warm-up switches it to numba once the kernels are compiled).  ``cache``
-    is a :class:`~cellmap_planner.db_cache.DatabaseCache` or None.
+    is a :class:`~cellmap_planner.db_cache.DatabaseCache` or None;
+    ``threads`` the threads a build may use.
     """
 
     def __init__(self, service, straight=10, diagonal=14, method='label_setting',
-                 max_labels=20_000_000, kernel='numpy', cache=None):
+                 max_labels=20_000_000, kernel='numpy', cache=None, threads=1):
         self.service = service
         self.straight, self.diagonal = straight, diagonal
         self.method = method
         self.max_labels = max_labels
+        self.threads = threads
         self.kernel = kernel
         self.cache = cache
         self.counters = collections.Counter()
@@ -1230,7 +1232,7 @@ class DatabaseBuilder:
         db = build_database(comp.free, comp.costs, goals, straight=self.straight,
                             diagonal=self.diagonal, method=self.method,
                             max_labels=self.max_labels, cancel=job.cancelled,
-                            progress=job.progress, kernel=self.kernel)
+                            progress=job.progress, kernel=self.kernel, threads=self.threads)
         db.fingerprint      # computed (and kept) here, in the worker
         return BuildResult(db, 'build', time.perf_counter() - t0)
 

@@ -41,6 +41,9 @@ cellmap_planner:
     diagonal: 14
     # Build method: label_setting or iterative (the paper's update).
     method: 'label_setting'
+    # Threads a build may use; 0 = every core but one (at least one), so that requests are
+    # answered while a new cost grid is built.
+    build_threads: 0
     # Memory guards: labels of a build, cells of a received grid.
     max_labels: 20000000
     max_cells: 16777216

@@ -361,7 +361,7 @@ class PlannerNode(LifecycleNode):
         cache = self._open_cache(p)
         self._warmup = KernelWarmup(config.num_costs)
         self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
-                                        p.max_labels, 'numpy', cache)
+                                        p.max_labels, 'numpy', cache, p.build_threads)
         self._worker = BuildWorker(self._service, self._builder, self._warmup,
                                    on_kernel=self._on_kernel)
 
@@ -857,6 +857,7 @@ class PlannerNode(LifecycleNode):
             if self._writers is not None else '',
             'cost_format': self._p.cost_format,
             'kernel': self._kernel_text(),
+            'build_threads': b.threads if b is not None else '',
             'numba': w.detail if w is not None and w.state in ('unavailable', 'failed')
             else (w.state if w is not None else ''),
             'warmup_seconds': f'{w.seconds:.3f}' if w is not None and w.seconds is not None

@@ -15,6 +15,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 from .convert import cost_layer, DEFAULT_MAX_CELLS, occupancy_to_free
+from ..database import available_cores
 from ..errors import InvalidParameter
 from ..selection import SELECTIONS, validate_selection
 from ..service import COST_FORMATS
@@ -91,6 +92,9 @@ PARAMETERS = (
     ('diagonal', 14, _descriptor('Length of a diagonal move.', int_range=(1, 2 ** 20))),
     ('method', 'label_setting', _descriptor(
         "Build method: 'label_setting' or 'iterative' (the paper's update).")),
+    ('build_threads', 0, _descriptor(
+        'Threads a build may use; 0 = every core but one (at least one), so that requests '
+        'are answered while a new cost grid is built.', int_range=(0, 1024))),
     ('max_labels', 20_000_000, _descriptor(
         'A build that would store more labels stops with DatabaseTooLarge (memory guard).',
         int_range=(1, 2 ** 62))),
@@ -139,6 +143,7 @@ class PlannerParams:
     straight: int
     diagonal: int
     method: str
+    build_threads: int          # resolved: >= 1
     max_labels: int
     max_cells: int
     max_queued_requests: int
@@ -258,6 +263,7 @@ def read(p):
         straight=p['straight'],
         diagonal=p['diagonal'],
         method=_one_of(p, 'method', METHODS),
+        build_threads=p['build_threads'] or max(1, available_cores() - 1),
         max_labels=p['max_labels'],
         max_cells=p['max_cells'],
         max_queued_requests=p['max_queued_requests'],
