@@ -452,13 +452,16 @@ def test_the_node_runs_with_only_the_cards_dependencies(domain, tmp_path):
         with GraphClient(domain) as c:
             c.wait_for_planner(proc)
             values = publish_world(c, proc, w, goal)
-            assert values['kernel'] == 'numpy (numba unavailable)'
-            assert 'numba' in values['numba']
+            assert values['kernel'].startswith('numpy')
+            # The compile child finds no numba (the blocker): the node says so.
+            _, values = c.wait_for_status(
+                lambda s, v: v.get('kernel') == 'numpy (numba unavailable)', process=proc)
+            assert "No module named 'numba'" in values['numba']
             start = reachable(w, goal)[0]
             check_answer(w, [goal], start, c.request(*w.centre(start), process=proc))
     finally:
         stopped(proc)
-    assert "No module named 'numba'" not in proc.log() or 'numpy kernels' in proc.log()
+    assert 'building with the numpy kernels' in proc.log()
     # A map image without Pillow: the node stops at start-up, one line names the package.
     image = PlannerProcess(domain, tmp_path / 'b', parameters=dict(
         BASE, map_yaml=str(ROOT / 'config' / 'demo_world' / 'demo_world.yaml')),
