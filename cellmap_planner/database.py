@@ -265,29 +265,29 @@ class ParetoDatabase:
 
     def path_counts(self, start):
         """Return the exact number of Pareto-optimal paths behind each front row."""
-        roots, dag = self._explore(self._start_cells(start))
-        return [] if dag is None else self._counts(roots, dag)
+        roots, answer = self._answer(self._start_cells(start), counts=True)
+        return [] if answer is None else self._counts(roots, answer)
 
     def routes(self, start):
         """Return one route per front row: int64 arrays (L, 2) of ``(row, col)``."""
-        roots, dag = self._explore(self._start_cells(start))
-        return [] if dag is None else self._routes(roots, dag)
+        roots, answer = self._answer(self._start_cells(start), routes=True)
+        return [] if answer is None else answer.routes
 
     def coverage(self, start):
         """Return the cells of all Pareto-optimal paths from ``start``: bool (H, W)."""
-        roots, dag = self._explore(self._start_cells(start))
-        return self._coverage(dag)
+        roots, answer = self._answer(self._start_cells(start), coverage=True)
+        return self._coverage(answer)
 
     def query(self, start):
         """Return front, path counts, routes and coverage of ``start`` as a ParetoQuery."""
         starts = self._start_cells(start)
-        roots, dag = self._explore(starts)
+        roots, answer = self._answer(starts, counts=True, routes=True, coverage=True)
         cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
-        if dag is None:
+        if answer is None:
             counts, routes = (), ()
         else:
-            counts, routes = tuple(self._counts(roots, dag)), tuple(self._routes(roots, dag))
-        result = ParetoQuery(cells, roots.front, counts, routes, self._coverage(dag))
+            counts, routes = tuple(self._counts(roots, answer)), tuple(answer.routes)
+        result = ParetoQuery(cells, roots.front, counts, routes, self._coverage(answer))
         for array in (result.start, result.front, result.coverage) + result.routes:
             array.setflags(write=False)
         return result
@@ -316,36 +316,37 @@ class ParetoDatabase:
         new_row[1:] = (vals[1:] != vals[:-1]).any(axis=1)
         return _Roots(vals[new_row], ids, np.cumsum(new_row) - 1)
 
-    def _explore(self, starts):
-        """Return ``(roots, dag)``: the roots and the DAG below them (None: empty front)."""
+    def _answer(self, starts, counts=False, routes=False, coverage=False):
+        """
+        Return ``(roots, answer)``: the roots and what the engine found below them.
+
+        ``answer`` (:class:`~cellmap_planner.engine.common.Answer`) is None
+        for an empty front.  Routes are asked from the first root of each
+        front row.
+        """
         roots = self._roots(starts)
         if len(roots.front) == 0:
             return roots, None
         g = self._get_graph()
         root_cells = np.searchsorted(self._offsets, roots.ids, side='right') - 1
-        dag = self._engine.explore(self._offsets, self._columns, g, roots.ids,
-                                   g.to_padded(root_cells))
-        return roots, dag
+        lead = np.flatnonzero(np.r_[True, roots.row[1:] != roots.row[:-1]]) if routes else None
+        answer = self._engine.answer(self._offsets, self._columns, g, roots.ids,
+                                     g.to_padded(root_cells), counts=counts, route_roots=lead,
+                                     coverage=coverage)
+        return roots, answer
 
-    def _counts(self, roots, dag):
+    @staticmethod
+    def _counts(roots, answer):
         """Return the path count of every front row (the roots of a row add up)."""
-        per_root = self._engine.count(dag, self._get_graph(), dag.root_nodes)
         per_row = [0] * len(roots.front)
-        for r, c in zip(roots.row.tolist(), per_root):
+        for r, c in zip(roots.row.tolist(), answer.counts):
             per_row[r] += c
         return per_row
 
-    def _routes(self, roots, dag):
-        """Return one route per front row: from its first root, always the first edge."""
-        lead = np.flatnonzero(np.r_[True, roots.row[1:] != roots.row[:-1]])
-        return self._engine.routes(dag, self._get_graph(), dag.root_nodes[lead])
-
-    def _coverage(self, dag):
-        h, w = self.shape
-        coverage = np.zeros(h * w, dtype=bool)
-        if dag is not None:
-            coverage[self._get_graph().flat_of_padded[dag.node_cells]] = True
-        return coverage.reshape(h, w)
+    def _coverage(self, answer):
+        if answer is None:
+            return np.zeros(self.shape, dtype=bool)
+        return answer.coverage
 
     # -- persistence -------------------------------------------------------------------
 

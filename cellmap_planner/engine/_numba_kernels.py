@@ -621,6 +621,179 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
     return code
 
 
+@numba.njit(cache=True, nogil=True, inline='always')
+def _seek(columns, lo, hi, cur, t1):
+    """
+    Return the last position of ``lo:hi`` whose f1 is at most ``t1`` (``lo - 1``: none).
+
+    A galloping search from ``cur`` (any position; clamped into ``lo:hi``):
+    the walk asks a cell for labels of nearly decreasing f1, so the answer
+    is usually next to the previous one, and the search costs a few reads
+    instead of a full binary search.
+    """
+    if cur < lo or cur >= hi:
+        cur = hi - 1
+    if columns[0, cur] <= t1:
+        a, b, gap = cur, cur + 1, 1
+        while b < hi and columns[0, b] <= t1:
+            a = b
+            b = a + gap
+            gap <<= 1
+        lo2, hi2 = a + 1, min(b, hi)
+    else:
+        a, b, gap = cur - 1, cur, 1
+        while a >= lo and columns[0, a] > t1:
+            b = a
+            a = b - gap
+            gap <<= 1
+        lo2, hi2 = max(a + 1, lo), b
+    while lo2 < hi2:
+        mid = (lo2 + hi2) >> 1
+        if columns[0, mid] <= t1:
+            lo2 = mid + 1
+        else:
+            hi2 = mid
+    return lo2 - 1
+
+
+@numba.njit(cache=True, nogil=True)
+def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
+            flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1,
+            run_end, r_head, r_tail, stamp, node_at, cursor, node_id, node_cell, node_chain,
+            edge_start, edge_dst, root_local, tcost, covered):
+    """
+    Walk the DAG of optimal labels from the roots in one pass, numbering nodes as they come.
+
+    Roots must be sorted by f1 descending.  Layers are taken in decreasing
+    f1 (an edge lowers f1 by a step length), so every node is created and
+    expanded once, after all its predecessors: nodes are numbered in a
+    topological order, the order in which the layer's entries arrive (no
+    sort).  A label reached twice in a layer is found again through its
+    cell: ``stamp[p]`` is the last f1 that created a node on padded cell
+    ``p``, ``node_at[p]`` that node, ``node_chain`` the previous node of the
+    same cell and f1 (three or more objectives only: two objectives have one
+    label per cell and f1).  Node ``i`` (label ``node_id[i]``) has the edges
+    ``edge_start[i]:edge_start[i + 1]`` (in motion order) to the nodes
+    ``edge_dst``; ``covered[p]`` is set on the cell of every node.  With two
+    objectives the successor search gallops from ``cursor[p]``, the last
+    position searched in cell ``p`` (any initial content is valid).  Returns
+    GROW_RING or GROW_OUT (state kept, nothing done) when a buffer may be
+    too small for the next layer, DONE at the end.
+    """
+    nq, cap = q_id.shape
+    mask = cap - 1
+    ncost = cost.shape[0]
+    two = columns.shape[0] == 2
+    nroots = root_ids.shape[0]
+    ri, nn, ne = st[Q_ROOT], st[Q_NODES], st[Q_EDGES]
+    q_end = np.empty(nq, dtype=np.int64)
+    tail0 = np.empty(nq, dtype=np.int64)
+    run_next = np.empty(nq, dtype=np.int64)
+    code = DONE
+    while True:
+        f1, m = _next_layer(run_f1, run_end, r_head, r_tail, q_head, q_end, False)
+        if ri < nroots and columns[0, root_ids[ri]] > f1:
+            f1 = columns[0, root_ids[ri]]
+            m = 0
+            for q in range(nq):
+                q_end[q] = q_head[q]
+        if f1 < 0:
+            break
+        r = 0
+        while ri + r < nroots and columns[0, root_ids[ri + r]] == f1:
+            r += 1
+        m += r
+        need = 0
+        full = False
+        for q in range(nq):
+            need = max(need, q_tail[q] - q_head[q] + 8 * m)
+            full = full or r_tail[q] - r_head[q] + 1 > run_f1.shape[1]
+        if need > cap or full:
+            st[Q_NEED_RING] = need
+            code = GROW_RING
+            break
+        if nn + m + 1 > node_cell.shape[0] or ne + 8 * m > edge_dst.shape[0]:
+            st[Q_NEED_NODES] = nn + m + 1
+            st[Q_NEED_EDGES] = ne + 8 * m
+            code = GROW_OUT
+            break
+        for q in range(nq):
+            tail0[q] = q_tail[q]
+            run_next[q] = f1 - qstep[q]
+        # The layer's entries straight from the queues (pushes go to later layers, and the
+        # room check keeps them clear of the entries read here), then its roots.
+        for src in range(nq + 1):
+            first, last = (q_head[src], q_end[src]) if src < nq else (0, r)
+            for i in range(first, last):
+                if src < nq:
+                    k = i & mask
+                    lab, p, tag = q_id[src, k], q_cell[src, k], q_tag[src, k]
+                else:
+                    lab, p, tag = root_ids[ri], root_cells[ri], -2 - ri
+                    ri += 1
+                nd = -1
+                if stamp[p] == f1:
+                    x = node_at[p]
+                    while x >= 0:
+                        if node_id[x] == lab:
+                            nd = x
+                            break
+                        x = node_chain[x]
+                if nd < 0:
+                    nd = nn
+                    node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
+                    stamp[p] = f1
+                    node_at[p] = nn
+                    node_id[nn] = lab
+                    node_cell[nn] = p
+                    edge_start[nn] = ne
+                    covered[p] = True
+                    nn += 1
+                    live = not is_goal[p]
+                    for a in range(ncost):
+                        tcost[a] = columns[a + 1, lab] - cost[a, p]
+                        live = live and tcost[a] >= 0
+                    if live:
+                        for d in range(8):
+                            to = p + offset[d]
+                            t1 = f1 - step[d]
+                            if not free[to] or t1 < 0:
+                                continue
+                            fp = flat_of_padded[to]
+                            lo, hi = offsets[fp], offsets[fp + 1]
+                            if lo == hi:
+                                continue
+                            if two:
+                                at = _seek(columns, lo, hi, cursor[to], t1)
+                                if at < lo:
+                                    cursor[to] = lo
+                                    continue
+                                cursor[to] = at
+                                if columns[0, at] != t1 or columns[1, at] != tcost[0]:
+                                    continue
+                                found = at
+                            else:
+                                found = _find(columns, lo, hi, t1, tcost)
+                                if found < 0:
+                                    continue
+                            q = qof[d]
+                            k = q_tail[q] & mask
+                            q_id[q, k] = found
+                            q_cell[q, k] = to
+                            q_tag[q, k] = ne
+                            q_tail[q] += 1
+                            ne += 1
+                if tag >= 0:
+                    edge_dst[tag] = nd
+                else:
+                    root_local[-2 - tag] = nd
+        _take_layer(r_head, q_head, q_end)
+        _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
+    st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
+    edge_start[nn] = ne
+    return code
+
+
 @numba.njit(cache=True, nogil=True)
 def count_paths(node_cell, is_goal, edge_start, edge_dst, bits_step):
     """

@@ -10,7 +10,8 @@ Rules and helpers shared by every engine: one home each.
   that every engine's ``explore`` returns and ``count``/``routes`` take;
 - :func:`count_bits` (:data:`BITS_STEP`): the bound on the bit length of
   the exact path counts that sizes their fixed-width limbs, and
-  :func:`limbs_to_int`, their conversion to Python integers.
+  :func:`limbs_to_int`, their conversion to Python integers;
+- :class:`Answer`: what one query asked of an engine (counts, routes, coverage).
 """
 
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ import numpy as np
 from ..conventions import label_dtype
 from ..errors import BuildCancelled, DatabaseTooLarge
 
-__all__ = ['BITS_STEP', 'Dag', 'Watch', 'count_bits', 'index_dtype', 'lex_less',
+__all__ = ['Answer', 'BITS_STEP', 'Dag', 'Watch', 'count_bits', 'index_dtype', 'lex_less',
            'limbs_to_int', 'storage_dtype', 'working_dtype']
 
 # Seconds between two calls of the progress callback.
@@ -107,8 +108,9 @@ class Dag:
     ----------
     node_ids : ndarray of int64, shape (N,)
         The label (column of the database) of each node.
-    node_f1 : ndarray of int64, shape (N,)
-        Its path length f1.
+    node_f1 : ndarray of int64, shape (N,), or None
+        Its path length f1 (None in the DAG an engine walks for itself,
+        whose nodes are in some other topological order).
     node_cells : ndarray of int64, shape (N,)
         Its padded cell.
     edge_start : ndarray of int64, shape (N + 1,)
@@ -132,6 +134,27 @@ class Dag:
     def num_nodes(self):
         """Return the number of nodes."""
         return len(self.node_ids)
+
+
+@dataclass(frozen=True, eq=False)
+class Answer:
+    """
+    The parts of a query an engine was asked for (None: not asked).
+
+    Attributes
+    ----------
+    counts : list of int or None
+        The exact path count below each root, in the order of the roots.
+    routes : list of ndarray or None
+        From each asked root, the route along first edges: int64 (L, 2) cells.
+    coverage : ndarray of bool, shape (H, W), or None
+        The cells of every node of the DAG below the roots.
+
+    """
+
+    counts: list = None
+    routes: list = None
+    coverage: np.ndarray = None
 
 
 #: Bits a node's path count may have beyond its largest successor's, by number of edges

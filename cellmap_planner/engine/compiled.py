@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .common import (BITS_STEP, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
+from .common import (Answer, BITS_STEP, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
                      working_dtype)
 from .interface import Engine
 from ..graph import GridGraph
@@ -48,6 +48,11 @@ class CompiledEngine(Engine):
 
     def explore(self, offsets, columns, graph, root_ids, root_cells):
         return explore(offsets, columns, graph, root_ids, root_cells)
+
+    def answer(self, offsets, columns, graph, root_ids, root_cells, *, counts=False,
+               route_roots=None, coverage=False):
+        return answer(self, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
+                      coverage)
 
     def count(self, dag, graph, nodes):
         return count_paths(dag, graph, nodes)
@@ -309,44 +314,91 @@ def _build_multi(graph, watch):
     return buffers.to_csr(graph, st)
 
 
-def explore(offsets, columns, graph, root_ids, root_cells):
-    """Return the :class:`~.common.Dag` of optimal labels below the roots (compiled walk)."""
+def _walk(offsets, columns, graph, root_ids, root_cells):
+    """
+    Return ``(dag, covered)``: the DAG below the roots in the walk's own order, and its cells.
+
+    The nodes of ``dag`` are in a topological order (the order the walk met
+    them, see ``dag_run``), not in the canonical one of :class:`~.common.Dag`;
+    its ``node_f1`` is None.  ``covered`` is bool over the padded cells.
+    """
     order = np.argsort(-columns[0, root_ids].astype(np.int64), kind='stable')
     rid = root_ids[order].astype(np.int64)
     rcell = root_cells[order].astype(np.int64)
-    queues = _Queues(graph, [(np.int64, ())] * 3, cap=64)
-    node_id = np.empty(1024, dtype=np.int64)
-    node_cell = np.empty(1024, dtype=np.int64)
-    edge_start = np.empty(1025, dtype=np.int64)
-    edge_dst = np.empty(4096, dtype=np.int64)
-    root_local = np.full(len(rid), -1, dtype=np.int64)
+    queues = _Queues(graph, [(np.int64, ())] * 3, cap=1024)
+    nodes = 1 << 14
+    node_id = np.empty(nodes, dtype=np.int64)
+    node_cell = np.empty(nodes, dtype=np.int64)
+    node_chain = np.empty(nodes, dtype=np.int64)
+    edge_start = np.empty(nodes + 1, dtype=np.int64)
+    edge_dst = np.empty(4 * nodes, dtype=np.int64)
+    root_local = np.empty(len(rid), dtype=np.int64)
+    # Per padded cell: the f1 of its last node (-1: none yet), that node, and the position
+    # the last search stopped at (any content is a valid start for the next one).
+    stamp = np.full(graph.size, -1, dtype=columns.dtype)
+    node_at = np.empty(graph.size, dtype=np.int64)
+    cursor = np.empty(graph.size, dtype=np.int64)
+    covered = np.zeros(graph.size, dtype=bool)
     tcost = np.empty(graph.cost.shape[0], dtype=np.int64)
     st = np.zeros(6, dtype=np.int64)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     while True:
-        # The gathering buffers hold every queued entry and every root.
-        tmp = [np.empty(queues.cap * len(queues.head) + len(rid), dtype=np.int64)
-               for _ in range(3)]
-        code = _k.explore_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost,
-                              offset, step, queues.qof, queues.qstep, graph.flat_of_padded,
-                              rid, rcell, *queues.kernel_args(), *tmp, node_id, node_cell,
-                              edge_start, edge_dst, root_local, tcost)
+        code = _k.dag_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost, offset,
+                          step, queues.qof, queues.qstep, graph.flat_of_padded, rid, rcell,
+                          *queues.kernel_args(), stamp, node_at, cursor, node_id, node_cell,
+                          node_chain, edge_start, edge_dst, root_local, tcost, covered)
         if code == _k.GROW_RING:
             queues.grow(st[_k.Q_NEED_RING])
         elif code == _k.GROW_OUT:
             nodes = max(2 * len(node_cell), int(st[_k.Q_NEED_NODES]))
             node_id = _resized(node_id, nodes)
             node_cell = _resized(node_cell, nodes)
+            node_chain = _resized(node_chain, nodes)
             edge_start = _resized(edge_start, nodes + 1)
             edge_dst = _resized(edge_dst, max(2 * len(edge_dst), int(st[_k.Q_NEED_EDGES])))
         else:
             break
     nn, ne = int(st[_k.Q_NODES]), int(st[_k.Q_EDGES])
-    node_id = node_id[:nn]
     unsorted = np.empty_like(root_local)
     unsorted[order] = root_local
-    return Dag(node_id, columns[0, node_id].astype(np.int64), node_cell[:nn],
-               edge_start[:nn + 1], edge_dst[:ne], unsorted)
+    dag = Dag(node_id[:nn], None, node_cell[:nn], edge_start[:nn + 1], edge_dst[:ne], unsorted)
+    return dag, covered
+
+
+def explore(offsets, columns, graph, root_ids, root_cells):
+    """Return the :class:`~.common.Dag` of optimal labels below the roots (compiled walk)."""
+    dag, _ = _walk(offsets, columns, graph, root_ids, root_cells)
+    return canonical(dag, columns)
+
+
+def canonical(dag, columns):
+    """Return ``dag`` renumbered in the canonical order: decreasing f1, then label id."""
+    f1 = columns[0, dag.node_ids].astype(np.int64)
+    order = np.lexsort((dag.node_ids, -f1))
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    degree = np.diff(dag.edge_start)[order]
+    edge_start = np.zeros(len(order) + 1, dtype=np.int64)
+    np.cumsum(degree, out=edge_start[1:])
+    # The edges of each node, moved as one block (motion order kept).
+    src_start = np.repeat(dag.edge_start[:-1][order] - edge_start[:-1], degree)
+    edge_dst = rank[dag.edge_dst[np.arange(len(dag.edge_dst)) + src_start]]
+    return Dag(dag.node_ids[order], f1[order], dag.node_cells[order], edge_start, edge_dst,
+               rank[dag.root_nodes])
+
+
+def answer(engine, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
+           coverage):
+    """Answer what is asked of a query in one walk of the DAG (see Engine.answer)."""
+    dag, covered = _walk(offsets, columns, graph, root_ids, root_cells)
+    got_counts = engine.count(dag, graph, dag.root_nodes) if counts else None
+    got_routes = None
+    if route_roots is not None:
+        got_routes = routes(dag, graph, dag.root_nodes[np.asarray(route_roots, dtype=np.int64)])
+    cover = None
+    if coverage:
+        cover = covered.reshape(graph.height + 2, graph.padded_width)[1:-1, 1:-1].copy()
+    return Answer(got_counts, got_routes, cover)
 
 
 def count_paths(dag, graph, nodes):

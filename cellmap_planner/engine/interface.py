@@ -3,12 +3,17 @@ The interface both kernel families implement (numpy and numba).
 
 An engine builds the CSR label store of a graph and answers the four steps
 of a query on it: explore the DAG of optimal labels below some roots,
-count its paths, walk one route per root.  Engines compute identical
+count its paths, walk one route per root; :meth:`Engine.answer` does what a
+query asks of those in one go (an engine may fuse the steps).  Engines compute identical
 results (the tests compare them); the database facade validates, stores
 and delegates, and never asks which engine it holds.
 """
 
 import abc
+
+import numpy as np
+
+from .common import Answer
 
 __all__ = ['Engine']
 
@@ -49,3 +54,26 @@ class Engine(abc.ABC):
     @abc.abstractmethod
     def routes(self, dag, graph, nodes):
         """Return, from each of ``nodes``, the route along first edges: (L, 2) int64 cells."""
+
+    def answer(self, offsets, columns, graph, root_ids, root_cells, *, counts=False,
+               route_roots=None, coverage=False):
+        """
+        Return the :class:`~cellmap_planner.engine.common.Answer` of a query below the roots.
+
+        ``counts``: the path count of every root; ``route_roots``: indices
+        (into the roots) of the roots to walk a route from; ``coverage``: the
+        cells of the DAG.  This default explores, counts and walks with the
+        other methods; engines may override it with a faster pass.
+        """
+        dag = self.explore(offsets, columns, graph, root_ids, root_cells)
+        got_counts = self.count(dag, graph, dag.root_nodes) if counts else None
+        got_routes = None
+        if route_roots is not None:
+            got_routes = self.routes(dag, graph,
+                                     dag.root_nodes[np.asarray(route_roots, dtype=np.int64)])
+        cover = None
+        if coverage:
+            cover = np.zeros(graph.height * graph.width, dtype=bool)
+            cover[graph.to_flat(dag.node_cells)] = True
+            cover = cover.reshape(graph.height, graph.width)
+        return Answer(got_counts, got_routes, cover)
