@@ -799,73 +799,75 @@ def count_paths(node_cell, is_goal, edge_start, edge_dst, bits_step):
     """
     Count the paths below every node exactly, in multi-limb unsigned integers.
 
-    Returns ``(limb_start, limbs, used)``: node ``i`` owns the little-endian
-    uint64 limbs ``limbs[limb_start[i]:limb_start[i + 1]]``, as many as the
-    bound on its count asks for (the rule of
+    Returns ``(limb_start, limbs, used)``: node ``i`` holds its count in the
+    ``used[i]`` little-endian uint64 limbs from ``limbs[limb_start[i]]`` (the
+    highest is non-zero, or the count is 0 in one limb).  ``limbs`` is sized
+    by the bound on the counts (the rule of
     :func:`cellmap_planner.engine.common.count_bits`: a goal node counts 1
     path, any other node has ``bits_step[d]`` bits more than its largest
-    successor, ``d`` its number of edges), so no carry can leave them.
-    ``used[i]`` limbs hold its count (the highest is non-zero, at least 1).
-    Nodes are taken in reverse topological order; a node's limb ``k`` is
-    the sum of its successors' limbs ``k`` plus the carry from ``k - 1``
-    (at most 8 terms: the carry fits one limb).
+    successor, ``d`` its number of edges), so it can never overflow; nodes
+    take only the limbs their count uses, one after the other in the order
+    they are counted (reverse topological), so that a node's successors are
+    close behind it in memory.  A node copies its first successor's count
+    and adds the others one by one, carrying into at most one more limb.
     """
     n = node_cell.shape[0]
     bits = np.empty(n, dtype=np.int64)
+    total = 0
     for i in range(n - 1, -1, -1):
         if is_goal[node_cell[i]]:
-            bits[i] = 1
-            continue
-        b = 0
-        for e in range(edge_start[i], edge_start[i + 1]):
-            b = max(b, bits[edge_dst[e]])
-        bits[i] = b + bits_step[edge_start[i + 1] - edge_start[i]]
+            b = 1
+        else:
+            b = 0
+            for e in range(edge_start[i], edge_start[i + 1]):
+                b = max(b, bits[edge_dst[e]])
+            b += bits_step[edge_start[i + 1] - edge_start[i]]
+        bits[i] = b
+        total += max(1, (b + 63) // 64)
     limb_start = np.empty(n + 1, dtype=np.int64)
-    limb_start[0] = 0
-    for i in range(n):
-        limb_start[i + 1] = limb_start[i] + max(1, (bits[i] + 63) // 64)
-    limbs = np.empty(limb_start[n], dtype=np.uint64)
+    limbs = np.empty(total, dtype=np.uint64)
     used = np.empty(n, dtype=np.int64)
     zero, one = np.uint64(0), np.uint64(1)
-    succ_at = np.empty(8, dtype=np.int64)
-    succ_used = np.empty(8, dtype=np.int64)
+    top = 0
     for i in range(n - 1, -1, -1):
-        s, end = limb_start[i], limb_start[i + 1]
-        if is_goal[node_cell[i]]:
-            limbs[s] = one
-            for k in range(s + 1, end):
-                limbs[k] = zero
+        s = top
+        limb_start[i] = s
+        e0, e1 = edge_start[i], edge_start[i + 1]
+        if is_goal[node_cell[i]] or e0 == e1:
+            limbs[s] = one if is_goal[node_cell[i]] else zero
             used[i] = 1
-            continue
-        d = 0
-        width = 0
-        for e in range(edge_start[i], edge_start[i + 1]):
-            j = edge_dst[e]
-            succ_at[d] = limb_start[j]
-            succ_used[d] = used[j]
-            width = max(width, used[j])
-            d += 1
-        carry = zero
-        for k in range(width):
-            lo = carry
-            hi = zero
-            for t in range(d):
-                if k < succ_used[t]:
-                    x = limbs[succ_at[t] + k]
-                    lo += x
-                    if lo < x:
-                        hi += one
-            limbs[s + k] = lo
-            carry = hi
-        top = width
-        if carry != zero:
-            limbs[s + top] = carry
             top += 1
-        for k in range(s + top, end):
-            limbs[k] = zero
-        while top > 1 and limbs[s + top - 1] == zero:
-            top -= 1
-        used[i] = max(top, 1)
+            continue
+        j = edge_dst[e0]
+        a, w = limb_start[j], used[j]
+        for k in range(w):
+            limbs[s + k] = limbs[a + k]
+        for e in range(e0 + 1, e1):
+            j = edge_dst[e]
+            a, u = limb_start[j], used[j]
+            for k in range(w, u):
+                limbs[s + k] = zero
+            w = max(w, u)
+            carry = zero
+            for k in range(u):
+                y = limbs[s + k]
+                z = y + limbs[a + k]
+                c = z < y
+                z2 = z + carry
+                carry = np.uint64(c | (z2 < z))
+                limbs[s + k] = z2
+            k = u
+            while carry != zero and k < w:
+                z = limbs[s + k] + one
+                limbs[s + k] = z
+                carry = one if z == zero else zero
+                k += 1
+            if carry != zero:
+                limbs[s + w] = one
+                w += 1
+        used[i] = w
+        top += w
+    limb_start[n] = top
     return limb_start, limbs, used
 
 
@@ -890,5 +892,56 @@ def walk(edge_start, edge_dst, node_cell, starts):
             i = edge_dst[edge_start[i]]
             cells[k] = node_cell[i]
             k += 1
+        ends[r] = k
+    return cells, ends
+
+
+@numba.njit(cache=True, nogil=True)
+def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padded, root_ids,
+               root_cells, cap):
+    """
+    Walk one route from each root label along its first successor, without the DAG.
+
+    The same route as the first edges of the DAG: from label ``(f1, *c)`` on
+    padded cell ``p``, the first move ``d`` (motion order) whose cell stores
+    ``(f1 - step[d], *(c - cost[:, p]))``, down to a goal.  Returns
+    ``(cells, ends)`` as :func:`walk` does.  ``cap`` must hold every route
+    (a route of length f1 has at most ``f1 // min(step) + 1`` cells); the
+    ends of routes that would not fit stay -1.
+    """
+    ncost = cost.shape[0]
+    tcost = np.empty(ncost, dtype=np.int64)
+    cells = np.empty(cap, dtype=np.int64)
+    ends = np.full(root_ids.shape[0], -1, dtype=np.int64)
+    k = 0
+    for r in range(root_ids.shape[0]):
+        lab, p = root_ids[r], root_cells[r]
+        while True:
+            if k >= cap:
+                return cells, ends
+            cells[k] = p
+            k += 1
+            if is_goal[p]:
+                break
+            f1 = columns[0, lab]
+            live = True
+            for a in range(ncost):
+                tcost[a] = columns[a + 1, lab] - cost[a, p]
+                live = live and tcost[a] >= 0
+            nxt = -1
+            if live:
+                for d in range(8):
+                    to = p + offset[d]
+                    t1 = f1 - step[d]
+                    if not free[to] or t1 < 0:
+                        continue
+                    fp = flat_of_padded[to]
+                    nxt = _find(columns, offsets[fp], offsets[fp + 1], t1, tcost)
+                    if nxt >= 0:
+                        p = to
+                        break
+            if nxt < 0:
+                break
+            lab = nxt
         ends[r] = k
     return cells, ends

@@ -390,6 +390,11 @@ def canonical(dag, columns):
 def answer(engine, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
            coverage):
     """Answer what is asked of a query in one walk of the DAG (see Engine.answer)."""
+    if not counts and not coverage:
+        # Routes alone never need the DAG: follow the first successor from each root.
+        lead = np.asarray(route_roots, dtype=np.int64)
+        return Answer(None, label_routes(offsets, columns, graph, root_ids[lead],
+                                         root_cells[lead]), None)
     dag, covered = _walk(offsets, columns, graph, root_ids, root_cells)
     got_counts = engine.count(dag, graph, dag.root_nodes) if counts else None
     got_routes = None
@@ -433,6 +438,21 @@ def routes(dag, graph, nodes):
     return np.split(rc, ends[:-1])
 
 
+def label_routes(offsets, columns, graph, root_ids, root_cells):
+    """Return the route along first successors from each root label, as (L, 2) cells."""
+    root_ids = np.asarray(root_ids, dtype=np.int64)
+    root_cells = np.asarray(root_cells, dtype=np.int64)
+    # A route of length f1 makes at most f1 // (shortest step) moves.
+    f1 = columns[0, root_ids].astype(np.int64)
+    cap = int((f1 // int(graph.step.min()) + 1).sum())
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    cells, ends = _k.route_walk(offsets, columns, graph.free, graph.is_goal, graph.cost, offset,
+                                step, graph.flat_of_padded, root_ids, root_cells, cap)
+    flat = graph.flat_of_padded[cells[:int(ends[-1]) if len(ends) else 0]]
+    rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
+    return np.split(rc, ends[:-1])
+
+
 def warmup():
     """
     Compile every kernel on a tiny grid; return the seconds it took (0.0 without numba).
@@ -456,4 +476,6 @@ def warmup():
             dag = engine.explore(offsets, columns, graph, ids, cells)
             engine.count(dag, graph, dag.root_nodes)
             engine.routes(dag, graph, dag.root_nodes)
+            for parts in ({'counts': True, 'coverage': True}, {'route_roots': [0]}):
+                engine.answer(offsets, columns, graph, ids, cells, **parts)
     return time.perf_counter() - t0
