@@ -734,14 +734,16 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
                 nd = -1
                 if stamp[p] == f1:
                     x = node_at[p]
-                    while x >= 0:
+                    if two:
+                        nd = x
+                    while x >= 0 and nd < 0:
                         if node_id[x] == lab:
                             nd = x
-                            break
                         x = node_chain[x]
                 if nd < 0:
                     nd = nn
-                    node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
+                    if not two:
+                        node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
                     stamp[p] = f1
                     node_at[p] = nn
                     node_id[nn] = lab

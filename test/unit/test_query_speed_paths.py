@@ -104,7 +104,7 @@ def test_fused_answer_equals_the_canonical_dag_answer():
         if len(ids) == 0:
             continue
         cells = graph.to_padded(np.searchsorted(db.offsets, ids, side='right') - 1)
-        asked = dict(counts=True, route_roots=np.arange(len(ids)), coverage=True)
+        asked = {'counts': True, 'route_roots': np.arange(len(ids)), 'coverage': True}
         fused = engine.answer(db.offsets, db.columns, graph, ids, cells, **asked)
         default = Engine.answer(engine, db.offsets, db.columns, graph, ids, cells, **asked)
         assert fused.counts == default.counts
