@@ -442,12 +442,19 @@ def label_routes(offsets, columns, graph, root_ids, root_cells):
     """Return the route along first successors from each root label, as (L, 2) cells."""
     root_ids = np.asarray(root_ids, dtype=np.int64)
     root_cells = np.asarray(root_cells, dtype=np.int64)
-    # A route of length f1 makes at most f1 // (shortest step) moves.
+    # A route of length f1 makes at most f1 // (shortest step) moves: room enough in the
+    # end, but start small (a route is far shorter than that bound on most maps).
     f1 = columns[0, root_ids].astype(np.int64)
-    cap = int((f1 // int(graph.step.min()) + 1).sum())
+    bound = int((f1 // int(graph.step.min()) + 1).sum())
+    cap = min(bound, 1 << 16)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
-    cells, ends = _k.route_walk(offsets, columns, graph.free, graph.is_goal, graph.cost, offset,
-                                step, graph.flat_of_padded, root_ids, root_cells, cap)
+    while True:
+        cells, ends = _k.route_walk(offsets, columns, graph.free, graph.is_goal, graph.cost,
+                                    offset, step, graph.flat_of_padded, root_ids, root_cells,
+                                    cap)
+        if cap >= bound or len(ends) == 0 or ends[-1] >= 0:
+            break
+        cap = min(bound, 4 * cap)
     flat = graph.flat_of_padded[cells[:int(ends[-1]) if len(ends) else 0]]
     rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
     return np.split(rc, ends[:-1])
