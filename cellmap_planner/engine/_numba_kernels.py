@@ -797,80 +797,101 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
 
 
 @numba.njit(cache=True, nogil=True)
-def count_paths(node_cell, is_goal, edge_start, edge_dst, bits_step):
+def count_paths(node_cell, is_goal, edge_start, edge_dst, want, n_want):
     """
     Count the paths below every node exactly, in multi-limb unsigned integers.
 
-    Returns ``(limb_start, limbs, used)``: node ``i`` holds its count in the
-    ``used[i]`` little-endian uint64 limbs from ``limbs[limb_start[i]]`` (the
-    highest is non-zero, or the count is 0 in one limb).  ``limbs`` is sized
-    by the bound on the counts (the rule of
-    :func:`cellmap_planner.engine.common.count_bits`: a goal node counts 1
-    path, any other node has ``bits_step[d]`` bits more than its largest
-    successor, ``d`` its number of edges), so it can never overflow; nodes
-    take only the limbs their count uses, one after the other in the order
-    they are counted (reverse topological), so that a node's successors are
-    close behind it in memory.  A node copies its first successor's count
-    and adds the others one by one, carrying into at most one more limb.
+    Nodes are counted in reverse topological order (every edge goes to a
+    later node): a goal node counts 1 path, any other node the sum of its
+    successors' counts (0 without successors).  A count is little-endian
+    uint64 limbs, as many as it uses: a node copies its first successor's
+    limbs and adds the others one by one, carrying into at most one more
+    limb than its widest successor.  Only the counts of the last ``reach``
+    nodes can still be read (``reach``: the longest edge, in node numbers),
+    so they live in a ring of limbs that stays in cache, grown when a node
+    would overwrite a live count.  ``want[i]`` is the output slot of node
+    ``i`` (-1: not asked); returns ``(start, limbs, used)``: slot ``k``'s
+    count is ``limbs[start[k]:start[k] + used[k]]`` (the highest limb is
+    non-zero, or the count is 0 in one limb).
     """
     n = node_cell.shape[0]
-    bits = np.empty(n, dtype=np.int64)
-    total = 0
-    for i in range(n - 1, -1, -1):
-        if is_goal[node_cell[i]]:
-            b = 1
-        else:
-            b = 0
-            for e in range(edge_start[i], edge_start[i + 1]):
-                b = max(b, bits[edge_dst[e]])
-            b += bits_step[edge_start[i + 1] - edge_start[i]]
-        bits[i] = b
-        total += max(1, (b + 63) // 64)
-    limb_start = np.empty(n + 1, dtype=np.int64)
-    limbs = np.empty(total, dtype=np.uint64)
-    used = np.empty(n, dtype=np.int64)
+    reach = 1
+    for i in range(n):
+        for e in range(edge_start[i], edge_start[i + 1]):
+            reach = max(reach, edge_dst[e] - i)
+    cap = 1 << 12
+    ring = np.empty(cap, dtype=np.uint64)
+    pos = np.empty(n, dtype=np.int64)
+    used = np.empty(n, dtype=np.int32)
+    out_start = np.zeros(n_want, dtype=np.int64)
+    out_used = np.ones(n_want, dtype=np.int64)
+    out = np.zeros(max(16, 4 * n_want), dtype=np.uint64)
+    out_top = 0
     zero, one = np.uint64(0), np.uint64(1)
     top = 0
     for i in range(n - 1, -1, -1):
-        s = top
-        limb_start[i] = s
         e0, e1 = edge_start[i], edge_start[i + 1]
+        wide = 0
+        for e in range(e0, e1):
+            wide = max(wide, used[edge_dst[e]])
+        # The live counts: nodes i + 1 .. i + reach, from the oldest one's limbs to top.
+        low = pos[i + reach] if i + reach < n else 0
+        if top + wide + 1 - low > cap:
+            new_cap = cap
+            while top + wide + 1 - low > new_cap:
+                new_cap *= 2
+            bigger = np.empty(new_cap, dtype=np.uint64)
+            for v in range(low, top):
+                bigger[v & (new_cap - 1)] = ring[v & (cap - 1)]
+            ring, cap = bigger, new_cap
+        mask = cap - 1
+        s = top
+        pos[i] = s
         if is_goal[node_cell[i]] or e0 == e1:
-            limbs[s] = one if is_goal[node_cell[i]] else zero
-            used[i] = 1
-            top += 1
-            continue
-        j = edge_dst[e0]
-        a, w = limb_start[j], used[j]
-        for k in range(w):
-            limbs[s + k] = limbs[a + k]
-        for e in range(e0 + 1, e1):
-            j = edge_dst[e]
-            a, u = limb_start[j], used[j]
-            for k in range(w, u):
-                limbs[s + k] = zero
-            w = max(w, u)
-            carry = zero
-            for k in range(u):
-                y = limbs[s + k]
-                z = y + limbs[a + k]
-                c = z < y
-                z2 = z + carry
-                carry = np.uint64(c | (z2 < z))
-                limbs[s + k] = z2
-            k = u
-            while carry != zero and k < w:
-                z = limbs[s + k] + one
-                limbs[s + k] = z
-                carry = one if z == zero else zero
-                k += 1
-            if carry != zero:
-                limbs[s + w] = one
-                w += 1
+            ring[s & mask] = one if is_goal[node_cell[i]] else zero
+            w = 1
+        else:
+            j = edge_dst[e0]
+            a, w = pos[j], used[j]
+            for k in range(w):
+                ring[(s + k) & mask] = ring[(a + k) & mask]
+            for e in range(e0 + 1, e1):
+                j = edge_dst[e]
+                a, u = pos[j], used[j]
+                for k in range(w, u):
+                    ring[(s + k) & mask] = zero
+                w = max(w, u)
+                carry = zero
+                for k in range(u):
+                    y = ring[(s + k) & mask]
+                    z = y + ring[(a + k) & mask]
+                    c = z < y
+                    z2 = z + carry
+                    carry = np.uint64(c | (z2 < z))
+                    ring[(s + k) & mask] = z2
+                k = u
+                while carry != zero and k < w:
+                    z = ring[(s + k) & mask] + one
+                    ring[(s + k) & mask] = z
+                    carry = one if z == zero else zero
+                    k += 1
+                if carry != zero:
+                    ring[(s + w) & mask] = one
+                    w += 1
         used[i] = w
         top += w
-    limb_start[n] = top
-    return limb_start, limbs, used
+        slot = want[i]
+        if slot >= 0:
+            if out_top + w > out.shape[0]:
+                bigger = np.zeros(max(2 * out.shape[0], out_top + w), dtype=np.uint64)
+                bigger[:out_top] = out[:out_top]
+                out = bigger
+            for k in range(w):
+                out[out_top + k] = ring[(s + k) & mask]
+            out_start[slot] = out_top
+            out_used[slot] = w
+            out_top += w
+    return out_start, out[:out_top], out_used
 
 
 @numba.njit(cache=True, nogil=True)

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from .common import (Answer, BITS_STEP, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
+from .common import (Answer, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
                      working_dtype)
 from .interface import Engine
 from ..graph import GridGraph
@@ -325,19 +325,26 @@ def _walk(offsets, columns, graph, root_ids, root_cells):
     order = np.argsort(-columns[0, root_ids].astype(np.int64), kind='stable')
     rid = root_ids[order].astype(np.int64)
     rcell = root_cells[order].astype(np.int64)
-    queues = _Queues(graph, [(np.int64, ())] * 3, cap=1024)
-    nodes = 1 << 14
-    node_id = np.empty(nodes, dtype=np.int64)
-    node_cell = np.empty(nodes, dtype=np.int64)
-    node_chain = np.empty(nodes, dtype=np.int64)
-    edge_start = np.empty(nodes + 1, dtype=np.int64)
-    edge_dst = np.empty(4 * nodes, dtype=np.int64)
+    # Node, label and edge indices in int32 whenever every edge index fits (a label is at
+    # most one node, with at most 8 edges): half the memory traffic of int64.
+    n_labels = columns.shape[1]
+    it = np.int32 if 8 * (n_labels + 1) < 2 ** 31 else np.int64
+    queues = _Queues(graph, [(it, ())] * 3, cap=1024)
+    # Room for a DAG of a quarter of the labels: np.empty only reserves it, and pages are
+    # touched as nodes come (growing copies everything, and a large DAG would grow often).
+    nodes = max(1 << 14, n_labels // 4)
+    node_id = np.empty(nodes, dtype=it)
+    node_cell = np.empty(nodes, dtype=it if graph.size < 2 ** 31 else np.int64)
+    # The chain of nodes sharing a cell and an f1: three or more objectives only.
+    node_chain = np.empty(nodes if columns.shape[0] > 2 else 1, dtype=it)
+    edge_start = np.empty(nodes + 1, dtype=it)
+    edge_dst = np.empty(2 * nodes, dtype=it)
     root_local = np.empty(len(rid), dtype=np.int64)
     # Per padded cell: the f1 of its last node (-1: none yet), that node, and the position
     # the last search stopped at (any content is a valid start for the next one).
     stamp = np.full(graph.size, -1, dtype=columns.dtype)
-    node_at = np.empty(graph.size, dtype=np.int64)
-    cursor = np.empty(graph.size, dtype=np.int64)
+    node_at = np.empty(graph.size, dtype=it)
+    cursor = np.empty(graph.size, dtype=it)
     covered = np.zeros(graph.size, dtype=bool)
     tcost = np.empty(graph.cost.shape[0], dtype=np.int64)
     st = np.zeros(6, dtype=np.int64)
@@ -353,7 +360,8 @@ def _walk(offsets, columns, graph, root_ids, root_cells):
             nodes = max(2 * len(node_cell), int(st[_k.Q_NEED_NODES]))
             node_id = _resized(node_id, nodes)
             node_cell = _resized(node_cell, nodes)
-            node_chain = _resized(node_chain, nodes)
+            if len(node_chain) > 1:
+                node_chain = _resized(node_chain, nodes)
             edge_start = _resized(edge_start, nodes + 1)
             edge_dst = _resized(edge_dst, max(2 * len(edge_dst), int(st[_k.Q_NEED_EDGES])))
         else:
@@ -383,7 +391,8 @@ def canonical(dag, columns):
     # The edges of each node, moved as one block (motion order kept).
     src_start = np.repeat(dag.edge_start[:-1][order] - edge_start[:-1], degree)
     edge_dst = rank[dag.edge_dst[np.arange(len(dag.edge_dst)) + src_start]]
-    return Dag(dag.node_ids[order], f1[order], dag.node_cells[order], edge_start, edge_dst,
+    return Dag(dag.node_ids[order].astype(np.int64), f1[order],
+               dag.node_cells[order].astype(np.int64), edge_start, edge_dst.astype(np.int64),
                rank[dag.root_nodes])
 
 
@@ -410,17 +419,18 @@ def count_paths(dag, graph, nodes):
     """
     Return the exact path counts of ``nodes`` (Python ints).
 
-    Every node gets the uint64 limbs its bound (:func:`~.common.count_bits`)
-    asks for; the kernel counts in them, and only the counts of ``nodes``
-    become Python integers.
+    The kernel counts every node in uint64 limbs, as many as each count
+    uses, and hands out only the limbs of ``nodes``, which alone become
+    Python integers.
     """
-    limb_start, limbs, used = _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start,
-                                             dag.edge_dst, BITS_STEP)
-    counts = []
-    for i in np.asarray(nodes).tolist():
-        a = int(limb_start[i])
-        counts.append(limbs_to_int(limbs[a:a + int(used[i])]))
-    return counts
+    nodes = np.asarray(nodes, dtype=np.int64)
+    asked, slot = np.unique(nodes, return_inverse=True)
+    want = np.full(dag.num_nodes, -1, dtype=np.int32)
+    want[asked] = np.arange(len(asked))
+    start, limbs, used = _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start,
+                                        dag.edge_dst, want, len(asked))
+    counts = [limbs_to_int(limbs[a:a + u]) for a, u in zip(start.tolist(), used.tolist())]
+    return [counts[k] for k in slot.tolist()]
 
 
 def _resized(a, size):
