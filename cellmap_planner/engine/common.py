@@ -9,8 +9,9 @@ Rules and helpers shared by every engine: one home each.
 - :class:`Dag`: the DAG of optimal labels a query explores, the one form
   that every engine's ``explore`` returns and ``count``/``routes`` take;
 - :func:`count_bits` (:data:`BITS_STEP`): the bound on the bit length of
-  the exact path counts that sizes their fixed-width limbs, and
-  :func:`limbs_to_int`, their conversion to Python integers;
+  the exact path counts that sizes the numpy engine's fixed-width digits
+  (the compiled engine gives each count the limbs it uses), and
+  :func:`limbs_to_int`, the conversion of limbs to Python integers;
 - :class:`Answer`: what one query asked of an engine (counts, routes, coverage).
 """
 
