@@ -807,7 +807,7 @@ def walk(edge_start, edge_dst, node_cell, starts):
 
 @numba.njit(cache=True, nogil=True)
 def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padded, root_ids,
-               root_cells, cap):
+               root_cells, cap, memo_lab, memo_pos, memo_route):
     """
     Walk one route from each root label along its first successor, without the DAG.
 
@@ -816,7 +816,11 @@ def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padd
     ``(f1 - step[d], *(c - cost[:, p]))``, down to a goal.  Returns
     ``(cells, ends)`` as :func:`walk` does.  ``cap`` must hold every route
     (a route of length f1 has at most ``f1 // min(step) + 1`` cells); the
-    ends of routes that would not fit stay -1.
+    ends of routes that would not fit stay -1.  The walk from a label is
+    always the same, so routes that meet share their rest: ``memo_lab[p]``
+    (-1 at first) is the last label walked on padded cell ``p``, at
+    position ``memo_pos[p]`` of route ``memo_route[p]``, whose rest a later
+    route reaching that label copies instead of searching again.
     """
     ncost = cost.shape[0]
     tcost = np.empty(ncost, dtype=np.int64)
@@ -826,8 +830,19 @@ def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padd
     for r in range(root_ids.shape[0]):
         lab, p = root_ids[r], root_cells[r]
         while True:
+            if memo_lab[p] == lab:
+                a, b = memo_pos[p], ends[memo_route[p]]
+                if k + b - a > cap:
+                    return cells, ends
+                for i in range(a, b):
+                    cells[k] = cells[i]
+                    k += 1
+                break
             if k >= cap:
                 return cells, ends
+            memo_lab[p] = lab
+            memo_pos[p] = k
+            memo_route[p] = r
             cells[k] = p
             k += 1
             if is_goal[p]:

@@ -459,9 +459,12 @@ def label_routes(offsets, columns, graph, root_ids, root_cells):
     cap = min(bound, 1 << 16)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     while True:
+        memo_lab = np.full(graph.size, -1, dtype=np.int64)
+        memo_pos = np.empty(graph.size, dtype=np.int64)
+        memo_route = np.empty(graph.size, dtype=np.int64)
         cells, ends = _k.route_walk(offsets, columns, graph.free, graph.is_goal, graph.cost,
                                     offset, step, graph.flat_of_padded, root_ids, root_cells,
-                                    cap)
+                                    cap, memo_lab, memo_pos, memo_route)
         if cap >= bound or len(ends) == 0 or ends[-1] >= 0:
             break
         cap = min(bound, 4 * cap)
