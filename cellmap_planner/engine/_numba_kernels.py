@@ -507,41 +507,6 @@ def _find(columns, lo, hi, t1, tcost):
 Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
 
 
-@numba.njit(cache=True, nogil=True, inline='always')
-def _seek(columns, lo, hi, cur, t1):
-    """
-    Return the last position of ``lo:hi`` whose f1 is at most ``t1`` (``lo - 1``: none).
-
-    A galloping search from ``cur`` (any position; clamped into ``lo:hi``):
-    the walk asks a cell for labels of nearly decreasing f1, so the answer
-    is usually next to the previous one, and the search costs a few reads
-    instead of a full binary search.
-    """
-    if cur < lo or cur >= hi:
-        cur = hi - 1
-    if columns[0, cur] <= t1:
-        a, b, gap = cur, cur + 1, 1
-        while b < hi and columns[0, b] <= t1:
-            a = b
-            b = a + gap
-            gap <<= 1
-        lo2, hi2 = a + 1, min(b, hi)
-    else:
-        a, b, gap = cur - 1, cur, 1
-        while a >= lo and columns[0, a] > t1:
-            b = a
-            a = b - gap
-            gap <<= 1
-        lo2, hi2 = max(a + 1, lo), b
-    while lo2 < hi2:
-        mid = (lo2 + hi2) >> 1
-        if columns[0, mid] <= t1:
-            lo2 = mid + 1
-        else:
-            hi2 = mid
-    return lo2 - 1
-
-
 @numba.njit(cache=True, nogil=True)
 def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
             flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1,
@@ -561,8 +526,10 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
     label per cell and f1).  Node ``i`` (label ``node_id[i]``) has the edges
     ``edge_start[i]:edge_start[i + 1]`` (in motion order) to the nodes
     ``edge_dst``; ``covered[p]`` is set on the cell of every node.  With two
-    objectives the successor search gallops from ``cursor[p]``, the last
-    position searched in cell ``p`` (any initial content is valid).  Returns
+    objectives the nodes of a cell come in decreasing f1, so the successor
+    through move ``d`` of the next node of cell ``p`` is never above
+    ``cursor[p, d]``, where the search for the previous one stopped: a merge
+    that steps down from there (set up when ``p`` gets its first node).  Returns
     GROW_RING or GROW_OUT (state kept, nothing done) when a buffer may be
     too small for the next layer, DONE at the end.
     """
@@ -630,6 +597,7 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
                     nd = nn
                     if not two:
                         node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
+                    fresh = stamp[p] < 0
                     stamp[p] = f1
                     node_at[p] = nn
                     node_id[nn] = lab
@@ -652,12 +620,13 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
                             if lo == hi:
                                 continue
                             if two:
-                                at = _seek(columns, lo, hi, cursor[to], t1)
-                                if at < lo:
-                                    cursor[to] = lo
-                                    continue
-                                cursor[to] = at
-                                if columns[0, at] != t1 or columns[1, at] != tcost[0]:
+                                # The nodes of one cell come in decreasing f1: the answer
+                                # for (p, d) only moves down the labels of ``to``.
+                                at = hi - 1 if fresh else cursor[p, d]
+                                while at >= lo and columns[0, at] > t1:
+                                    at -= 1
+                                cursor[p, d] = at
+                                if at < lo or columns[0, at] != t1 or columns[1, at] != tcost[0]:
                                     continue
                                 found = at
                             else:

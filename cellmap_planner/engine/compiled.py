@@ -340,11 +340,11 @@ def _walk(offsets, columns, graph, root_ids, root_cells):
     edge_start = np.empty(nodes + 1, dtype=it)
     edge_dst = np.empty(2 * nodes, dtype=it)
     root_local = np.empty(len(rid), dtype=np.int64)
-    # Per padded cell: the f1 of its last node (-1: none yet), that node, and the position
-    # the last search stopped at (any content is a valid start for the next one).
+    # Per padded cell: the f1 of its last node (-1: none yet), that node, and (two
+    # objectives) where the last search through each move stopped.
     stamp = np.full(graph.size, -1, dtype=columns.dtype)
     node_at = np.empty(graph.size, dtype=it)
-    cursor = np.empty(graph.size, dtype=it)
+    cursor = np.empty((graph.size if columns.shape[0] == 2 else 1, 8), dtype=it)
     covered = np.zeros(graph.size, dtype=bool)
     tcost = np.empty(graph.cost.shape[0], dtype=np.int64)
     st = np.zeros(6, dtype=np.int64)

@@ -2,8 +2,8 @@
 The fast query paths give the answers of the reference paths, bit for bit.
 
 The compiled engine answers a query in one fused walk of the DAG (nodes
-in the walk's own topological order, no per-layer sort, a galloping
-successor search) and walks routes alone without the DAG.  These tests
+in the walk's own topological order, no per-layer sort, a per-move merge
+as the successor search) and walks routes alone without the DAG.  These tests
 hold it to the numpy engine (breadth-first exploration, canonical DAG)
 and to the interface's default answer (canonical DAG, then count and
 walk), on seeded random maps and inflation costmaps with two and three
