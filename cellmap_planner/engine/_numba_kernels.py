@@ -981,25 +981,35 @@ Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
 
 
 @numba.njit(cache=True, nogil=True)
-def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
-                flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail,
-                run_f1, run_end, r_head, r_tail, tmp_id, tmp_cell, tmp_tag, node_id, node_cell,
-                edge_start, edge_dst, root_local, tcost):
+def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
+            flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1,
+            run_end, r_head, r_tail, stamp, node_at, cursor, node_id, node_cell, node_chain,
+            edge_start, edge_dst, root_local, tcost, covered):
     """
-    Walk the DAG of optimal labels from the roots, numbering its nodes.
+    Walk the DAG of optimal labels from the roots in one pass, numbering nodes as they come.
 
-    Roots must be sorted by f1 descending.  Labels are taken in decreasing
-    f1 (an edge lowers f1 by a step length), so every label is expanded
-    once, after all its predecessors: nodes are numbered in topological
-    order (decreasing f1, then increasing label id).  Node ``i`` (label
-    ``node_id[i]``) has the edges ``edge_start[i]:edge_start[i + 1]`` (in
-    motion order) to the nodes ``edge_dst``.  Returns GROW_RING or GROW_OUT
-    (state kept, nothing done) when a buffer may be too small for the next
-    layer, DONE at the end.  ``tmp_*`` must hold every queued entry and root.
+    Roots must be sorted by f1 descending.  Layers are taken in decreasing
+    f1 (an edge lowers f1 by a step length), so every node is created and
+    expanded once, after all its predecessors: nodes are numbered in a
+    topological order, the order in which the layer's entries arrive (no
+    sort).  A label reached twice in a layer is found again through its
+    cell: ``stamp[p]`` is the last f1 that created a node on padded cell
+    ``p``, ``node_at[p]`` that node, ``node_chain`` the previous node of the
+    same cell and f1 (three or more objectives only: two objectives have one
+    label per cell and f1).  Node ``i`` (label ``node_id[i]``) has the edges
+    ``edge_start[i]:edge_start[i + 1]`` (in motion order) to the nodes
+    ``edge_dst``; ``covered[p]`` is set on the cell of every node.  With two
+    objectives the nodes of a cell come in decreasing f1, so the successor
+    through move ``d`` of the next node of cell ``p`` is never above
+    ``cursor[p, d]``, where the search for the previous one stopped: a merge
+    that steps down from there (set up when ``p`` gets its first node).  Returns
+    GROW_RING or GROW_OUT (state kept, nothing done) when a buffer may be
+    too small for the next layer, DONE at the end.
     """
     nq, cap = q_id.shape
     mask = cap - 1
     ncost = cost.shape[0]
+    two = columns.shape[0] == 2
     nroots = root_ids.shape[0]
     ri, nn, ne = st[Q_ROOT], st[Q_NODES], st[Q_EDGES]
     q_end = np.empty(nq, dtype=np.int64)
@@ -1033,61 +1043,81 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
             st[Q_NEED_EDGES] = ne + 8 * m
             code = GROW_OUT
             break
-        # Gather the layer: queued entries, then its roots (tag -2 - root index).
-        j = 0
-        for q in range(nq):
-            for i in range(q_head[q], q_end[q]):
-                tmp_id[j] = q_id[q, i & mask]
-                tmp_cell[j] = q_cell[q, i & mask]
-                tmp_tag[j] = q_tag[q, i & mask]
-                j += 1
-        _take_layer(r_head, q_head, q_end)
-        for _ in range(r):
-            tmp_id[j] = root_ids[ri]
-            tmp_cell[j] = root_cells[ri]
-            tmp_tag[j] = -2 - ri
-            j += 1
-            ri += 1
         for q in range(nq):
             tail0[q] = q_tail[q]
             run_next[q] = f1 - qstep[q]
-        order = np.argsort(tmp_id[:m], kind='mergesort')
-        prev = -1
-        for j in range(m):
-            i = order[j]
-            lab = tmp_id[i]
-            if lab != prev:
-                prev = lab
-                cell = tmp_cell[i]
-                node_id[nn] = lab
-                node_cell[nn] = cell
-                edge_start[nn] = ne
-                nn += 1
-                if not is_goal[cell]:
-                    for k in range(ncost):
-                        tcost[k] = columns[k + 1, lab] - cost[k, cell]
-                    for d in range(8):
-                        p = cell + offset[d]
-                        t1 = f1 - step[d]
-                        if not free[p] or t1 < 0:
-                            continue
-                        fp = flat_of_padded[p]
-                        found = _find(columns, offsets[fp], offsets[fp + 1], t1, tcost)
-                        if found < 0:
-                            continue
-                        q = qof[d]
-                        k = q_tail[q] & mask
-                        q_id[q, k] = found
-                        q_cell[q, k] = p
-                        q_tag[q, k] = ne
-                        q_tail[q] += 1
-                        edge_dst[ne] = -1
-                        ne += 1
-            tag = tmp_tag[i]
-            if tag >= 0:
-                edge_dst[tag] = nn - 1
-            else:
-                root_local[-2 - tag] = nn - 1
+        # The layer's entries straight from the queues (pushes go to later layers, and the
+        # room check keeps them clear of the entries read here), then its roots.
+        for src in range(nq + 1):
+            first, last = (q_head[src], q_end[src]) if src < nq else (0, r)
+            for i in range(first, last):
+                if src < nq:
+                    k = i & mask
+                    lab, p, tag = q_id[src, k], q_cell[src, k], q_tag[src, k]
+                else:
+                    lab, p, tag = root_ids[ri], root_cells[ri], -2 - ri
+                    ri += 1
+                nd = -1
+                if stamp[p] == f1:
+                    x = node_at[p]
+                    if two:
+                        nd = x
+                    while x >= 0 and nd < 0:
+                        if node_id[x] == lab:
+                            nd = x
+                        x = node_chain[x]
+                if nd < 0:
+                    nd = nn
+                    if not two:
+                        node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
+                    fresh = stamp[p] < 0
+                    stamp[p] = f1
+                    node_at[p] = nn
+                    node_id[nn] = lab
+                    node_cell[nn] = p
+                    edge_start[nn] = ne
+                    covered[p] = True
+                    nn += 1
+                    live = not is_goal[p]
+                    for a in range(ncost):
+                        tcost[a] = columns[a + 1, lab] - cost[a, p]
+                        live = live and tcost[a] >= 0
+                    if live:
+                        for d in range(8):
+                            to = p + offset[d]
+                            t1 = f1 - step[d]
+                            if not free[to] or t1 < 0:
+                                continue
+                            fp = flat_of_padded[to]
+                            lo, hi = offsets[fp], offsets[fp + 1]
+                            if lo == hi:
+                                continue
+                            if two:
+                                # The nodes of one cell come in decreasing f1: the answer
+                                # for (p, d) only moves down the labels of ``to``.
+                                at = hi - 1 if fresh else cursor[p, d]
+                                while at >= lo and columns[0, at] > t1:
+                                    at -= 1
+                                cursor[p, d] = at
+                                if at < lo or columns[0, at] != t1 or columns[1, at] != tcost[0]:
+                                    continue
+                                found = at
+                            else:
+                                found = _find(columns, lo, hi, t1, tcost)
+                                if found < 0:
+                                    continue
+                            q = qof[d]
+                            k = q_tail[q] & mask
+                            q_id[q, k] = found
+                            q_cell[q, k] = to
+                            q_tag[q, k] = ne
+                            q_tail[q] += 1
+                            ne += 1
+                if tag >= 0:
+                    edge_dst[tag] = nd
+                else:
+                    root_local[-2 - tag] = nd
+        _take_layer(r_head, q_head, q_end)
         _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
     st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
     edge_start[nn] = ne
@@ -1095,78 +1125,101 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
 
 
 @numba.njit(cache=True, nogil=True)
-def count_paths(node_cell, is_goal, edge_start, edge_dst, bits_step):
+def count_paths(node_cell, is_goal, edge_start, edge_dst, want, n_want):
     """
     Count the paths below every node exactly, in multi-limb unsigned integers.
 
-    Returns ``(limb_start, limbs, used)``: node ``i`` owns the little-endian
-    uint64 limbs ``limbs[limb_start[i]:limb_start[i + 1]]``, as many as the
-    bound on its count asks for (the rule of
-    :func:`cellmap_planner.engine.common.count_bits`: a goal node counts 1
-    path, any other node has ``bits_step[d]`` bits more than its largest
-    successor, ``d`` its number of edges), so no carry can leave them.
-    ``used[i]`` limbs hold its count (the highest is non-zero, at least 1).
-    Nodes are taken in reverse topological order; a node's limb ``k`` is
-    the sum of its successors' limbs ``k`` plus the carry from ``k - 1``
-    (at most 8 terms: the carry fits one limb).
+    Nodes are counted in reverse topological order (every edge goes to a
+    later node): a goal node counts 1 path, any other node the sum of its
+    successors' counts (0 without successors).  A count is little-endian
+    uint64 limbs, as many as it uses: a node copies its first successor's
+    limbs and adds the others one by one, carrying into at most one more
+    limb than its widest successor.  Only the counts of the last ``reach``
+    nodes can still be read (``reach``: the longest edge, in node numbers),
+    so they live in a ring of limbs that stays in cache, grown when a node
+    would overwrite a live count.  ``want[i]`` is the output slot of node
+    ``i`` (-1: not asked); returns ``(start, limbs, used)``: slot ``k``'s
+    count is ``limbs[start[k]:start[k] + used[k]]`` (the highest limb is
+    non-zero, or the count is 0 in one limb).
     """
     n = node_cell.shape[0]
-    bits = np.empty(n, dtype=np.int64)
-    for i in range(n - 1, -1, -1):
-        if is_goal[node_cell[i]]:
-            bits[i] = 1
-            continue
-        b = 0
-        for e in range(edge_start[i], edge_start[i + 1]):
-            b = max(b, bits[edge_dst[e]])
-        bits[i] = b + bits_step[edge_start[i + 1] - edge_start[i]]
-    limb_start = np.empty(n + 1, dtype=np.int64)
-    limb_start[0] = 0
+    reach = 1
     for i in range(n):
-        limb_start[i + 1] = limb_start[i] + max(1, (bits[i] + 63) // 64)
-    limbs = np.empty(limb_start[n], dtype=np.uint64)
-    used = np.empty(n, dtype=np.int64)
-    zero, one = np.uint64(0), np.uint64(1)
-    succ_at = np.empty(8, dtype=np.int64)
-    succ_used = np.empty(8, dtype=np.int64)
-    for i in range(n - 1, -1, -1):
-        s, end = limb_start[i], limb_start[i + 1]
-        if is_goal[node_cell[i]]:
-            limbs[s] = one
-            for k in range(s + 1, end):
-                limbs[k] = zero
-            used[i] = 1
-            continue
-        d = 0
-        width = 0
         for e in range(edge_start[i], edge_start[i + 1]):
-            j = edge_dst[e]
-            succ_at[d] = limb_start[j]
-            succ_used[d] = used[j]
-            width = max(width, used[j])
-            d += 1
-        carry = zero
-        for k in range(width):
-            lo = carry
-            hi = zero
-            for t in range(d):
-                if k < succ_used[t]:
-                    x = limbs[succ_at[t] + k]
-                    lo += x
-                    if lo < x:
-                        hi += one
-            limbs[s + k] = lo
-            carry = hi
-        top = width
-        if carry != zero:
-            limbs[s + top] = carry
-            top += 1
-        for k in range(s + top, end):
-            limbs[k] = zero
-        while top > 1 and limbs[s + top - 1] == zero:
-            top -= 1
-        used[i] = max(top, 1)
-    return limb_start, limbs, used
+            reach = max(reach, edge_dst[e] - i)
+    cap = 1 << 12
+    ring = np.empty(cap, dtype=np.uint64)
+    pos = np.empty(n, dtype=np.int64)
+    used = np.empty(n, dtype=np.int32)
+    out_start = np.zeros(n_want, dtype=np.int64)
+    out_used = np.ones(n_want, dtype=np.int64)
+    out = np.zeros(max(16, 4 * n_want), dtype=np.uint64)
+    out_top = 0
+    zero, one = np.uint64(0), np.uint64(1)
+    top = 0
+    for i in range(n - 1, -1, -1):
+        e0, e1 = edge_start[i], edge_start[i + 1]
+        wide = 0
+        for e in range(e0, e1):
+            wide = max(wide, used[edge_dst[e]])
+        # The live counts: nodes i + 1 .. i + reach, from the oldest one's limbs to top.
+        low = pos[i + reach] if i + reach < n else 0
+        if top + wide + 1 - low > cap:
+            new_cap = cap
+            while top + wide + 1 - low > new_cap:
+                new_cap *= 2
+            bigger = np.empty(new_cap, dtype=np.uint64)
+            for v in range(low, top):
+                bigger[v & (new_cap - 1)] = ring[v & (cap - 1)]
+            ring, cap = bigger, new_cap
+        mask = cap - 1
+        s = top
+        pos[i] = s
+        if is_goal[node_cell[i]] or e0 == e1:
+            ring[s & mask] = one if is_goal[node_cell[i]] else zero
+            w = 1
+        else:
+            j = edge_dst[e0]
+            a, w = pos[j], used[j]
+            for k in range(w):
+                ring[(s + k) & mask] = ring[(a + k) & mask]
+            for e in range(e0 + 1, e1):
+                j = edge_dst[e]
+                a, u = pos[j], used[j]
+                for k in range(w, u):
+                    ring[(s + k) & mask] = zero
+                w = max(w, u)
+                carry = zero
+                for k in range(u):
+                    y = ring[(s + k) & mask]
+                    z = y + ring[(a + k) & mask]
+                    c = z < y
+                    z2 = z + carry
+                    carry = np.uint64(c | (z2 < z))
+                    ring[(s + k) & mask] = z2
+                k = u
+                while carry != zero and k < w:
+                    z = ring[(s + k) & mask] + one
+                    ring[(s + k) & mask] = z
+                    carry = one if z == zero else zero
+                    k += 1
+                if carry != zero:
+                    ring[(s + w) & mask] = one
+                    w += 1
+        used[i] = w
+        top += w
+        slot = want[i]
+        if slot >= 0:
+            if out_top + w > out.shape[0]:
+                bigger = np.zeros(max(2 * out.shape[0], out_top + w), dtype=np.uint64)
+                bigger[:out_top] = out[:out_top]
+                out = bigger
+            for k in range(w):
+                out[out_top + k] = ring[(s + k) & mask]
+            out_start[slot] = out_top
+            out_used[slot] = w
+            out_top += w
+    return out_start, out[:out_top], out_used
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1190,5 +1243,71 @@ def walk(edge_start, edge_dst, node_cell, starts):
             i = edge_dst[edge_start[i]]
             cells[k] = node_cell[i]
             k += 1
+        ends[r] = k
+    return cells, ends
+
+
+@numba.njit(cache=True, nogil=True)
+def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padded, root_ids,
+               root_cells, cap, memo_lab, memo_pos, memo_route):
+    """
+    Walk one route from each root label along its first successor, without the DAG.
+
+    The same route as the first edges of the DAG: from label ``(f1, *c)`` on
+    padded cell ``p``, the first move ``d`` (motion order) whose cell stores
+    ``(f1 - step[d], *(c - cost[:, p]))``, down to a goal.  Returns
+    ``(cells, ends)`` as :func:`walk` does.  ``cap`` must hold every route
+    (a route of length f1 has at most ``f1 // min(step) + 1`` cells); the
+    ends of routes that would not fit stay -1.  The walk from a label is
+    always the same, so routes that meet share their rest: ``memo_lab[p]``
+    (-1 at first) is the last label walked on padded cell ``p``, at
+    position ``memo_pos[p]`` of route ``memo_route[p]``, whose rest a later
+    route reaching that label copies instead of searching again.
+    """
+    ncost = cost.shape[0]
+    tcost = np.empty(ncost, dtype=np.int64)
+    cells = np.empty(cap, dtype=np.int64)
+    ends = np.full(root_ids.shape[0], -1, dtype=np.int64)
+    k = 0
+    for r in range(root_ids.shape[0]):
+        lab, p = root_ids[r], root_cells[r]
+        while True:
+            if memo_lab[p] == lab:
+                a, b = memo_pos[p], ends[memo_route[p]]
+                if k + b - a > cap:
+                    return cells, ends
+                for i in range(a, b):
+                    cells[k] = cells[i]
+                    k += 1
+                break
+            if k >= cap:
+                return cells, ends
+            memo_lab[p] = lab
+            memo_pos[p] = k
+            memo_route[p] = r
+            cells[k] = p
+            k += 1
+            if is_goal[p]:
+                break
+            f1 = columns[0, lab]
+            live = True
+            for a in range(ncost):
+                tcost[a] = columns[a + 1, lab] - cost[a, p]
+                live = live and tcost[a] >= 0
+            nxt = -1
+            if live:
+                for d in range(8):
+                    to = p + offset[d]
+                    t1 = f1 - step[d]
+                    if not free[to] or t1 < 0:
+                        continue
+                    fp = flat_of_padded[to]
+                    nxt = _find(columns, offsets[fp], offsets[fp + 1], t1, tcost)
+                    if nxt >= 0:
+                        p = to
+                        break
+            if nxt < 0:
+                break
+            lab = nxt
         ends[r] = k
     return cells, ends

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from .common import (BITS_STEP, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
+from .common import (Answer, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
                      working_dtype)
 from .interface import Engine
 from ..conventions import motion_steps
@@ -53,6 +53,11 @@ class CompiledEngine(Engine):
 
     def explore(self, offsets, columns, graph, root_ids, root_cells):
         return explore(offsets, columns, graph, root_ids, root_cells)
+
+    def answer(self, offsets, columns, graph, root_ids, root_cells, *, counts=False,
+               route_roots=None, coverage=False):
+        return answer(self, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
+                      coverage)
 
     def count(self, dag, graph, nodes):
         return count_paths(dag, graph, nodes)
@@ -603,61 +608,123 @@ def _build_multi(graph, watch):
     return buffers.to_csr(graph, st)
 
 
-def explore(offsets, columns, graph, root_ids, root_cells):
-    """Return the :class:`~.common.Dag` of optimal labels below the roots (compiled walk)."""
+def _walk(offsets, columns, graph, root_ids, root_cells):
+    """
+    Return ``(dag, covered)``: the DAG below the roots in the walk's own order, and its cells.
+
+    The nodes of ``dag`` are in a topological order (the order the walk met
+    them, see ``dag_run``), not in the canonical one of :class:`~.common.Dag`;
+    its ``node_f1`` is None.  ``covered`` is bool over the padded cells.
+    """
     order = np.argsort(-columns[0, root_ids].astype(np.int64), kind='stable')
     rid = root_ids[order].astype(np.int64)
     rcell = root_cells[order].astype(np.int64)
-    queues = _Queues(graph, [(np.int64, ())] * 3, cap=64)
-    node_id = np.empty(1024, dtype=np.int64)
-    node_cell = np.empty(1024, dtype=np.int64)
-    edge_start = np.empty(1025, dtype=np.int64)
-    edge_dst = np.empty(4096, dtype=np.int64)
-    root_local = np.full(len(rid), -1, dtype=np.int64)
+    # Node, label and edge indices in int32 whenever every edge index fits (a label is at
+    # most one node, with at most 8 edges): half the memory traffic of int64.
+    n_labels = columns.shape[1]
+    it = np.int32 if 8 * (n_labels + 1) < 2 ** 31 else np.int64
+    queues = _Queues(graph, [(it, ())] * 3, cap=1024)
+    # Room for a DAG of a quarter of the labels: np.empty only reserves it, and pages are
+    # touched as nodes come (growing copies everything, and a large DAG would grow often).
+    nodes = max(1 << 14, n_labels // 4)
+    node_id = np.empty(nodes, dtype=it)
+    node_cell = np.empty(nodes, dtype=it if graph.size < 2 ** 31 else np.int64)
+    # The chain of nodes sharing a cell and an f1: three or more objectives only.
+    node_chain = np.empty(nodes if columns.shape[0] > 2 else 1, dtype=it)
+    edge_start = np.empty(nodes + 1, dtype=it)
+    edge_dst = np.empty(2 * nodes, dtype=it)
+    root_local = np.empty(len(rid), dtype=np.int64)
+    # Per padded cell: the f1 of its last node (-1: none yet), that node, and (two
+    # objectives) where the last search through each move stopped.
+    stamp = np.full(graph.size, -1, dtype=columns.dtype)
+    node_at = np.empty(graph.size, dtype=it)
+    cursor = np.empty((graph.size if columns.shape[0] == 2 else 1, 8), dtype=it)
+    covered = np.zeros(graph.size, dtype=bool)
     tcost = np.empty(graph.cost.shape[0], dtype=np.int64)
     st = np.zeros(6, dtype=np.int64)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     while True:
-        # The gathering buffers hold every queued entry and every root.
-        tmp = [np.empty(queues.cap * len(queues.head) + len(rid), dtype=np.int64)
-               for _ in range(3)]
-        code = _k.explore_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost,
-                              offset, step, queues.qof, queues.qstep, graph.flat_of_padded,
-                              rid, rcell, *queues.kernel_args(), *tmp, node_id, node_cell,
-                              edge_start, edge_dst, root_local, tcost)
+        code = _k.dag_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost, offset,
+                          step, queues.qof, queues.qstep, graph.flat_of_padded, rid, rcell,
+                          *queues.kernel_args(), stamp, node_at, cursor, node_id, node_cell,
+                          node_chain, edge_start, edge_dst, root_local, tcost, covered)
         if code == _k.GROW_RING:
             queues.grow(st[_k.Q_NEED_RING])
         elif code == _k.GROW_OUT:
             nodes = max(2 * len(node_cell), int(st[_k.Q_NEED_NODES]))
             node_id = _resized(node_id, nodes)
             node_cell = _resized(node_cell, nodes)
+            if len(node_chain) > 1:
+                node_chain = _resized(node_chain, nodes)
             edge_start = _resized(edge_start, nodes + 1)
             edge_dst = _resized(edge_dst, max(2 * len(edge_dst), int(st[_k.Q_NEED_EDGES])))
         else:
             break
     nn, ne = int(st[_k.Q_NODES]), int(st[_k.Q_EDGES])
-    node_id = node_id[:nn]
     unsorted = np.empty_like(root_local)
     unsorted[order] = root_local
-    return Dag(node_id, columns[0, node_id].astype(np.int64), node_cell[:nn],
-               edge_start[:nn + 1], edge_dst[:ne], unsorted)
+    dag = Dag(node_id[:nn], None, node_cell[:nn], edge_start[:nn + 1], edge_dst[:ne], unsorted)
+    return dag, covered
+
+
+def explore(offsets, columns, graph, root_ids, root_cells):
+    """Return the :class:`~.common.Dag` of optimal labels below the roots (compiled walk)."""
+    dag, _ = _walk(offsets, columns, graph, root_ids, root_cells)
+    return canonical(dag, columns)
+
+
+def canonical(dag, columns):
+    """Return ``dag`` renumbered in the canonical order: decreasing f1, then label id."""
+    f1 = columns[0, dag.node_ids].astype(np.int64)
+    order = np.lexsort((dag.node_ids, -f1))
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    degree = np.diff(dag.edge_start)[order]
+    edge_start = np.zeros(len(order) + 1, dtype=np.int64)
+    np.cumsum(degree, out=edge_start[1:])
+    # The edges of each node, moved as one block (motion order kept).
+    src_start = np.repeat(dag.edge_start[:-1][order] - edge_start[:-1], degree)
+    edge_dst = rank[dag.edge_dst[np.arange(len(dag.edge_dst)) + src_start]]
+    return Dag(dag.node_ids[order].astype(np.int64), f1[order],
+               dag.node_cells[order].astype(np.int64), edge_start, edge_dst.astype(np.int64),
+               rank[dag.root_nodes])
+
+
+def answer(engine, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
+           coverage):
+    """Answer what is asked of a query in one walk of the DAG (see Engine.answer)."""
+    if not counts and not coverage:
+        # Routes alone never need the DAG: follow the first successor from each root.
+        lead = np.asarray(route_roots, dtype=np.int64)
+        return Answer(None, label_routes(offsets, columns, graph, root_ids[lead],
+                                         root_cells[lead]), None)
+    dag, covered = _walk(offsets, columns, graph, root_ids, root_cells)
+    got_counts = engine.count(dag, graph, dag.root_nodes) if counts else None
+    got_routes = None
+    if route_roots is not None:
+        got_routes = routes(dag, graph, dag.root_nodes[np.asarray(route_roots, dtype=np.int64)])
+    cover = None
+    if coverage:
+        cover = covered.reshape(graph.height + 2, graph.padded_width)[1:-1, 1:-1].copy()
+    return Answer(got_counts, got_routes, cover)
 
 
 def count_paths(dag, graph, nodes):
     """
     Return the exact path counts of ``nodes`` (Python ints).
 
-    Every node gets the uint64 limbs its bound (:func:`~.common.count_bits`)
-    asks for; the kernel counts in them, and only the counts of ``nodes``
-    become Python integers.
+    The kernel counts every node in uint64 limbs, as many as each count
+    uses, and hands out only the limbs of ``nodes``, which alone become
+    Python integers.
     """
-    limb_start, limbs, used = _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start,
-                                             dag.edge_dst, BITS_STEP)
-    counts = []
-    for i in np.asarray(nodes).tolist():
-        a = int(limb_start[i])
-        counts.append(limbs_to_int(limbs[a:a + int(used[i])]))
-    return counts
+    nodes = np.asarray(nodes, dtype=np.int64)
+    asked, slot = np.unique(nodes, return_inverse=True)
+    want = np.full(dag.num_nodes, -1, dtype=np.int32)
+    want[asked] = np.arange(len(asked))
+    start, limbs, used = _k.count_paths(dag.node_cells, graph.is_goal, dag.edge_start,
+                                        dag.edge_dst, want, len(asked))
+    counts = [limbs_to_int(limbs[a:a + u]) for a, u in zip(start.tolist(), used.tolist())]
+    return [counts[k] for k in slot.tolist()]
 
 
 def _resized(a, size):
@@ -671,6 +738,31 @@ def routes(dag, graph, nodes):
     cells, ends = _k.walk(dag.edge_start, dag.edge_dst, dag.node_cells,
                           np.asarray(nodes, dtype=np.int64))
     flat = graph.flat_of_padded[cells]
+    rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
+    return np.split(rc, ends[:-1])
+
+
+def label_routes(offsets, columns, graph, root_ids, root_cells):
+    """Return the route along first successors from each root label, as (L, 2) cells."""
+    root_ids = np.asarray(root_ids, dtype=np.int64)
+    root_cells = np.asarray(root_cells, dtype=np.int64)
+    # A route of length f1 makes at most f1 // (shortest step) moves: room enough in the
+    # end, but start small (a route is far shorter than that bound on most maps).
+    f1 = columns[0, root_ids].astype(np.int64)
+    bound = int((f1 // int(graph.step.min()) + 1).sum())
+    cap = min(bound, 1 << 16)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    while True:
+        memo_lab = np.full(graph.size, -1, dtype=np.int64)
+        memo_pos = np.empty(graph.size, dtype=np.int64)
+        memo_route = np.empty(graph.size, dtype=np.int64)
+        cells, ends = _k.route_walk(offsets, columns, graph.free, graph.is_goal, graph.cost,
+                                    offset, step, graph.flat_of_padded, root_ids, root_cells,
+                                    cap, memo_lab, memo_pos, memo_route)
+        if cap >= bound or len(ends) == 0 or ends[-1] >= 0:
+            break
+        cap = min(bound, 4 * cap)
+    flat = graph.flat_of_padded[cells[:int(ends[-1]) if len(ends) else 0]]
     rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
     return np.split(rc, ends[:-1])
 
@@ -698,4 +790,6 @@ def warmup():
             dag = engine.explore(offsets, columns, graph, ids, cells)
             engine.count(dag, graph, dag.root_nodes)
             engine.routes(dag, graph, dag.root_nodes)
+            for parts in ({'counts': True, 'coverage': True}, {'route_roots': [0]}):
+                engine.answer(offsets, columns, graph, ids, cells, **parts)
     return time.perf_counter() - t0
