@@ -1209,11 +1209,12 @@ class DatabaseBuilder:
     """
 
     def __init__(self, service, straight=10, diagonal=14, method='label_setting',
-                 max_labels=20_000_000, kernel='numpy', cache=None, threads=1):
+                 max_labels=20_000_000, kernel='numpy', cache=None, threads=1, max_bytes=None):
         self.service = service
         self.straight, self.diagonal = straight, diagonal
         self.method = method
         self.max_labels = max_labels
+        self.max_bytes = max_bytes
         self.threads = threads
         self.kernel = kernel
         self.cache = cache
@@ -1231,8 +1232,9 @@ class DatabaseBuilder:
                 return BuildResult(found, 'cache', time.perf_counter() - t0)
         db = build_database(comp.free, comp.costs, goals, straight=self.straight,
                             diagonal=self.diagonal, method=self.method,
-                            max_labels=self.max_labels, cancel=job.cancelled,
-                            progress=job.progress, kernel=self.kernel, threads=self.threads)
+                            max_labels=self.max_labels, max_bytes=self.max_bytes,
+                            cancel=job.cancelled, progress=job.progress, kernel=self.kernel,
+                            threads=self.threads)
         db.fingerprint      # computed (and kept) here, in the worker
         return BuildResult(db, 'build', time.perf_counter() - t0)
 

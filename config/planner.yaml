@@ -44,8 +44,13 @@ cellmap_planner:
     # Threads a build may use; 0 = every core but one (at least one), so that requests are
     # answered while a new cost grid is built.
     build_threads: 0
-    # Memory guards: labels of a build, cells of a received grid.
-    max_labels: 20000000
+    # Memory guards: labels of a build (a second guard: max_database_mb is the one that
+    # matters by default), cells of a received grid.
+    max_labels: 1000000000
+    # Memory budget of a database [MiB] (labels and their index, about 8 bytes a label plus
+    # 8 a cell): a build that would pass it is refused before the database is allocated and
+    # the node keeps its previous one; 0 = no budget.
+    max_database_mb: 2048.0
     max_cells: 16777216
     # Requests waiting for a database of the current map and goal (the oldest is dropped
     # when full).

@@ -361,7 +361,8 @@ class PlannerNode(LifecycleNode):
         cache = self._open_cache(p)
         self._warmup = KernelWarmup(config.num_costs)
         self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
-                                        p.max_labels, 'numpy', cache, p.build_threads)
+                                        p.max_labels, 'numpy', cache, p.build_threads,
+                                        p.max_database_bytes)
         self._worker = BuildWorker(self._service, self._builder, self._warmup,
                                    on_kernel=self._on_kernel)
 

@@ -95,9 +95,15 @@ PARAMETERS = (
     ('build_threads', 0, _descriptor(
         'Threads a build may use; 0 = every core but one (at least one), so that requests '
         'are answered while a new cost grid is built.', int_range=(0, 1024))),
-    ('max_labels', 20_000_000, _descriptor(
-        'A build that would store more labels stops with DatabaseTooLarge (memory guard).',
+    ('max_labels', 1_000_000_000, _descriptor(
+        'A build that would store more labels stops with DatabaseTooLarge (a second guard '
+        'beside max_database_mb, which is the one that matters by default).',
         int_range=(1, 2 ** 62))),
+    ('max_database_mb', 2048.0, _descriptor(
+        'Memory budget of a database [MiB] (labels and their index): a build that would pass '
+        'it is refused with DatabaseTooLarge before the database is allocated, and the node '
+        'keeps its previous one; 0 = no budget (max_labels still applies).',
+        float_range=(0.0, 1e9))),
     ('max_cells', DEFAULT_MAX_CELLS, _descriptor(
         'Grids with more cells are refused before anything is allocated.',
         int_range=(1, 2 ** 62))),
@@ -145,6 +151,7 @@ class PlannerParams:
     method: str
     build_threads: int          # resolved: >= 1
     max_labels: int
+    max_database_bytes: object  # None: no budget
     max_cells: int
     max_queued_requests: int
     request_timeout: float
@@ -265,6 +272,8 @@ def read(p):
         method=_one_of(p, 'method', METHODS),
         build_threads=p['build_threads'] or max(1, available_cores() - 1),
         max_labels=p['max_labels'],
+        max_database_bytes=(max(1, int(p['max_database_mb'] * 2 ** 20))
+                            if p['max_database_mb'] > 0 else None),
         max_cells=p['max_cells'],
         max_queued_requests=p['max_queued_requests'],
         request_timeout=float(p['request_timeout']),
