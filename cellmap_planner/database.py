@@ -12,6 +12,14 @@ The queries rest on Bellman's principle: every suffix of a Pareto-optimal
 path is Pareto-optimal for its first cell, so the optimal paths from a start
 form a DAG over the stored labels, where label ``(n, v)`` leads to label
 ``(m, v - dF(n -> m))`` of a neighbour ``m`` whenever the latter is stored.
+
+With ``epsilon > 0`` the database is approximate
+(:mod:`cellmap_planner.engine.approx`): for every free cell and every exact
+Pareto-optimal vector ``v`` it stores the vector ``u`` of a real path with
+``u <= (1 + epsilon) v`` in every objective.  ``front``, ``routes`` and
+``coverage`` then answer on those stored vectors (coverage: the cells of the
+routes of the front); exact path counts are not available there
+(:class:`~cellmap_planner.errors.CountsUnavailable`).
 """
 
 from dataclasses import dataclass
@@ -21,9 +29,9 @@ import time
 import numpy as np
 
 from . import storage
-from .engine import get_engine, iterative, METHODS
+from .engine import approx, get_engine, iterative, METHODS
 from .engine.common import Watch
-from .errors import InvalidParameter
+from .errors import CountsUnavailable, InvalidParameter
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
 from .pareto import lex_order, nondominated_mask
@@ -47,9 +55,10 @@ class ParetoQuery:
         The start cells ``(row, col)``.
     front : ndarray of int64, shape (m, 1 + K)
         The Pareto front, rows sorted ascending (by length first).
-    counts : tuple of int
+    counts : tuple of int, or None
         ``counts[i]``: the exact number of distinct cell sequences from a
-        start cell to the goal set whose objective vector is ``front[i]``.
+        start cell to the goal set whose objective vector is ``front[i]``;
+        None on an approximate database (``epsilon > 0``).
     routes : tuple of ndarray
         ``routes[i]``: one such path, an int64 array (L, 2) of ``(row, col)``.
     coverage : ndarray of bool, shape (H, W)
@@ -64,13 +73,15 @@ class ParetoQuery:
     coverage: np.ndarray
 
 
-def database_fingerprint(free, costs, goals, straight=10, diagonal=14):
+def database_fingerprint(free, costs, goals, straight=10, diagonal=14, epsilon=0.0):
     """Return the fingerprint a database built from these inputs carries."""
-    return validate_problem(free, costs, goals, straight, diagonal).fingerprint()
+    fingerprint = validate_problem(free, costs, goals, straight, diagonal).fingerprint()
+    return approx.epsilon_fingerprint(fingerprint, approx.validate_epsilon(epsilon))
 
 
 def build_database(free, costs, goals, *, straight=10, diagonal=14, method='label_setting',
-                   max_labels=DEFAULT_MAX_LABELS, cancel=None, progress=None, kernel='auto'):
+                   max_labels=DEFAULT_MAX_LABELS, cancel=None, progress=None, kernel='auto',
+                   epsilon=0.0):
     """
     Build the global Pareto database of a grid map for a goal set.
 
@@ -102,6 +113,13 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         Engine of the label-setting build and of the queries: the compiled
         numba kernels (``'auto'`` when numba imports) or the numpy ones.
         The iterative method always runs in numpy.
+    epsilon : float
+        ``0``: the exact database.  ``> 0``: an approximate one, for every
+        free cell and every exact Pareto-optimal vector ``v`` holding the
+        vector ``u`` of a real path with ``u[i] <= (1 + epsilon) * v[i]`` in
+        every objective (see :mod:`cellmap_planner.engine.approx`); needs
+        ``method='label_setting'``.  ``max_labels`` then bounds the vectors
+        the build creates.
 
     Returns
     -------
@@ -117,10 +135,21 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     for name, fn in (('cancel', cancel), ('progress', progress)):
         if fn is not None and not callable(fn):
             raise InvalidParameter(f'{name}: expected a callable or None, got {fn!r}')
+    epsilon = approx.validate_epsilon(epsilon)
+    if epsilon > 0 and method != 'label_setting':
+        raise InvalidParameter(f'epsilon: an approximate database (epsilon={epsilon!r}) needs '
+                               f'method=label_setting, got {method!r}')
     engine = get_engine(kernel)
     t0 = time.perf_counter()
     graph = GridGraph(problem)
     watch = Watch(int(max_labels), cancel, progress)
+    if epsilon > 0:
+        store = approx.build(graph, watch, epsilon, engine.name)
+        if progress is not None:
+            progress(int(store.visible.sum()))
+        return ParetoDatabase(problem, store.offsets, store.columns, method=method,
+                              build_seconds=time.perf_counter() - t0, kernel=engine.name,
+                              epsilon=epsilon, visible=store.visible, moves=store.moves)
     build = engine.build if method == 'label_setting' else iterative
     offsets, columns = build(graph, watch)
     if progress is not None:
@@ -140,13 +169,22 @@ class ParetoDatabase:
 
     A database never changes once built and keeps no state between queries:
     any number of threads may query it at once.
+
+    An approximate database (``epsilon > 0``) also stores, per label, whether
+    it is *visible* (a vector of the cell's answer) or *support* (an element
+    on the route of a visible one), and the first move of its route.
     """
 
-    def __init__(self, problem, offsets, columns, *, method, build_seconds, kernel='auto'):
+    def __init__(self, problem, offsets, columns, *, method, build_seconds, kernel='auto',
+                 epsilon=0.0, visible=None, moves=None):
         self._problem = problem
         self._engine = get_engine(kernel)
         self._offsets = offsets
         self._columns = columns
+        self._epsilon = float(epsilon)
+        self._store = None
+        if self._epsilon > 0:
+            self._store = approx.ApproxStore(offsets, columns, visible, moves)
         self.method = method
         #: Wall-clock seconds the build took.
         self.build_seconds = float(build_seconds)
@@ -160,6 +198,35 @@ class ParetoDatabase:
     def kernel(self):
         """Return the engine of the queries: ``'numba'`` or ``'numpy'``."""
         return self._engine.name
+
+    @property
+    def epsilon(self):
+        """Return the approximation factor: 0.0 for an exact database."""
+        return self._epsilon
+
+    @property
+    def exact(self):
+        """Return True for an exact database (``epsilon == 0``)."""
+        return self._store is None
+
+    @property
+    def visible(self):
+        """Return, per stored label, whether it is visible: bool (n,) (all True when exact)."""
+        if self._store is None:
+            view = np.ones(self._columns.shape[1], dtype=bool)
+        else:
+            view = self._store.visible.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def moves(self):
+        """Return the first move of each stored label's route (approximate databases), or None."""
+        if self._store is None:
+            return None
+        view = self._store.moves.view()
+        view.setflags(write=False)
+        return view
 
     @property
     def shape(self):
@@ -198,12 +265,21 @@ class ParetoDatabase:
 
     @property
     def num_labels(self):
-        """Return the number of stored objective vectors, all cells together."""
-        return int(self._columns.shape[1])
+        """Return the number of stored objective vectors, all cells together (visible ones)."""
+        if self._store is None:
+            return int(self._columns.shape[1])
+        return int(self._store.visible.sum())
+
+    @property
+    def num_support(self):
+        """Return the number of support labels of an approximate database (0 when exact)."""
+        return int(self._columns.shape[1]) - self.num_labels
 
     @property
     def nbytes(self):
         """Return the memory the labels and their index take [bytes]."""
+        if self._store is not None:
+            return self._store.nbytes
         return int(self._columns.nbytes + self._offsets.nbytes)
 
     @property
@@ -230,19 +306,25 @@ class ParetoDatabase:
         return (isinstance(other, ParetoDatabase) and self.fingerprint == other.fingerprint
                 and self._columns.dtype == other._columns.dtype
                 and np.array_equal(self._offsets, other._offsets)
-                and np.array_equal(self._columns, other._columns))
+                and np.array_equal(self._columns, other._columns)
+                and self.epsilon == other.epsilon
+                and (self._store is None or (
+                    np.array_equal(self._store.visible, other._store.visible)
+                    and np.array_equal(self._store.moves, other._store.moves))))
 
     @property
     def fingerprint(self):
-        """Return the hex digest of map, costs, goals and step lengths."""
+        """Return the hex digest of map, costs, goals, step lengths (and epsilon if not 0)."""
         if self._fingerprint is None:
-            self._fingerprint = self._problem.fingerprint()
+            self._fingerprint = approx.epsilon_fingerprint(self._problem.fingerprint(),
+                                                           self._epsilon)
         return self._fingerprint
 
     def __repr__(self):
         h, w = self.shape
+        kind = '' if self._store is None else f', epsilon {self._epsilon:g}'
         return (f'<ParetoDatabase {h}x{w}, {self.num_objectives} objectives, '
-                f'{len(self._problem.goals)} goal cells, {self.num_labels} labels>')
+                f'{len(self._problem.goals)} goal cells, {self.num_labels} labels{kind}>')
 
     # -- queries -----------------------------------------------------------------------
 
@@ -257,30 +339,64 @@ class ParetoDatabase:
             raise InvalidParameter(f'cell: expected one (row, col) cell, got {cell!r:.80}')
         flat = as_cells(cell, self._problem.free, 'cell')
         a, b = self._offsets[flat[0]], self._offsets[flat[0] + 1]
+        if self._store is not None:
+            ids = np.arange(a, b)[self._store.visible[a:b]]
+            return self._columns[:, ids].T.astype(np.int64)
         return self._columns[:, a:b].T.astype(np.int64)
 
     def front(self, start):
         """Return the Pareto front from ``start``: int64 (m, 1 + K), rows ascending."""
+        if self._store is not None:
+            return approx.front_ids(self._store, self._start_cells(start))[0]
         return self._roots(self._start_cells(start)).front
 
     def path_counts(self, start):
-        """Return the exact number of Pareto-optimal paths behind each front row."""
+        """
+        Return the exact number of Pareto-optimal paths behind each front row.
+
+        Raises
+        ------
+        CountsUnavailable
+            On an approximate database (``epsilon > 0``).
+
+        """
+        if self._store is not None:
+            raise CountsUnavailable(
+                f'path_counts: this database is approximate (epsilon={self._epsilon:g}); its '
+                'vectors are those of representative paths, exact counts exist only for an '
+                'exact database (epsilon=0)')
         roots, dag = self._explore(self._start_cells(start))
         return [] if dag is None else self._counts(roots, dag)
 
     def routes(self, start):
         """Return one route per front row: int64 arrays (L, 2) of ``(row, col)``."""
+        if self._store is not None:
+            return self._approx_routes(self._start_cells(start))[1]
         roots, dag = self._explore(self._start_cells(start))
         return [] if dag is None else self._routes(roots, dag)
 
     def coverage(self, start):
-        """Return the cells of all Pareto-optimal paths from ``start``: bool (H, W)."""
+        """
+        Return the cells of all Pareto-optimal paths from ``start``: bool (H, W).
+
+        On an approximate database: the cells of the routes of the front.
+        """
+        if self._store is not None:
+            return self._route_coverage(self._approx_routes(self._start_cells(start))[1])
         roots, dag = self._explore(self._start_cells(start))
         return self._coverage(dag)
 
     def query(self, start):
         """Return front, path counts, routes and coverage of ``start`` as a ParetoQuery."""
         starts = self._start_cells(start)
+        if self._store is not None:
+            front, routes = self._approx_routes(starts)
+            cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
+            result = ParetoQuery(cells, front, None, tuple(routes),
+                                 self._route_coverage(routes))
+            for array in (result.start, result.front, result.coverage) + result.routes:
+                array.setflags(write=False)
+            return result
         roots, dag = self._explore(starts)
         cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
         if dag is None:
@@ -294,6 +410,24 @@ class ParetoDatabase:
 
     def _start_cells(self, start):
         return as_cells(start, self._problem.free, 'start')
+
+    def _approx_routes(self, starts):
+        """Return ``(front, routes)`` of an approximate database: one route per front row."""
+        front, ids, row = approx.front_ids(self._store, starts)
+        if len(front) == 0:
+            return front, []
+        lead = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+        return front, self._engine_routes(ids[lead])
+
+    def _engine_routes(self, ids):
+        return approx.walk_routes(self._store, self._get_graph(), ids, self.kernel)
+
+    def _route_coverage(self, routes):
+        h, w = self.shape
+        coverage = np.zeros((h, w), dtype=bool)
+        for route in routes:
+            coverage[route[:, 0], route[:, 1]] = True
+        return coverage
 
     def _get_graph(self):
         with self._graph_lock:
@@ -356,8 +490,12 @@ class ParetoDatabase:
         The file holds the map, costs, goals and parameters with their
         fingerprint, and a digest of its arrays (see :mod:`cellmap_planner.storage`).
         """
+        extra = {}
+        if self._store is not None:
+            extra = {'epsilon': self._epsilon, 'visible': self._store.visible,
+                     'moves': self._store.moves}
         storage.write_database(path, self._problem, self._offsets, self._columns,
-                               method=self.method, build_seconds=self.build_seconds)
+                               method=self.method, build_seconds=self.build_seconds, **extra)
 
     @classmethod
     def load(cls, path, fingerprint=None, kernel='auto'):
@@ -377,7 +515,8 @@ class ParetoDatabase:
         engine = get_engine(kernel)
         stored = storage.read_database(path, fingerprint)
         return cls(stored.problem, stored.offsets, stored.columns, method=stored.method,
-                   build_seconds=stored.build_seconds, kernel=engine.name)
+                   build_seconds=stored.build_seconds, kernel=engine.name,
+                   epsilon=stored.epsilon, visible=stored.visible, moves=stored.moves)
 
 
 @dataclass(frozen=True, eq=False)

@@ -31,12 +31,12 @@ from types import MappingProxyType
 from typing import NamedTuple
 
 __all__ = [
-    'BuildCancelled', 'CorruptDatabase', 'DatabaseFileError', 'DatabaseTooLarge',
-    'FrameMismatch', 'GoalOccupied', 'GoalOutsideMap', 'GridTooLarge', 'InvalidGoal',
-    'InvalidGrid', 'InvalidParameter', 'InvalidStart', 'MapFileError', 'NAV2_GOAL_OCCUPIED',
-    'NAV2_GOAL_OUTSIDE_MAP', 'NAV2_INVALID_PLANNER', 'NAV2_NONE', 'NAV2_NO_VALID_PATH',
-    'NAV2_START_OCCUPIED', 'NAV2_START_OUTSIDE_MAP', 'NAV2_TF_ERROR', 'NAV2_TIMEOUT',
-    'NAV2_UNKNOWN', 'NoValidPath', 'NotReady', 'PlannerError', 'PlannerTimedOut',
+    'BuildCancelled', 'CorruptDatabase', 'CountsUnavailable', 'DatabaseFileError',
+    'DatabaseTooLarge', 'FrameMismatch', 'GoalOccupied', 'GoalOutsideMap', 'GridTooLarge',
+    'InvalidGoal', 'InvalidGrid', 'InvalidParameter', 'InvalidStart', 'MapFileError',
+    'NAV2_GOAL_OCCUPIED', 'NAV2_GOAL_OUTSIDE_MAP', 'NAV2_INVALID_PLANNER', 'NAV2_NONE',
+    'NAV2_NO_VALID_PATH', 'NAV2_START_OCCUPIED', 'NAV2_START_OUTSIDE_MAP', 'NAV2_TF_ERROR',
+    'NAV2_TIMEOUT', 'NAV2_UNKNOWN', 'NoValidPath', 'NotReady', 'PlannerError', 'PlannerTimedOut',
     'ROLE_ERRORS', 'RequestDropped', 'RoleErrors', 'StaleDatabase', 'StartOccupied',
     'StartOutsideMap',
 ]
@@ -183,6 +183,17 @@ class DatabaseTooLarge(PlannerError):
         super().__init__(message)
         self.labels = labels
         self.max_labels = max_labels
+
+
+class CountsUnavailable(PlannerError, ValueError):
+    """
+    Exact path counts were asked of an approximate database (``epsilon > 0``).
+
+    Its vectors are those of representative paths, not of the optimal ones,
+    and it does not hold what counting them exactly would need.
+    """
+
+    error_code = NAV2_INVALID_PLANNER
 
 
 class BuildCancelled(PlannerError):

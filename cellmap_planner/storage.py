@@ -4,7 +4,10 @@ Database files: atomic, digested, fingerprinted save and load of the CSR label s
 A file is a numpy ``.npz`` archive holding the inputs (map, costs, goals,
 step lengths) with their fingerprint, the label store (``offsets``,
 ``columns``), the build method and time, and a SHA-256 digest of all of
-them.  :func:`read_database` refuses what no build produces: a stale file
+them.  An approximate database (``epsilon > 0``) also holds ``epsilon``,
+``visible`` and ``moves``, and its fingerprint includes ``epsilon``; a file
+without ``epsilon`` is an exact database (epsilon 0).
+:func:`read_database` refuses what no build produces: a stale file
 (another fingerprint than asked for) with
 :class:`~cellmap_planner.errors.StaleDatabase`, a truncated, damaged or
 foreign one with :class:`~cellmap_planner.errors.CorruptDatabase`.
@@ -21,6 +24,7 @@ import tempfile
 import numpy as np
 
 from .engine import METHODS
+from .engine.approx import epsilon_fingerprint, GOAL_MOVE
 from .engine.common import lex_less
 from .errors import CorruptDatabase, DatabaseFileError, PlannerError, StaleDatabase
 from .grid import Problem, validate_problem
@@ -32,6 +36,8 @@ __all__ = ['FORMAT_VERSION', 'StoredDatabase', 'file_digest', 'read_database',
 FORMAT_VERSION = 1
 _FILE_KEYS = ('format', 'fingerprint', 'free', 'costs', 'goals', 'steps', 'offsets',
               'columns', 'method', 'build_seconds')
+# The extra keys of an approximate database.
+_APPROX_KEYS = ('epsilon', 'visible', 'moves')
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,22 +49,30 @@ class StoredDatabase:
     columns: np.ndarray
     method: str
     build_seconds: float
+    epsilon: float = 0.0
+    visible: np.ndarray = None
+    moves: np.ndarray = None
 
 
-def write_database(path, problem, offsets, columns, *, method, build_seconds):
+def write_database(path, problem, offsets, columns, *, method, build_seconds, epsilon=0.0,
+                   visible=None, moves=None):
     """
     Write a database to ``path`` (a numpy ``.npz`` archive, written atomically).
 
     The file holds the map, costs, goals and parameters with their
-    fingerprint, and a digest of its arrays.
+    fingerprint, and a digest of its arrays; with ``epsilon > 0`` also
+    ``epsilon``, ``visible`` and ``moves``.
     """
+    fingerprint = epsilon_fingerprint(problem.fingerprint(), epsilon)
     arrays = {
-        'format': np.array(FORMAT_VERSION), 'fingerprint': np.array(problem.fingerprint()),
+        'format': np.array(FORMAT_VERSION), 'fingerprint': np.array(fingerprint),
         'free': problem.free, 'costs': problem.costs, 'goals': problem.goals,
         'steps': np.array([problem.straight, problem.diagonal]), 'offsets': offsets,
         'columns': columns, 'method': np.array(method),
         'build_seconds': np.array(float(build_seconds)),
     }
+    if epsilon > 0:
+        arrays.update({'epsilon': np.array(float(epsilon)), 'visible': visible, 'moves': moves})
     path = _file_path(path)
     buf = io.BytesIO()
     np.savez(buf, digest=np.array(file_digest(arrays)), **arrays)
@@ -127,7 +141,8 @@ def read_database(path, fingerprint=None):
         problem = validate_problem(free, data['costs'], goals, straight, diagonal)
     except (PlannerError, ValueError, TypeError, IndexError) as exc:
         raise CorruptDatabase(f'{path}: invalid inputs stored ({exc})') from None
-    if problem.fingerprint() != stored:
+    epsilon = _stored_epsilon(path, data)
+    if epsilon_fingerprint(problem.fingerprint(), epsilon) != stored:
         raise CorruptDatabase(f'{path}: the stored inputs do not match their fingerprint')
     offsets, columns = data['offsets'], data['columns']
     method, seconds = data['method'], data['build_seconds']
@@ -147,7 +162,32 @@ def read_database(path, fingerprint=None):
     if columns.size and (columns.min() < 0 or not _sorted_by_cell(offsets, columns)):
         raise CorruptDatabase(f'{path}: labels that no build produces (negative, or not '
                               'in strictly increasing order within a cell)')
-    return StoredDatabase(problem, offsets, columns, str(method), float(seconds))
+    if epsilon == 0:
+        return StoredDatabase(problem, offsets, columns, str(method), float(seconds))
+    visible, moves = data['visible'], data['moves']
+    if (visible.dtype != np.bool_ or moves.dtype != np.uint8
+            or visible.shape != (columns.shape[1],) or moves.shape != visible.shape
+            or ((moves >= 8) & (moves != GOAL_MOVE)).any()):
+        raise CorruptDatabase(f'{path}: inconsistent approximate label data (visible '
+                              f'{visible.dtype} {visible.shape}, moves {moves.dtype} '
+                              f'{moves.shape})')
+    return StoredDatabase(problem, offsets, columns, str(method), float(seconds), epsilon,
+                          visible, moves)
+
+
+def _stored_epsilon(path, data):
+    """Return the epsilon of a file (0.0 without one), or raise CorruptDatabase."""
+    present = [k for k in _APPROX_KEYS if k in data]
+    if not present:
+        return 0.0
+    if len(present) != len(_APPROX_KEYS):
+        missing = sorted(set(_APPROX_KEYS) - set(present))
+        raise CorruptDatabase(f'{path}: approximate database without {", ".join(missing)}')
+    eps = data['epsilon']
+    if eps.dtype.kind != 'f' or eps.shape != () or not (float(eps) > 0) \
+            or not np.isfinite(float(eps)):
+        raise CorruptDatabase(f'{path}: epsilon {eps!r} is not a positive number')
+    return float(eps)
 
 
 def file_digest(arrays):

@@ -83,14 +83,19 @@ its element can be non-dominated.  The tests check the bound against the
 exact build on every map they use.
 """
 
+import hashlib
 import heapq
+import math
+import numbers
 
 import numpy as np
 
 from .common import lex_less, storage_dtype
+from ..errors import InvalidParameter
 from ..pareto import nondominated_sorted_groups
 
-__all__ = ['ApproxStore', 'build', 'epsilon_ratio', 'front_ids', 'walk_routes']
+__all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_fingerprint', 'epsilon_ratio',
+           'find_vectors', 'front_ids', 'validate_epsilon', 'walk_routes']
 
 # Exponent of the power-of-two denominator of the rational epsilon (at most).
 _DEN_BITS = 30
@@ -98,20 +103,39 @@ _DEN_BITS = 30
 GOAL_MOVE = 255
 
 
+def validate_epsilon(epsilon):
+    """Return ``epsilon`` as a float, or raise InvalidParameter (finite, not negative)."""
+    if isinstance(epsilon, (bool, np.bool_)) or not isinstance(epsilon, numbers.Real) \
+            or not math.isfinite(float(epsilon)) or float(epsilon) < 0:
+        raise InvalidParameter(f'epsilon: expected a finite number >= 0, got {epsilon!r}')
+    return float(epsilon)
+
+
+def epsilon_fingerprint(fingerprint, epsilon):
+    """
+    Return the fingerprint of a database built with ``epsilon`` from inputs of ``fingerprint``.
+
+    ``epsilon == 0`` (exact) keeps the inputs' fingerprint unchanged.
+    """
+    if epsilon == 0:
+        return fingerprint
+    return hashlib.sha256(f'{fingerprint};epsilon={float(epsilon)!r}'.encode()).hexdigest()
+
+
 def epsilon_ratio(graph, epsilon):
     """
     Return ``(num, den)``: the rational ``num / den <= epsilon`` the build uses.
 
-    ``den`` is a power of two chosen so that ``value * (den + num)`` fits
-    int64 for every objective value a path of this graph can have.
+    ``den`` is a power of two (at most ``2 ** 30``) and ``num`` is capped so
+    that ``value * (den + num)`` fits int64 for every objective value a
+    simple path of this graph (plus one move) can have.
     """
     n_free = int(graph.free.sum())
     top = max(int(graph.step.max()), int(graph.cost.max()) if graph.cost.size else 0)
     bound = top * (n_free + 2) + 1
     spare = 62 - bound.bit_length() - (int(epsilon) + 2).bit_length()
-    bits = max(0, min(_DEN_BITS, spare))
-    den = 1 << bits
-    num = int(np.floor(float(epsilon) * den))
+    den = 1 << max(0, min(_DEN_BITS, spare))
+    num = min(int(math.floor(float(epsilon) * den)), max(0, (1 << 62) // bound - den))
     return num, den
 
 
@@ -287,7 +311,7 @@ def _within(r, a, num, den):
 
 
 def _bi_objective(graph, watch, num, den):
-    """The two-objective build: one label per cell and layer."""
+    """Build with two objectives (one label per cell and layer); return the elements."""
     cost = graph.cost[0]
     offset, step = graph.offset, graph.step
     opp = _opposite(graph)
@@ -486,7 +510,7 @@ def find_vectors(offsets, columns, cells, target):
     return np.where(match, lo, -1)
 
 
-def walk_routes(store, graph, ids):
+def walk_routes(store, graph, ids, kernel='numpy'):
     """Return the route of each stored element ``ids``: (L, 2) int64 ``(row, col)`` arrays."""
     ids = np.asarray(ids, dtype=np.int64)
     off, cols = store.offsets, store.columns

@@ -34,6 +34,8 @@ EXPECTED_CODES = {
     'BuildCancelled': 'UNKNOWN',
     'NotReady': 'UNKNOWN', 'PlannerTimedOut': 'TIMEOUT', 'RequestDropped': 'UNKNOWN',
     'DatabaseFileError': 'UNKNOWN', 'StaleDatabase': 'UNKNOWN', 'CorruptDatabase': 'UNKNOWN',
+    # Asking an approximate database for exact counts is a misuse of the planner.
+    'CountsUnavailable': 'INVALID_PLANNER',
 }
 
 
