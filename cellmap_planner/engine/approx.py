@@ -33,8 +33,8 @@ Before a label of layer ``F`` at cell ``n`` is expanded it *pulls* the
 candidates still pending at ``n`` (apex ``f1`` in ``(F, F + max step]``):
 a pulled candidate whose apex it weakly dominates is deleted, one it can
 merge with is merged into it (its apex ``f1`` stays ``F``), the others stay.
-Candidates of one cell and layer are merged by the chain rule of
-:func:`_chain` (with two objectives: the least apex ``f2``).
+Candidates of one cell and layer are merged into the least one by ``(apex
+f2, r2, r1, move)`` (two objectives).
 
 Proof of (G)
 ------------
@@ -93,6 +93,14 @@ import numpy as np
 from .common import lex_less, storage_dtype
 from ..errors import InvalidParameter
 from ..pareto import nondominated_sorted_groups
+
+try:
+    from . import _numba_approx as _nk
+except Exception as exc:  # numba missing or broken in this environment
+    _nk = None
+    IMPORT_ERROR = f'{type(exc).__name__}: {exc}'
+else:
+    IMPORT_ERROR = None
 
 __all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_fingerprint', 'epsilon_ratio',
            'find_vectors', 'front_ids', 'validate_epsilon', 'walk_routes']
@@ -180,8 +188,13 @@ def build(graph, watch, epsilon, kernel='numpy'):
     ``kernel`` is ``'numpy'`` or ``'numba'`` (identical results).
     """
     num, den = epsilon_ratio(graph, epsilon)
+    if kernel == 'numba' and _nk is None:
+        raise InvalidParameter(f'kernel: the compiled approximate build is not available '
+                               f'({IMPORT_ERROR})')
     if kernel == 'numba':
-        raise NotImplementedError('numba approx kernel: not yet')
+        if graph.cost.shape[0] == 1:
+            return _numba_bi(graph, watch, num, den)
+        return _numba_multi(graph, watch, num, den)
     if graph.cost.shape[0] == 1:
         els = _bi_objective(graph, watch, num, den)
     else:
@@ -393,9 +406,14 @@ def _bi_objective(graph, watch, num, den):
 
 
 def _first_per_cell(batch):
-    """Return the least candidate of each cell: by (cell, apex f2, r2, r1, parent, move)."""
+    """
+    Return the least candidate of each cell: by (cell, apex f2, r2, r1, move).
+
+    Candidates equal in all of these are equal: the move gives the next
+    cell, and the representative its element there.
+    """
     cells, a2, r1, r2, par, mv = batch
-    order = np.lexsort((mv, par, r1, r2, a2, cells))
+    order = np.lexsort((mv, r1, r2, a2, cells))
     c = cells[order]
     first = np.ones(len(c), dtype=bool)
     first[1:] = c[1:] != c[:-1]
@@ -420,8 +438,327 @@ def _settle(els, cells, reps, par, mv, has_old, maybe):
     return eid
 
 
+class _Front:
+    """
+    Per cell, the apex cost parts of its settled labels (the non-dominated ones).
+
+    With labels settled in increasing apex f1, a candidate's apex is weakly
+    dominated by a settled one exactly when its cost part is weakly
+    dominated by one in the front of its cell.  Row ``r`` of the slab holds
+    ``fill[r]`` vectors of the cell ``cell_of_row[r]``.
+    """
+
+    def __init__(self, graph, ncost):
+        self.cell_of_row = np.flatnonzero(graph.receives)
+        self.row_of = np.full(graph.size, -1, dtype=np.int64)
+        self.row_of[self.cell_of_row] = np.arange(len(self.cell_of_row))
+        self.cap = 4
+        self.ncost = ncost
+        self.slab = np.zeros((len(self.cell_of_row), self.cap, ncost), dtype=np.int64)
+        self.fill = np.zeros(len(self.cell_of_row), dtype=np.int64)
+
+    def dominated(self, cells, vecs):
+        """Per query: is ``vecs[:, i]`` weakly above a front vector of ``cells[i]``."""
+        rows = self.row_of[cells]
+        n = self.fill[rows]
+        out = np.zeros(len(cells), dtype=bool)
+        q = np.repeat(np.arange(len(cells)), n)
+        if len(q) == 0:
+            return out
+        slot = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
+        below = (self.slab[rows[q], slot] <= vecs[:, q].T).all(axis=1)
+        out[q[below]] = True
+        return out
+
+    def insert(self, cells, vecs):
+        """Add vectors (cells distinct) and drop the front vectors they weakly dominate."""
+        rows = self.row_of[cells]
+        n = self.fill[rows]
+        q = np.repeat(np.arange(len(cells)), n)
+        slot = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
+        old = self.slab[rows[q], slot]
+        stay = ~(vecs[:, q].T <= old).all(axis=1)
+        kept_rows, kept = rows[q[stay]], old[stay]
+        all_rows = np.concatenate([kept_rows, rows])
+        all_vecs = np.concatenate([kept, vecs.T])
+        order = np.argsort(all_rows, kind='stable')
+        all_rows, all_vecs = all_rows[order], all_vecs[order]
+        first = np.flatnonzero(np.r_[True, all_rows[1:] != all_rows[:-1]])
+        sizes = np.diff(np.r_[first, len(all_rows)])
+        if sizes.max() > self.cap:
+            cap = 1 << int(sizes.max() - 1).bit_length()
+            wider = np.zeros((self.slab.shape[0], cap, self.ncost), dtype=np.int64)
+            wider[:, :self.cap] = self.slab
+            self.slab, self.cap = wider, cap
+        pos = np.arange(len(all_rows)) - np.repeat(first, sizes)
+        self.slab[all_rows, pos] = all_vecs
+        self.fill[all_rows[first]] = sizes
+
+
+def _sort_candidates(batch):
+    """Return the order of candidates by (cell, apex costs, r[1:], r[0], move)."""
+    cells, acost, rep, par, mv = batch
+    keys = [mv, rep[0]] + [rep[k] for k in range(rep.shape[0] - 1, 0, -1)]
+    keys += [acost[k] for k in range(acost.shape[0] - 1, -1, -1)] + [cells]
+    return np.lexsort(keys)
+
+
+def _merge_step(f1, l_a, l_r, c_a, c_r, num, den):
+    """
+    Return ``(merged apex costs, merge, take)`` for running labels and candidates.
+
+    ``merge``: a representative is within ``(1 + e)`` of the merged apex;
+    ``take``: the candidate's one is (and is better, or the label's is not).
+    """
+    m = np.minimum(l_a, c_a)
+    ma = np.vstack([np.full((1, m.shape[1]), f1, dtype=np.int64), m])
+    mine = _within(l_r, ma, num, den)
+    theirs = _within(c_r, ma, num, den)
+    take = theirs & (_key_less(c_r, l_r, c_r.shape[0]) | ~mine)
+    return m, mine | theirs, take
+
+
 def _multi_objective(graph, watch, num, den):
+    """Build with three or more objectives (chain rule per cell and layer); return elements."""
+    ncost = graph.cost.shape[0]
+    nobj = 1 + ncost
+    cost, offset, step, receives = graph.cost, graph.offset, graph.step, graph.receives
+    opp = _opposite(graph)
+    smax = int(step.max())
+    front = _Front(graph, ncost)
+    els = _Elements(graph, nobj)
+    goals = graph.goals
+    gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
+    els.add(goals, gvec, np.full(len(goals), -1), np.full(len(goals), GOAL_MOVE))
+    watch.check(els.n)
+    ring = _Ring()
+    group_of = np.full(graph.size, -1, dtype=np.int64)
+
+    def expand(f1, cells, acost, eids):
+        for d in range(8):
+            to = cells + offset[d]
+            ok = receives[to]
+            na = acost[:, ok] + cost[:, to[ok]]
+            to, e = to[ok], eids[ok]
+            live = ~front.dominated(to, na)
+            if not live.any():
+                continue
+            to, na, e = to[live], na[:, live], e[live]
+            rep = els.vec[:, e] + np.vstack([np.full((1, len(e)), step[d]), cost[:, to]])
+            ring.push(f1 + int(step[d]), (to, na, rep, e, np.full(len(e), opp[d])))
+
+    expand(0, goals, cost[:, goals], np.arange(len(goals)))
+    while True:
+        got = ring.pop()
+        if got is None:
+            break
+        f1, batch = got
+        live = np.flatnonzero(~front.dominated(batch[0], batch[1]))
+        if len(live) == 0:
+            continue
+        batch = _take(batch, live)
+        batch = _take(batch, _sort_candidates(batch))
+        cells, acost, rep, par, mv = batch
+        starts = np.flatnonzero(np.r_[True, cells[1:] != cells[:-1]])
+        sizes = np.diff(np.r_[starts, len(cells)])
+        ng = len(starts)
+        # The chain: a running label per cell (L_*), the closed ones in closed_*.
+        l_a, l_r = acost[:, starts].copy(), rep[:, starts].copy()
+        l_par, l_mv = par[starts].copy(), mv[starts].copy()
+        ncl = np.zeros(ng, dtype=np.int64)
+        closed = []   # (groups, apex costs, reps, parents, moves, rank)
+        width = int(sizes.max())
+        closed_a = np.zeros((ng, max(1, width), ncost), dtype=np.int64) if width > 1 else None
+        for j in range(1, width):
+            act = np.flatnonzero(sizes > j)
+            ci = starts[act] + j
+            c_a = acost[:, ci]
+            drop = (l_a[:, act] <= c_a).all(axis=0)
+            if j > 1 or ncl.any():
+                k = int(ncl[act].max())
+                if k:
+                    within_k = np.arange(k) < ncl[act][:, None]
+                    below = (closed_a[act, :k] <= c_a.T[:, None, :]).all(axis=2)
+                    drop |= (below & within_k).any(axis=1)
+            m, merge, take = _merge_step(f1, l_a[:, act], l_r[:, act], c_a, rep[:, ci], num,
+                                         den)
+            merge &= ~drop
+            take &= merge
+            new = ~drop & ~merge
+            g = act[merge]
+            l_a[:, g] = m[:, merge]
+            g, t = act[take], ci[take]
+            l_r[:, g], l_par[g], l_mv[g] = rep[:, t], par[t], mv[t]
+            g, t = act[new], ci[new]
+            if len(g):
+                closed.append((g, l_a[:, g].copy(), l_r[:, g].copy(), l_par[g].copy(),
+                               l_mv[g].copy(), ncl[g].copy()))
+                closed_a[g, ncl[g]] = l_a[:, g].T
+                ncl[g] += 1
+                l_a[:, g], l_r[:, g], l_par[g], l_mv[g] = acost[:, t], rep[:, t], par[t], mv[t]
+        # The running label pulls the candidates pending at its cell, layer by layer.
+        lead = cells[starts]
+        group_of[lead] = np.arange(ng)
+        for f in ring.window(f1, f1 + smax):
+            pend = ring.get(f)
+            hit = np.flatnonzero(group_of[pend[0]] >= 0)
+            if len(hit) == 0:
+                continue
+            hit = hit[_sort_candidates(_take(pend, hit))]
+            pc = pend[0][hit]
+            pstart = np.flatnonzero(np.r_[True, pc[1:] != pc[:-1]])
+            psize = np.diff(np.r_[pstart, len(pc)])
+            gone = np.zeros(len(hit), dtype=bool)
+            for j in range(int(psize.max())):
+                sel = np.flatnonzero(psize > j)
+                ei = hit[pstart[sel] + j]
+                g = group_of[pend[0][ei]]
+                e_a, e_r = pend[1][:, ei], pend[2][:, ei]
+                dom = (l_a[:, g] <= e_a).all(axis=0)
+                m, merge, take = _merge_step(f1, l_a[:, g], l_r[:, g], e_a, e_r, num, den)
+                merge &= ~dom
+                take &= merge
+                l_a[:, g[merge]] = m[:, merge]
+                gt, et = g[take], ei[take]
+                l_r[:, gt], l_par[gt], l_mv[gt] = e_r[:, take], pend[3][et], pend[4][et]
+                gone[pstart[sel] + j] = dom | merge
+            if gone.any():
+                keep = np.ones(len(pend[0]), dtype=bool)
+                keep[hit[gone]] = False
+                ring.put(f, _take(pend, np.flatnonzero(keep)))
+        group_of[lead] = -1
+        # Settle, rank by rank (closed labels in order, the running one last).
+        ranks = [(g, a, r, p_, m_, rk) for g, a, r, p_, m_, rk in closed]
+        ranks.append((np.arange(ng), l_a, l_r, l_par, l_mv, ncl))
+        lab_g = np.concatenate([x[0] for x in ranks])
+        lab_a = np.concatenate([x[1] for x in ranks], axis=1)
+        lab_r = np.concatenate([x[2] for x in ranks], axis=1)
+        lab_p = np.concatenate([x[3] for x in ranks])
+        lab_m = np.concatenate([x[4] for x in ranks])
+        lab_k = np.concatenate([x[5] for x in ranks])
+        lab_e = np.empty(len(lab_g), dtype=np.int64)
+        for k in range(int(lab_k.max()) + 1):
+            sel = np.flatnonzero(lab_k == k)
+            sel = sel[np.argsort(lab_g[sel])]
+            c = lead[lab_g[sel]]
+            r = lab_r[:, sel]
+            maybe = front.dominated(c, r[1:])
+            eid = np.full(len(sel), -1, dtype=np.int64)
+            ask = np.flatnonzero(maybe)
+            if len(ask):
+                eid[ask] = els.best_below(c[ask], r[:, ask])
+            new = np.flatnonzero(eid < 0)
+            if len(new):
+                eid[new] = els.add(c[new], r[:, new], lab_p[sel][new], lab_m[sel][new])
+            lab_e[sel] = eid
+            front.insert(c, lab_a[:, sel])
+        expand(f1, lead[lab_g], lab_a, lab_e)
+        watch.check(els.n)
+    return els
+
+
+# ---------------------------------------------------------------------------- numba drivers
+
+# Elements a compiled build adds between two returns to Python (about 0.02 s of work).
+_PAUSE = 1 << 18
+
+
+class _Pool:
+    """Growable arrays of a compiled build: ``fields`` name -> (dtype, rows or None)."""
+
+    def __init__(self, fields, cap):
+        self.fields = fields
+        self.arrays = {name: np.empty(cap if rows is None else (rows, cap), dtype=dtype)
+                       for name, (dtype, rows) in fields.items()}
+
+    @property
+    def cap(self):
+        name = next(iter(self.fields))
+        return self.arrays[name].shape[-1]
+
+    def grow(self, need):
+        if need <= self.cap:
+            return
+        cap = max(2 * self.cap, int(need))
+        for name, old in self.arrays.items():
+            new = np.empty(old.shape[:-1] + (cap,), dtype=old.dtype)
+            new[..., :old.shape[-1]] = old
+            self.arrays[name] = new
+
+    def __getitem__(self, name):
+        return self.arrays[name]
+
+
+def _element_pool(graph, nobj, goals, goal_vecs):
+    n_free = int(graph.free.sum())
+    pool = _Pool({'el_cell': (np.int64, None), 'el_vec': (np.int64, nobj),
+                  'el_par': (np.int64, None), 'el_mv': (np.int64, None),
+                  'el_older': (np.int64, None)}, max(1024, 4 * n_free))
+    g = len(goals)
+    pool['el_cell'][:g] = goals
+    pool['el_vec'][:, :g] = goal_vecs
+    pool['el_par'][:g] = -1
+    pool['el_mv'][:g] = GOAL_MOVE
+    pool['el_older'][:g] = -1
+    head = np.full(graph.size, -1, dtype=np.int64)
+    head[goals] = np.arange(g)
+    return pool, head
+
+
+def _slots(graph):
+    """Return ``(g, R)``: the gcd of the step lengths and the number of pending slots."""
+    g = int(np.gcd.reduce(graph.step.astype(np.int64)))
+    return g, int(graph.step.max()) // g + 1
+
+
+def _numba_bi(graph, watch, num, den):
+    cost = graph.cost[0].astype(np.int64)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    opp = _opposite(graph)
+    g, nslot = _slots(graph)
+    top = np.iinfo(np.int64).max
+    g2min = np.where(graph.receives, top, -1).astype(np.int64)
+    goals = graph.goals.astype(np.int64)
+    els, el_head = _element_pool(graph, 2, goals,
+                                 np.vstack([np.zeros(len(goals), np.int64), cost[goals]]))
+    ent = np.empty((nslot, max(1024, 8 * len(goals)), 6), dtype=np.int64)
+    s_f1 = np.full(nslot, -1, dtype=np.int64)
+    s_n = np.zeros(nslot, dtype=np.int64)
+    tbl = np.full((graph.size, nslot), -1, dtype=np.int32)
+    _nk.bi_seed(goals, cost, offset, step, opp, g, g2min, tbl, s_f1, s_n, ent)
+    st = np.array([len(goals), 0, 0], dtype=np.int64)
+    watch.check(int(st[_nk.N_EL]))
+    while True:
+        pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
+        code = _nk.bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
+                          *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')), el_head,
+                          els['el_older'], pause)
+        if code == _nk.GROW:
+            need = int(st[_nk.NEED_E])
+            if need > ent.shape[1]:
+                bigger = np.empty((nslot, max(2 * ent.shape[1], need), 6), dtype=np.int64)
+                bigger[:, :ent.shape[1]] = ent
+                ent = bigger
+            els.grow(int(st[_nk.NEED_EL]))
+            continue
+        watch.check(int(st[_nk.N_EL]))
+        if code == _nk.DONE:
+            break
+    del tbl, ent
+    return _numba_finish(graph, els, int(st[_nk.N_EL]))
+
+
+def _numba_multi(graph, watch, num, den):
     raise NotImplementedError('three or more objectives: not yet')
+
+
+def _numba_finish(graph, els, n):
+    offsets, out, visible = _nk.finish(n, els['el_cell'], els['el_vec'], els['el_par'],
+                                       graph.flat_of_padded.astype(np.int64),
+                                       graph.height * graph.width)
+    cols = els['el_vec'][:, out]
+    columns = cols.astype(storage_dtype(int(cols.max()) if cols.size else 0))
+    return ApproxStore(offsets, columns, visible[out], els['el_mv'][out].astype(np.uint8))
 
 
 # ---------------------------------------------------------------------------- finish
@@ -514,6 +851,16 @@ def walk_routes(store, graph, ids, kernel='numpy'):
     """Return the route of each stored element ``ids``: (L, 2) int64 ``(row, col)`` arrays."""
     ids = np.asarray(ids, dtype=np.int64)
     off, cols = store.offsets, store.columns
+    if kernel == 'numba' and _nk is not None:
+        # Without the compiled kernels the numpy walk answers (the same routes).
+        cells = graph.to_padded(np.searchsorted(off, ids, side='right') - 1)
+        path, ends = _nk.walk(off, cols, store.moves, graph.cost, graph.offset, graph.step,
+                              graph.flat_of_padded, ids, cells, GOAL_MOVE)
+        if len(ends) and ends[0] < 0:
+            raise RuntimeError('approximate database: a route element is missing')
+        flat = graph.flat_of_padded[path].astype(np.int64)
+        rc = np.stack(np.divmod(flat, graph.width), axis=1)
+        return np.split(rc, ends[:-1])
     flat_of = np.searchsorted(off, ids, side='right') - 1
     cur = ids.copy()
     cells = graph.to_padded(flat_of)

@@ -1,0 +1,389 @@
+"""
+Compiled (numba) kernels of the approximate build and of its route walk.
+
+Imported only when numba imports (:mod:`cellmap_planner.engine.approx`
+falls back to numpy otherwise).  They compute exactly what the numpy build
+of :mod:`.approx` computes; the tests require identical databases.
+
+Pending candidates are *entries* of the slot of their f1: every pending f1
+is in ``(F, F + max step]`` for the layer ``F`` being settled, so ``R = max
+step / g + 1`` slots (``g`` the gcd of the step lengths) hold them all,
+slot ``(f1 // g) % R``.  With two objectives the candidates of one cell and
+layer are merged on arrival into the least one by ``(apex f2, r2, r1,
+move)``, what the numpy build takes from the whole group: one entry per
+cell and slot, found through the table ``tbl[cell, slot]``.  A label pulls
+by looking at its cell's row of the table; an entry pulled away is marked
+dead and leaves the table.
+
+Kernels run in slices like the exact ones: they return GROW (a pool or the
+element arrays may be too small for the next layer, nothing done) or PAUSE
+(every ``pause`` elements, so that the driver can poll ``watch``).
+"""
+
+import numba
+import numpy as np
+
+DONE, GROW, PAUSE = 0, 1, 3
+# Slots of the state vector: elements, and the sizes a GROW return asks for (entries of a
+# slot, elements).
+N_EL, NEED_E, NEED_EL = range(3)
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _le(r, a, num, den):
+    """Return ``r <= (1 + num / den) a``."""
+    return r * den <= a * (den + num)
+
+
+# Fields of a two-objective entry: cell (-1: dead), apex f2, r1, r2, parent element, move.
+E_CELL, E_A2, E_R1, E_R2, E_PAR, E_MV = range(6)
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _push2(p, k, nf1, na2, nr1, nr2, y, mvd, tbl, s_f1, s_n, ent):
+    """Merge a candidate into the entry of cell ``p`` in slot ``k`` (f1 ``nf1``), or add it."""
+    if s_f1[k] < 0:
+        s_f1[k] = nf1
+        s_n[k] = 0
+    i = tbl[p, k]
+    if i >= 0:
+        o2, o1 = ent[k, i, E_A2], ent[k, i, E_R2]
+        if na2 < o2 or (na2 == o2 and (
+                nr2 < o1 or (nr2 == o1 and (
+                    nr1 < ent[k, i, E_R1] or (nr1 == ent[k, i, E_R1]
+                                              and mvd < ent[k, i, E_MV]))))):
+            ent[k, i, E_A2] = na2
+            ent[k, i, E_R1] = nr1
+            ent[k, i, E_R2] = nr2
+            ent[k, i, E_PAR] = y
+            ent[k, i, E_MV] = mvd
+        return
+    i = s_n[k]
+    s_n[k] = i + 1
+    ent[k, i, E_CELL] = p
+    ent[k, i, E_A2] = na2
+    ent[k, i, E_R1] = nr1
+    ent[k, i, E_R2] = nr2
+    ent[k, i, E_PAR] = y
+    ent[k, i, E_MV] = mvd
+    tbl[p, k] = i
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_seed(goals, cost, offset, step, opp, g, g2min, tbl, s_f1, s_n, ent):
+    """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
+    nslot = s_f1.shape[0]
+    for i in range(goals.shape[0]):
+        c = goals[i]
+        for d in range(8):
+            p = c + offset[d]
+            na2 = cost[c] + cost[p]
+            if na2 < g2min[p]:
+                _push2(p, (step[d] // g) % nslot, step[d], na2, step[d], na2, i, opp[d], tbl,
+                       s_f1, s_n, ent)
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent, el_cell,
+           el_vec, el_par, el_mv, el_head, el_older, pause):
+    """
+    Settle two-objective layers until done, a buffer is full or ``pause`` elements are added.
+
+    Pending candidates live in one slot per pending f1 (``(f1 // g) % R``, ``g`` the
+    gcd of the step lengths): entries ``ent[slot, i]`` (fields ``E_*``), ``s_n[slot]``
+    of them used, and ``tbl[cell, slot]`` the entry of a cell (-1: none).
+    """
+    nslot = s_f1.shape[0]
+    top = np.iinfo(np.int64).max
+    n_el = st[N_EL]
+    stop = n_el + pause
+    cap = ent.shape[1]
+    elcap = el_cell.shape[0]
+    code = DONE
+    lab = np.empty(16, dtype=np.int64)
+    lab_el = np.empty(16, dtype=np.int64)
+    lab_a2 = np.empty(16, dtype=np.int64)
+    po = np.empty(nslot, dtype=np.int64)
+    ks = np.empty(8, dtype=np.int64)
+    while True:
+        f1 = -1
+        k = -1
+        for j in range(nslot):
+            if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
+                f1 = s_f1[j]
+                k = j
+        if f1 < 0:
+            break
+        m = s_n[k]
+        # Worst case of the layer: 8 pushes per label into one slot, one element per label.
+        most = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0 and s_n[j] > most:
+                most = s_n[j]
+        if most + 8 * m > cap or n_el + m > elcap:
+            st[NEED_E] = most + 8 * m
+            st[NEED_EL] = n_el + m
+            code = GROW
+            break
+        if lab.shape[0] < m:
+            lab = np.empty(2 * m, dtype=np.int64)
+            lab_el = np.empty(2 * m, dtype=np.int64)
+            lab_a2 = np.empty(2 * m, dtype=np.int64)
+        nl = 0
+        for i in range(m):
+            c = ent[k, i, E_CELL]
+            if c < 0:
+                continue
+            tbl[c, k] = -1
+            if ent[k, i, E_A2] < g2min[c]:
+                lab[nl] = i
+                nl += 1
+        # The other pending slots, by increasing f1: the order of the pulls.
+        npo = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0:
+                x = npo
+                while x > 0 and s_f1[po[x - 1]] > s_f1[j]:
+                    po[x] = po[x - 1]
+                    x -= 1
+                po[x] = j
+                npo += 1
+        for j in range(nl):
+            i = lab[j]
+            c = ent[k, i, E_CELL]
+            a2, r1, r2 = ent[k, i, E_A2], ent[k, i, E_R1], ent[k, i, E_R2]
+            par, mv = ent[k, i, E_PAR], ent[k, i, E_MV]
+            for x in range(npo):
+                kk = po[x]
+                ii = tbl[c, kk]
+                if ii < 0:
+                    continue
+                y2 = ent[kk, ii, E_A2]
+                gone = a2 <= y2
+                if not gone:
+                    o1, o2 = ent[kk, ii, E_R1], ent[kk, ii, E_R2]
+                    mine = _le(r1, f1, num, den) and _le(r2, y2, num, den)
+                    theirs = _le(o1, f1, num, den) and _le(o2, y2, num, den)
+                    if mine or theirs:
+                        gone = True
+                        a2 = y2
+                        if theirs and (o2 < r2 or (o2 == r2 and o1 < r1) or not mine):
+                            r1, r2, par, mv = o1, o2, ent[kk, ii, E_PAR], ent[kk, ii, E_MV]
+                if gone:
+                    ent[kk, ii, E_CELL] = -1
+                    tbl[c, kk] = -1
+            prev = g2min[c]
+            g2min[c] = a2
+            # Reuse the best element of c weakly below the representative.
+            best = -1
+            if prev < top and r2 >= prev:
+                y = el_head[c]
+                while y >= 0:
+                    v1, v2 = el_vec[0, y], el_vec[1, y]
+                    if v1 <= r1 and v2 <= r2 and (best < 0 or v2 < el_vec[1, best] or (
+                            v2 == el_vec[1, best] and v1 < el_vec[0, best])):
+                        best = y
+                    y = el_older[y]
+            if best < 0:
+                best = n_el
+                el_cell[best] = c
+                el_vec[0, best] = r1
+                el_vec[1, best] = r2
+                el_par[best] = par
+                el_mv[best] = mv
+                el_older[best] = el_head[c]
+                el_head[c] = best
+                n_el += 1
+            lab_el[j] = best
+            lab_a2[j] = a2
+        # Expand every label of the layer (pruned against the updated g2min).
+        for d in range(8):
+            ks[d] = ((f1 + step[d]) // g) % nslot
+        for j in range(nl):
+            c = ent[k, lab[j], E_CELL]
+            a2 = lab_a2[j]
+            y = lab_el[j]
+            v1, v2 = el_vec[0, y], el_vec[1, y]
+            for d in range(8):
+                p = c + offset[d]
+                na2 = a2 + cost[p]
+                if na2 < g2min[p]:
+                    _push2(p, ks[d], f1 + step[d], na2, v1 + step[d], v2 + cost[p], y, opp[d],
+                           tbl, s_f1, s_n, ent)
+        s_n[k] = 0
+        s_f1[k] = -1
+        if n_el >= stop:
+            code = PAUSE
+            break
+    st[N_EL] = n_el
+    return code
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _lex_greater(vec, e, f):
+    """Return True when vector ``vec[:, e]`` sorts after ``vec[:, f]``."""
+    for k in range(vec.shape[0]):
+        a, b = vec[k, e], vec[k, f]
+        if a != b:
+            return a > b
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _sort_segment(vec, ids, a, b):
+    """Sort ``ids[a:b]`` by their vectors, lexicographically (in place)."""
+    if b - a <= 48:
+        # Elements of a cell come nearly sorted (by apex f1): insertion sort.
+        for i in range(a + 1, b):
+            x = ids[i]
+            j = i - 1
+            while j >= a and _lex_greater(vec, ids[j], x):
+                ids[j + 1] = ids[j]
+                j -= 1
+            ids[j + 1] = x
+        return
+    order = ids[a:b].copy()
+    keys = np.empty(b - a, dtype=np.int64)
+    for k in range(vec.shape[0] - 1, -1, -1):
+        for i in range(b - a):
+            keys[i] = vec[k, order[i]]
+        order = order[np.argsort(keys, kind='mergesort')]
+    ids[a:b] = order
+
+
+@numba.njit(cache=True, nogil=True)
+def finish(n, el_cell, el_vec, el_par, flat_of_padded, ncell):
+    """
+    Return ``(offsets, out, visible)``: the stored elements by flat cell, sorted.
+
+    Visible: the elements of a cell not weakly dominated by an earlier one in
+    lexicographic order (the non-dominated ones; vectors of a cell are
+    distinct); stored: the visible ones and every element on their paths.
+    ``out`` lists the stored element ids in CSR order, ``visible`` the flag
+    of each element id.
+    """
+    nobj = el_vec.shape[0]
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for e in range(n):
+        start[flat_of_padded[el_cell[e]] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    by_cell = np.empty(n, dtype=np.int64)
+    for e in range(n):
+        c = flat_of_padded[el_cell[e]]
+        by_cell[fill[c]] = e
+        fill[c] += 1
+    del fill
+    visible = np.zeros(n, dtype=np.bool_)
+    for c in range(ncell):
+        a, b = start[c], start[c + 1]
+        if b == a:
+            continue
+        _sort_segment(el_vec, by_cell, a, b)
+        if nobj == 2:
+            low = el_vec[1, by_cell[a]] + 1
+            for i in range(a, b):
+                e = by_cell[i]
+                if el_vec[1, e] < low:
+                    visible[e] = True
+                    low = el_vec[1, e]
+            continue
+        for i in range(a, b):
+            e = by_cell[i]
+            ok = True
+            for j in range(a, i):
+                f = by_cell[j]
+                if not visible[f]:
+                    continue
+                below = True
+                for k in range(nobj):
+                    if el_vec[k, f] > el_vec[k, e]:
+                        below = False
+                        break
+                if below:
+                    ok = False
+                    break
+            visible[e] = ok
+    stored = visible.copy()
+    for e in range(n - 1, -1, -1):
+        if stored[e] and el_par[e] >= 0:
+            stored[el_par[e]] = True
+    offsets = np.zeros(ncell + 1, dtype=np.int64)
+    m = 0
+    for c in range(ncell):
+        for i in range(start[c], start[c + 1]):
+            if stored[by_cell[i]]:
+                m += 1
+        offsets[c + 1] = m
+    out = np.empty(m, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        if stored[by_cell[i]]:
+            out[m] = by_cell[i]
+            m += 1
+    return offsets, out, visible
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(columns, lo, hi, target):
+    """Return the index of vector ``target`` in ``columns[:, lo:hi]`` (sorted), or -1."""
+    nobj = columns.shape[0]
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        less = False
+        for k in range(nobj):
+            a = columns[k, mid]
+            if a != target[k]:
+                less = a < target[k]
+                break
+        if less:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo >= end:
+        return -1
+    for k in range(nobj):
+        if columns[k, lo] != target[k]:
+            return -1
+    return lo
+
+
+@numba.njit(cache=True, nogil=True)
+def walk(offsets, columns, moves, cost, offset, step, flat_of_padded, ids, cells, goal_move):
+    """
+    Walk the route of each stored element ``ids`` (at padded ``cells``).
+
+    Return ``(path, ends)``: padded cells of every route, one after the
+    other, and where each ends; ``ends[0] = -1`` when an element is missing.
+    """
+    nobj = columns.shape[0]
+    target = np.empty(nobj, dtype=np.int64)
+    total = 0
+    out = np.empty(1024, dtype=np.int64)
+    ends = np.empty(ids.shape[0], dtype=np.int64)
+    for r in range(ids.shape[0]):
+        cur = ids[r]
+        c = cells[r]
+        while True:
+            if total == out.shape[0]:
+                bigger = np.empty(2 * total, dtype=np.int64)
+                bigger[:total] = out
+                out = bigger
+            out[total] = c
+            total += 1
+            mv = moves[cur]
+            if mv == goal_move:
+                break
+            target[0] = columns[0, cur] - step[mv]
+            for k in range(1, nobj):
+                target[k] = columns[k, cur] - cost[k - 1, c]
+            c = c + offset[mv]
+            f = flat_of_padded[c]
+            cur = _find(columns, offsets[f], offsets[f + 1], target)
+            if cur < 0:
+                ends[0] = -1
+                return out[:total], ends
+        ends[r] = total
+    return out[:total], ends
