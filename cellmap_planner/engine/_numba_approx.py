@@ -219,6 +219,412 @@ def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
     return code
 
 
+# Fields of the integer part of a multi-objective entry: cell (-1: dead), parent element,
+# move, next entry of the same cell and slot (-1: last).
+M_CELL, M_PAR, M_MV, M_NEXT = range(4)
+GROW_FRONT = 2
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _front_dominated(pool, start, size, vec):
+    """Return True when a front vector ``pool[start:start + size]`` is weakly below ``vec``."""
+    ncost = vec.shape[0]
+    for i in range(start, start + size):
+        ok = True
+        for k in range(ncost):
+            if pool[i, k] > vec[k]:
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _front_insert(pool, f_start, f_size, f_cap, used, c, vec):
+    """Add ``vec`` to the front of ``c``, dropping the vectors it weakly dominates."""
+    ncost = vec.shape[0]
+    s0, size = f_start[c], f_size[c]
+    w = s0
+    for i in range(s0, s0 + size):
+        gone = True
+        for k in range(ncost):
+            if vec[k] > pool[i, k]:
+                gone = False
+                break
+        if not gone:
+            if w != i:
+                for k in range(ncost):
+                    pool[w, k] = pool[i, k]
+            w += 1
+    size = w - s0
+    if size == f_cap[c]:
+        cap = max(4, 2 * f_cap[c])
+        ns = used[0]
+        used[0] = ns + cap
+        for i in range(size):
+            for k in range(ncost):
+                pool[ns + i, k] = pool[s0 + i, k]
+        f_start[c] = ns
+        f_cap[c] = cap
+        s0 = ns
+    for k in range(ncost):
+        pool[s0 + size, k] = vec[k]
+    f_size[c] = size + 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _cand_less(a_a, a_r, a_mv, b_a, b_r, b_mv):
+    """Return True when candidate a sorts before b: (apex costs, r[1:], r[0], move)."""
+    for k in range(a_a.shape[0]):
+        if a_a[k] != b_a[k]:
+            return a_a[k] < b_a[k]
+    nobj = a_r.shape[0]
+    for k in range(1, nobj):
+        if a_r[k] != b_r[k]:
+            return a_r[k] < b_r[k]
+    if a_r[0] != b_r[0]:
+        return a_r[0] < b_r[0]
+    return a_mv < b_mv
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _key_less(x, y):
+    """Return True when vector x is before y in the order (f2, ..., f_last, f1)."""
+    for k in range(1, x.shape[0]):
+        if x[k] != y[k]:
+            return x[k] < y[k]
+    return x[0] < y[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a, ent_r,
+               ent_i):
+    """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
+    nslot = s_f1.shape[0]
+    ncost = cost.shape[0]
+    for i in range(goals.shape[0]):
+        c = goals[i]
+        for d in range(8):
+            p = c + offset[d]
+            if not receives[p]:
+                continue
+            k = (step[d] // g) % nslot
+            if s_f1[k] < 0:
+                s_f1[k] = step[d]
+                s_n[k] = 0
+            j = s_n[k]
+            s_n[k] = j + 1
+            ent_r[k, j, 0] = step[d]
+            for a in range(ncost):
+                ent_a[k, j, a] = cost[a, c] + cost[a, p]
+                ent_r[k, j, a + 1] = cost[a, c] + cost[a, p]
+            ent_i[k, j, M_CELL] = p
+            ent_i[k, j, M_PAR] = i
+            ent_i[k, j, M_MV] = opp[d]
+            ent_i[k, j, M_NEXT] = tbl[p, k]
+            tbl[p, k] = j
+
+
+@numba.njit(cache=True, nogil=True)
+def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a,
+              ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap, fr_used, el_cell, el_vec,
+              el_par, el_mv, el_head, el_older, pause):
+    """
+    Settle layers of three or more objectives (see :func:`bi_run`).
+
+    Entries of a slot are ``ent_a`` (apex costs), ``ent_r`` (representative) and
+    ``ent_i`` (fields ``M_*``); ``tbl[cell, slot]`` is the first entry of a cell
+    in a slot, the others follow through ``M_NEXT``.  The front of apex costs of
+    cell ``c`` is ``fr_pool[fr_start[c]:fr_start[c] + fr_size[c]]``.
+    """
+    nslot = s_f1.shape[0]
+    ncost = cost.shape[0]
+    nobj = ncost + 1
+    n_el = st[N_EL]
+    stop = n_el + pause
+    cap = ent_a.shape[1]
+    elcap = el_cell.shape[0]
+    code = DONE
+    po = np.empty(nslot, dtype=np.int64)
+    ks = np.empty(8, dtype=np.int64)
+    la = np.empty(ncost, dtype=np.int64)
+    lr = np.empty(nobj, dtype=np.int64)
+    ma = np.empty(nobj, dtype=np.int64)
+    na = np.empty(ncost, dtype=np.int64)
+    while True:
+        f1 = -1
+        k = -1
+        for j in range(nslot):
+            if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
+                f1 = s_f1[j]
+                k = j
+        if f1 < 0:
+            break
+        m = s_n[k]
+        most = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0 and s_n[j] > most:
+                most = s_n[j]
+        if most + 8 * m > cap or n_el + m > elcap:
+            st[NEED_E] = most + 8 * m
+            st[NEED_EL] = n_el + m
+            code = GROW
+            break
+        # Front rows the layer may take: each label may move its cell's block.
+        need = fr_used[0]
+        for i in range(m):
+            c = ent_i[k, i, M_CELL]
+            if c >= 0:
+                need += 2 * (fr_cap[c] + 4) + 2 * m
+        if need > fr_pool.shape[0]:
+            st[NEED_E] = need
+            code = GROW_FRONT
+            break
+        # The live entries of the layer, in (cell, apex costs, r[1:], r[0], move) order.
+        idx = np.empty(m, dtype=np.int64)
+        n = 0
+        for i in range(m):
+            c = ent_i[k, i, M_CELL]
+            if c < 0:
+                continue
+            tbl[c, k] = -1
+            if not _front_dominated(fr_pool, fr_start[c], fr_size[c], ent_a[k, i]):
+                idx[n] = i
+                n += 1
+        idx = idx[:n]
+        keys = np.empty(n, dtype=np.int64)
+        for i in range(n):
+            keys[i] = ent_i[k, idx[i], M_MV]
+        idx = idx[np.argsort(keys, kind='mergesort')]
+        for i in range(n):
+            keys[i] = ent_r[k, idx[i], 0]
+        idx = idx[np.argsort(keys, kind='mergesort')]
+        for a in range(nobj - 1, 0, -1):
+            for i in range(n):
+                keys[i] = ent_r[k, idx[i], a]
+            idx = idx[np.argsort(keys, kind='mergesort')]
+        for a in range(ncost - 1, -1, -1):
+            for i in range(n):
+                keys[i] = ent_a[k, idx[i], a]
+            idx = idx[np.argsort(keys, kind='mergesort')]
+        for i in range(n):
+            keys[i] = ent_i[k, idx[i], M_CELL]
+        idx = idx[np.argsort(keys, kind='mergesort')]
+        # The other pending slots, by increasing f1: the order of the pulls.
+        npo = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0:
+                x = npo
+                while x > 0 and s_f1[po[x - 1]] > s_f1[j]:
+                    po[x] = po[x - 1]
+                    x -= 1
+                po[x] = j
+                npo += 1
+        # Labels of the layer: cell, apex costs, representative, parent, move, element.
+        lab_c = np.empty(n, dtype=np.int64)
+        lab_a = np.empty((n, ncost), dtype=np.int64)
+        lab_r = np.empty((n, nobj), dtype=np.int64)
+        lab_p = np.empty(n, dtype=np.int64)
+        lab_m = np.empty(n, dtype=np.int64)
+        lab_e = np.empty(n, dtype=np.int64)
+        nl = 0
+        pend = np.empty(16, dtype=np.int64)
+        i = 0
+        while i < n:
+            c = ent_i[k, idx[i], M_CELL]
+            first = nl
+            e = idx[i]
+            for a in range(ncost):
+                la[a] = ent_a[k, e, a]
+            for a in range(nobj):
+                lr[a] = ent_r[k, e, a]
+            lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
+            i += 1
+            while i < n and ent_i[k, idx[i], M_CELL] == c:
+                e = idx[i]
+                i += 1
+                drop = True
+                for a in range(ncost):
+                    if la[a] > ent_a[k, e, a]:
+                        drop = False
+                        break
+                if not drop:
+                    for x in range(first, nl):
+                        below = True
+                        for a in range(ncost):
+                            if lab_a[x, a] > ent_a[k, e, a]:
+                                below = False
+                                break
+                        if below:
+                            drop = True
+                            break
+                if drop:
+                    continue
+                # Merge with the running label when a representative allows it.
+                ma[0] = f1
+                for a in range(ncost):
+                    ma[a + 1] = min(la[a], ent_a[k, e, a])
+                mine = True
+                theirs = True
+                for a in range(nobj):
+                    if not _le(lr[a], ma[a], num, den):
+                        mine = False
+                    if not _le(ent_r[k, e, a], ma[a], num, den):
+                        theirs = False
+                if mine or theirs:
+                    for a in range(ncost):
+                        la[a] = ma[a + 1]
+                    if theirs and (_key_less(ent_r[k, e], lr) or not mine):
+                        for a in range(nobj):
+                            lr[a] = ent_r[k, e, a]
+                        lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
+                    continue
+                lab_c[nl] = c
+                lab_a[nl] = la
+                lab_r[nl] = lr
+                lab_p[nl] = lpar
+                lab_m[nl] = lmv
+                nl += 1
+                for a in range(ncost):
+                    la[a] = ent_a[k, e, a]
+                for a in range(nobj):
+                    lr[a] = ent_r[k, e, a]
+                lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
+            # The running label pulls the entries pending at c, slot by slot.
+            for x in range(npo):
+                kk = po[x]
+                q = tbl[c, kk]
+                if q < 0:
+                    continue
+                np_ = 0
+                while q >= 0:
+                    if np_ == pend.shape[0]:
+                        bigger = np.empty(2 * np_, dtype=np.int64)
+                        bigger[:np_] = pend
+                        pend = bigger
+                    pend[np_] = q
+                    np_ += 1
+                    q = ent_i[kk, q, M_NEXT]
+                for y in range(1, np_):
+                    z = pend[y]
+                    w = y - 1
+                    while w >= 0 and _cand_less(ent_a[kk, z], ent_r[kk, z], ent_i[kk, z, M_MV],
+                                                ent_a[kk, pend[w]], ent_r[kk, pend[w]],
+                                                ent_i[kk, pend[w], M_MV]):
+                        pend[w + 1] = pend[w]
+                        w -= 1
+                    pend[w + 1] = z
+                head = -1
+                for y in range(np_ - 1, -1, -1):
+                    q = pend[y]
+                    ent_i[kk, q, M_NEXT] = -2    # not decided yet
+                for y in range(np_):
+                    q = pend[y]
+                    dom = True
+                    for a in range(ncost):
+                        if la[a] > ent_a[kk, q, a]:
+                            dom = False
+                            break
+                    gone = dom
+                    if not dom:
+                        ma[0] = f1
+                        for a in range(ncost):
+                            ma[a + 1] = min(la[a], ent_a[kk, q, a])
+                        mine = True
+                        theirs = True
+                        for a in range(nobj):
+                            if not _le(lr[a], ma[a], num, den):
+                                mine = False
+                            if not _le(ent_r[kk, q, a], ma[a], num, den):
+                                theirs = False
+                        if mine or theirs:
+                            gone = True
+                            for a in range(ncost):
+                                la[a] = ma[a + 1]
+                            if theirs and (_key_less(ent_r[kk, q], lr) or not mine):
+                                for a in range(nobj):
+                                    lr[a] = ent_r[kk, q, a]
+                                lpar, lmv = ent_i[kk, q, M_PAR], ent_i[kk, q, M_MV]
+                    if gone:
+                        ent_i[kk, q, M_CELL] = -1
+                # Relink the entries that stay.
+                for y in range(np_ - 1, -1, -1):
+                    q = pend[y]
+                    if ent_i[kk, q, M_CELL] >= 0:
+                        ent_i[kk, q, M_NEXT] = head
+                        head = q
+                tbl[c, kk] = head
+            lab_c[nl] = c
+            lab_a[nl] = la
+            lab_r[nl] = lr
+            lab_p[nl] = lpar
+            lab_m[nl] = lmv
+            nl += 1
+            # Settle the labels of c in order: reuse an element, else add one.
+            for x in range(first, nl):
+                best = -1
+                if _front_dominated(fr_pool, fr_start[c], fr_size[c], lab_r[x, 1:]):
+                    y = el_head[c]
+                    while y >= 0:
+                        below = True
+                        for a in range(nobj):
+                            if el_vec[a, y] > lab_r[x, a]:
+                                below = False
+                                break
+                        if below and (best < 0 or _key_less(el_vec[:, y], el_vec[:, best])):
+                            best = y
+                        y = el_older[y]
+                if best < 0:
+                    best = n_el
+                    el_cell[best] = c
+                    for a in range(nobj):
+                        el_vec[a, best] = lab_r[x, a]
+                    el_par[best] = lab_p[x]
+                    el_mv[best] = lab_m[x]
+                    el_older[best] = el_head[c]
+                    el_head[c] = best
+                    n_el += 1
+                lab_e[x] = best
+                _front_insert(fr_pool, fr_start, fr_size, fr_cap, fr_used, c, lab_a[x])
+        # Expand every label of the layer (pruned against the updated fronts).
+        for d in range(8):
+            ks[d] = ((f1 + step[d]) // g) % nslot
+        for x in range(nl):
+            c = lab_c[x]
+            y = lab_e[x]
+            for d in range(8):
+                p = c + offset[d]
+                if not receives[p]:
+                    continue
+                for a in range(ncost):
+                    na[a] = lab_a[x, a] + cost[a, p]
+                if _front_dominated(fr_pool, fr_start[p], fr_size[p], na):
+                    continue
+                kk = ks[d]
+                if s_f1[kk] < 0:
+                    s_f1[kk] = f1 + step[d]
+                    s_n[kk] = 0
+                j = s_n[kk]
+                s_n[kk] = j + 1
+                for a in range(ncost):
+                    ent_a[kk, j, a] = na[a]
+                    ent_r[kk, j, a + 1] = el_vec[a + 1, y] + cost[a, p]
+                ent_r[kk, j, 0] = el_vec[0, y] + step[d]
+                ent_i[kk, j, M_CELL] = p
+                ent_i[kk, j, M_PAR] = y
+                ent_i[kk, j, M_MV] = opp[d]
+                ent_i[kk, j, M_NEXT] = tbl[p, kk]
+                tbl[p, kk] = j
+        s_n[k] = 0
+        s_f1[k] = -1
+        if n_el >= stop:
+            code = PAUSE
+            break
+    st[N_EL] = n_el
+    return code
+
+
 @numba.njit(cache=True, nogil=True, inline='always')
 def _lex_greater(vec, e, f):
     """Return True when vector ``vec[:, e]`` sorts after ``vec[:, f]``."""
@@ -274,7 +680,6 @@ def finish(n, el_cell, el_vec, el_par, flat_of_padded, ncell):
         c = flat_of_padded[el_cell[e]]
         by_cell[fill[c]] = e
         fill[c] += 1
-    del fill
     visible = np.zeros(n, dtype=np.bool_)
     for c in range(ncell):
         a, b = start[c], start[c + 1]

@@ -749,7 +749,62 @@ def _numba_bi(graph, watch, num, den):
 
 
 def _numba_multi(graph, watch, num, den):
-    raise NotImplementedError('three or more objectives: not yet')
+    ncost = graph.cost.shape[0]
+    cost = graph.cost.astype(np.int64)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    opp = _opposite(graph)
+    g, nslot = _slots(graph)
+    goals = graph.goals.astype(np.int64)
+    gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
+    els, el_head = _element_pool(graph, 1 + ncost, goals, gvec)
+    cap = max(1024, 8 * len(goals))
+    ent_a = np.empty((nslot, cap, ncost), dtype=np.int64)
+    ent_r = np.empty((nslot, cap, 1 + ncost), dtype=np.int64)
+    ent_i = np.empty((nslot, cap, 4), dtype=np.int64)
+    s_f1 = np.full(nslot, -1, dtype=np.int64)
+    s_n = np.zeros(nslot, dtype=np.int64)
+    tbl = np.full((graph.size, nslot), -1, dtype=np.int64)
+    n_free = int(graph.free.sum())
+    fr_pool = np.empty((max(1 << 16, 8 * n_free), ncost), dtype=np.int64)
+    fr_start = np.zeros(graph.size, dtype=np.int64)
+    fr_size = np.zeros(graph.size, dtype=np.int64)
+    fr_cap = np.zeros(graph.size, dtype=np.int64)
+    fr_used = np.zeros(1, dtype=np.int64)
+    receives = graph.receives
+    _nk.multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a, ent_r,
+                   ent_i)
+    st = np.array([len(goals), 0, 0], dtype=np.int64)
+    watch.check(int(st[_nk.N_EL]))
+    while True:
+        pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
+        code = _nk.multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1,
+                             s_n, ent_a, ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap,
+                             fr_used, *(els[k] for k in ('el_cell', 'el_vec', 'el_par',
+                                                         'el_mv')),
+                             el_head, els['el_older'], pause)
+        if code == _nk.GROW:
+            need = int(st[_nk.NEED_E])
+            if need > ent_a.shape[1]:
+                new_cap = max(2 * ent_a.shape[1], need)
+                grown = []
+                for old in (ent_a, ent_r, ent_i):
+                    new = np.empty((nslot, new_cap, old.shape[2]), dtype=np.int64)
+                    new[:, :old.shape[1]] = old
+                    grown.append(new)
+                ent_a, ent_r, ent_i = grown
+            els.grow(int(st[_nk.NEED_EL]))
+            continue
+        if code == _nk.GROW_FRONT:
+            bigger = np.empty((max(2 * len(fr_pool), int(st[_nk.NEED_E])), ncost),
+                              dtype=np.int64)
+            bigger[:int(fr_used[0])] = fr_pool[:int(fr_used[0])]
+            fr_pool = bigger
+            continue
+        watch.check(int(st[_nk.N_EL]))
+        if code == _nk.DONE:
+            break
+    del tbl, ent_a, ent_r, ent_i, fr_pool
+    return _numba_finish(graph, els, int(st[_nk.N_EL]))
 
 
 def _numba_finish(graph, els, n):

@@ -182,6 +182,33 @@ def test_guarantee_on_every_cell_two_objectives(kernel, epsilon):
         assert_queries(db, exact, random_free_cells(rng, free, 3))
 
 
+@pytest.mark.parametrize('epsilon', EPSILONS)
+@pytest.mark.parametrize('kernel', KERNELS)
+def test_guarantee_on_every_cell_three_objectives(kernel, epsilon):
+    for name, free, costs, goals in instances(23, 9, layers=2):
+        exact = build_database(free, costs, goals, kernel=kernel)
+        db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
+        assert db.num_objectives == 3
+        assert_guarantee(db, exact, epsilon)
+        assert_all_stored_walk(db)
+        rng = np.random.default_rng(len(name))
+        for start in random_free_cells(rng, free, 2):
+            assert_queries(db, exact, start)
+
+
+@needs_numba
+@pytest.mark.parametrize('layers', [1, 2, 3])
+def test_numba_and_numpy_build_identical_databases(layers):
+    for _, free, costs, goals in instances(31 + layers, 12 if layers < 3 else 4, layers):
+        for epsilon in EPSILONS:
+            a = build_database(free, costs, goals, kernel='numpy', epsilon=epsilon)
+            b = build_database(free, costs, goals, kernel='numba', epsilon=epsilon)
+            assert a.same_labels(b) and b.same_labels(a)
+            assert a.columns.dtype == b.columns.dtype
+            start = tuple(int(v) for v in np.argwhere(free)[-1])
+            assert [r.tolist() for r in a.routes(start)] == [r.tolist() for r in b.routes(start)]
+
+
 def test_guarantee_on_a_larger_inflation_map():
     rng = np.random.default_rng(5)
     free, cost = inflation_map(rng, 70, 90, racks=9, clutter=20)
