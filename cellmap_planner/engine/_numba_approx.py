@@ -11,9 +11,10 @@ step / g + 1`` slots (``g`` the gcd of the step lengths) hold them all,
 slot ``(f1 // g) % R``.  With two objectives the candidates of one cell and
 layer are merged on arrival into the least one by ``(apex f2, r2, r1,
 move)``, what the numpy build takes from the whole group: one entry per
-cell and slot, found through the table ``tbl[cell, slot]``.  A label pulls
-by looking at its cell's row of the table; an entry pulled away is marked
-dead and leaves the table.
+cell and slot, kept in the table ``tv[cell, slot]`` itself, so that a label
+pulls by reading its cell's row.  With three or more objectives a cell may
+have several entries per slot: they are kept in per-slot arrays, linked
+from ``tbl[cell, slot]``.
 
 Kernels run in slices like the exact ones: they return GROW (a pool or the
 element arrays may be too small for the next layer, nothing done) or PAUSE
@@ -35,42 +36,39 @@ def _le(r, a, num, den):
     return r * den <= a * (den + num)
 
 
-# Fields of a two-objective entry: cell (-1: dead), apex f2, r1, r2, parent element, move.
-E_CELL, E_A2, E_R1, E_R2, E_PAR, E_MV = range(6)
+# Fields of a two-objective entry in the table: apex f2 (EMPTY: none), r1, r2, parent.
+T_A2, T_R1, T_R2, T_PAR = range(4)
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _push2(p, k, nf1, na2, nr1, nr2, y, mvd, tbl, s_f1, s_n, ent):
+def _push2(p, k, nf1, na2, nr1, nr2, y, mvd, empty, tv, tmv, s_f1, s_n, s_cells):
     """Merge a candidate into the entry of cell ``p`` in slot ``k`` (f1 ``nf1``), or add it."""
     if s_f1[k] < 0:
         s_f1[k] = nf1
         s_n[k] = 0
-    i = tbl[p, k]
-    if i >= 0:
-        o2, o1 = ent[k, i, E_A2], ent[k, i, E_R2]
-        if na2 < o2 or (na2 == o2 and (
-                nr2 < o1 or (nr2 == o1 and (
-                    nr1 < ent[k, i, E_R1] or (nr1 == ent[k, i, E_R1]
-                                              and mvd < ent[k, i, E_MV]))))):
-            ent[k, i, E_A2] = na2
-            ent[k, i, E_R1] = nr1
-            ent[k, i, E_R2] = nr2
-            ent[k, i, E_PAR] = y
-            ent[k, i, E_MV] = mvd
+    o2 = tv[p, k, T_A2]
+    if o2 == empty:
+        tv[p, k, T_A2] = na2
+        tv[p, k, T_R1] = nr1
+        tv[p, k, T_R2] = nr2
+        tv[p, k, T_PAR] = y
+        tmv[p, k] = mvd
+        i = s_n[k]
+        s_n[k] = i + 1
+        s_cells[k, i] = p
         return
-    i = s_n[k]
-    s_n[k] = i + 1
-    ent[k, i, E_CELL] = p
-    ent[k, i, E_A2] = na2
-    ent[k, i, E_R1] = nr1
-    ent[k, i, E_R2] = nr2
-    ent[k, i, E_PAR] = y
-    ent[k, i, E_MV] = mvd
-    tbl[p, k] = i
+    if na2 < o2 or (na2 == o2 and (
+            nr2 < tv[p, k, T_R2] or (nr2 == tv[p, k, T_R2] and (
+                nr1 < tv[p, k, T_R1] or (nr1 == tv[p, k, T_R1] and mvd < tmv[p, k]))))):
+        tv[p, k, T_A2] = na2
+        tv[p, k, T_R1] = nr1
+        tv[p, k, T_R2] = nr2
+        tv[p, k, T_PAR] = y
+        tmv[p, k] = mvd
 
 
 @numba.njit(cache=True, nogil=True)
-def bi_seed(goals, cost, offset, step, opp, g, g2min, tbl, s_f1, s_n, ent):
+def bi_seed(goals, cost, offset, step, opp, g, g2min, empty, tv, tmv, s_f1, s_n, s_cells):
     """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
     nslot = s_f1.shape[0]
     for i in range(goals.shape[0]):
@@ -79,28 +77,31 @@ def bi_seed(goals, cost, offset, step, opp, g, g2min, tbl, s_f1, s_n, ent):
             p = c + offset[d]
             na2 = cost[c] + cost[p]
             if na2 < g2min[p]:
-                _push2(p, (step[d] // g) % nslot, step[d], na2, step[d], na2, i, opp[d], tbl,
-                       s_f1, s_n, ent)
+                _push2(p, (step[d] // g) % nslot, step[d], na2, step[d], na2, i, opp[d], empty,
+                       tv, tmv, s_f1, s_n, s_cells)
 
 
 @numba.njit(cache=True, nogil=True)
-def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent, el_cell,
-           el_vec, el_par, el_mv, el_head, el_older, pause):
+def bi_run(st, num, den, g2min, cost, offset, step, opp, g, empty, tv, tmv, s_f1, s_n, s_cells,
+           el_cell, el_vec, el_par, el_mv, el_head, el_older, emin2, pause):
     """
     Settle two-objective layers until done, a buffer is full or ``pause`` elements are added.
 
     Pending candidates live in one slot per pending f1 (``(f1 // g) % R``, ``g`` the
-    gcd of the step lengths): entries ``ent[slot, i]`` (fields ``E_*``), ``s_n[slot]``
-    of them used, and ``tbl[cell, slot]`` the entry of a cell (-1: none).
+    gcd of the step lengths): the entry of a cell is ``tv[cell, slot]`` (fields
+    ``T_*``, apex f2 ``empty`` when there is none) and ``tmv[cell, slot]`` its move;
+    ``s_cells[slot, :s_n[slot]]`` lists the cells that got one (a cell whose entry
+    was pulled and pushed again is listed twice; the second finds it taken).
+    ``emin2[c]``: the least f2 of the elements of ``c`` (only below it is an element
+    weakly below a representative possible).
     """
     nslot = s_f1.shape[0]
-    top = np.iinfo(np.int64).max
     n_el = st[N_EL]
     stop = n_el + pause
-    cap = ent.shape[1]
+    cap = s_cells.shape[1]
     elcap = el_cell.shape[0]
     code = DONE
-    lab = np.empty(16, dtype=np.int64)
+    lab_c = np.empty(16, dtype=np.int64)
     lab_el = np.empty(16, dtype=np.int64)
     lab_a2 = np.empty(16, dtype=np.int64)
     po = np.empty(nslot, dtype=np.int64)
@@ -125,19 +126,10 @@ def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
             st[NEED_EL] = n_el + m
             code = GROW
             break
-        if lab.shape[0] < m:
-            lab = np.empty(2 * m, dtype=np.int64)
+        if lab_c.shape[0] < m:
+            lab_c = np.empty(2 * m, dtype=np.int64)
             lab_el = np.empty(2 * m, dtype=np.int64)
             lab_a2 = np.empty(2 * m, dtype=np.int64)
-        nl = 0
-        for i in range(m):
-            c = ent[k, i, E_CELL]
-            if c < 0:
-                continue
-            tbl[c, k] = -1
-            if ent[k, i, E_A2] < g2min[c]:
-                lab[nl] = i
-                nl += 1
         # The other pending slots, by increasing f1: the order of the pulls.
         npo = 0
         for j in range(nslot):
@@ -148,35 +140,38 @@ def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
                     x -= 1
                 po[x] = j
                 npo += 1
-        for j in range(nl):
-            i = lab[j]
-            c = ent[k, i, E_CELL]
-            a2, r1, r2 = ent[k, i, E_A2], ent[k, i, E_R1], ent[k, i, E_R2]
-            par, mv = ent[k, i, E_PAR], ent[k, i, E_MV]
+        nl = 0
+        for i in range(m):
+            c = s_cells[k, i]
+            a2 = tv[c, k, T_A2]
+            if a2 == empty:
+                continue
+            tv[c, k, T_A2] = empty
+            if a2 >= g2min[c]:
+                continue
+            r1, r2, par, mv = tv[c, k, T_R1], tv[c, k, T_R2], tv[c, k, T_PAR], tmv[c, k]
+            # Pull the entries pending at c, by increasing f1.
             for x in range(npo):
                 kk = po[x]
-                ii = tbl[c, kk]
-                if ii < 0:
+                y2 = tv[c, kk, T_A2]
+                if y2 == empty:
                     continue
-                y2 = ent[kk, ii, E_A2]
                 gone = a2 <= y2
                 if not gone:
-                    o1, o2 = ent[kk, ii, E_R1], ent[kk, ii, E_R2]
+                    o1, o2 = tv[c, kk, T_R1], tv[c, kk, T_R2]
                     mine = _le(r1, f1, num, den) and _le(r2, y2, num, den)
                     theirs = _le(o1, f1, num, den) and _le(o2, y2, num, den)
                     if mine or theirs:
                         gone = True
                         a2 = y2
                         if theirs and (o2 < r2 or (o2 == r2 and o1 < r1) or not mine):
-                            r1, r2, par, mv = o1, o2, ent[kk, ii, E_PAR], ent[kk, ii, E_MV]
+                            r1, r2, par, mv = o1, o2, tv[c, kk, T_PAR], tmv[c, kk]
                 if gone:
-                    ent[kk, ii, E_CELL] = -1
-                    tbl[c, kk] = -1
-            prev = g2min[c]
+                    tv[c, kk, T_A2] = empty
             g2min[c] = a2
             # Reuse the best element of c weakly below the representative.
             best = -1
-            if prev < top and r2 >= prev:
+            if r2 >= emin2[c]:
                 y = el_head[c]
                 while y >= 0:
                     v1, v2 = el_vec[0, y], el_vec[1, y]
@@ -194,13 +189,19 @@ def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
                 el_older[best] = el_head[c]
                 el_head[c] = best
                 n_el += 1
-            lab_el[j] = best
-            lab_a2[j] = a2
+                if r2 < emin2[c]:
+                    emin2[c] = r2
+            lab_c[nl] = c
+            lab_el[nl] = best
+            lab_a2[nl] = a2
+            nl += 1
+        s_n[k] = 0
+        s_f1[k] = -1
         # Expand every label of the layer (pruned against the updated g2min).
         for d in range(8):
             ks[d] = ((f1 + step[d]) // g) % nslot
         for j in range(nl):
-            c = ent[k, lab[j], E_CELL]
+            c = lab_c[j]
             a2 = lab_a2[j]
             y = lab_el[j]
             v1, v2 = el_vec[0, y], el_vec[1, y]
@@ -209,9 +210,7 @@ def bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
                 na2 = a2 + cost[p]
                 if na2 < g2min[p]:
                     _push2(p, ks[d], f1 + step[d], na2, v1 + step[d], v2 + cost[p], y, opp[d],
-                           tbl, s_f1, s_n, ent)
-        s_n[k] = 0
-        s_f1[k] = -1
+                           empty, tv, tmv, s_f1, s_n, s_cells)
         if n_el >= stop:
             code = PAUSE
             break
@@ -227,8 +226,25 @@ GROW_FRONT = 2
 
 @numba.njit(cache=True, nogil=True, inline='always')
 def _front_dominated(pool, start, size, vec):
-    """Return True when a front vector ``pool[start:start + size]`` is weakly below ``vec``."""
+    """
+    Return True when a front vector ``pool[start:start + size]`` is weakly below ``vec``.
+
+    With two components the front is a staircase (component 0 ascending,
+    component 1 descending): only the last vector with component 0 at most
+    ``vec[0]`` can be below, found by binary search.
+    """
     ncost = vec.shape[0]
+    if size == 0:
+        return False
+    if ncost == 2:
+        lo, hi = start, start + size
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if pool[mid, 0] <= vec[0]:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo > start and pool[lo - 1, 1] <= vec[1]
     for i in range(start, start + size):
         ok = True
         for k in range(ncost):
@@ -245,6 +261,45 @@ def _front_insert(pool, f_start, f_size, f_cap, used, c, vec):
     """Add ``vec`` to the front of ``c``, dropping the vectors it weakly dominates."""
     ncost = vec.shape[0]
     s0, size = f_start[c], f_size[c]
+    if ncost == 2:
+        # The dominated vectors are the run from the first one with component 0 >= vec[0]
+        # while component 1 >= vec[1]; vec goes where the run starts.
+        lo, hi = s0, s0 + size
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if pool[mid, 0] < vec[0]:
+                lo = mid + 1
+            else:
+                hi = mid
+        end = lo
+        while end < s0 + size and pool[end, 1] >= vec[1]:
+            end += 1
+        gone = end - lo
+        if gone == 0 and size == f_cap[c]:
+            cap = max(4, 2 * f_cap[c])
+            ns = used[0]
+            used[0] = ns + cap
+            for i in range(size):
+                pool[ns + i, 0] = pool[s0 + i, 0]
+                pool[ns + i, 1] = pool[s0 + i, 1]
+            lo = ns + (lo - s0)
+            end = ns + (end - s0)
+            f_start[c] = ns
+            f_cap[c] = cap
+            s0 = ns
+        tail = s0 + size
+        if gone == 0:
+            for i in range(tail, lo, -1):
+                pool[i, 0] = pool[i - 1, 0]
+                pool[i, 1] = pool[i - 1, 1]
+        elif gone > 1:
+            for i in range(end, tail):
+                pool[i - gone + 1, 0] = pool[i, 0]
+                pool[i - gone + 1, 1] = pool[i, 1]
+        pool[lo, 0] = vec[0]
+        pool[lo, 1] = vec[1]
+        f_size[c] = size + 1 - gone
+        return
     w = s0
     for i in range(s0, s0 + size):
         gone = True
@@ -328,15 +383,18 @@ def multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_
 
 @numba.njit(cache=True, nogil=True)
 def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a,
-              ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap, fr_used, el_cell, el_vec,
-              el_par, el_mv, el_head, el_older, pause):
+              ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap, fr_used, ef_pool, ef_start,
+              ef_size, ef_cap, ef_used, scratch, el_cell, el_vec, el_par, el_mv, el_head,
+              el_older, pause):
     """
     Settle layers of three or more objectives (see :func:`bi_run`).
 
     Entries of a slot are ``ent_a`` (apex costs), ``ent_r`` (representative) and
     ``ent_i`` (fields ``M_*``); ``tbl[cell, slot]`` is the first entry of a cell
     in a slot, the others follow through ``M_NEXT``.  The front of apex costs of
-    cell ``c`` is ``fr_pool[fr_start[c]:fr_start[c] + fr_size[c]]``.
+    cell ``c`` is ``fr_pool[fr_start[c]:fr_start[c] + fr_size[c]]``; ``ef_*`` is
+    the front of the cost parts of its elements, which tells when an element
+    weakly below a representative can exist (only then are they searched).
     """
     nslot = s_f1.shape[0]
     ncost = cost.shape[0]
@@ -371,14 +429,21 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
             st[NEED_EL] = n_el + m
             code = GROW
             break
-        # Front rows the layer may take: each label may move its cell's block.
+        # Front rows the layer may take: a cell given j vectors may double its block
+        # until it holds size + j, at most 4 (cap + j) + 8 new rows.
         need = fr_used[0]
         for i in range(m):
             c = ent_i[k, i, M_CELL]
             if c >= 0:
-                need += 2 * (fr_cap[c] + 4) + 2 * m
-        if need > fr_pool.shape[0]:
+                scratch[c] += 1
+        for i in range(m):
+            c = ent_i[k, i, M_CELL]
+            if c >= 0 and scratch[c] > 0:
+                need += 4 * (fr_cap[c] + scratch[c]) + 8
+                scratch[c] = 0
+        if need > fr_pool.shape[0] or need - fr_used[0] + ef_used[0] > ef_pool.shape[0]:
             st[NEED_E] = need
+            st[NEED_EL] = need - fr_used[0] + ef_used[0]
             code = GROW_FRONT
             break
         # The live entries of the layer, in (cell, apex costs, r[1:], r[0], move) order.
@@ -564,7 +629,7 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
             # Settle the labels of c in order: reuse an element, else add one.
             for x in range(first, nl):
                 best = -1
-                if _front_dominated(fr_pool, fr_start[c], fr_size[c], lab_r[x, 1:]):
+                if _front_dominated(ef_pool, ef_start[c], ef_size[c], lab_r[x, 1:]):
                     y = el_head[c]
                     while y >= 0:
                         below = True
@@ -585,6 +650,7 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
                     el_older[best] = el_head[c]
                     el_head[c] = best
                     n_el += 1
+                    _front_insert(ef_pool, ef_start, ef_size, ef_cap, ef_used, c, lab_r[x, 1:])
                 lab_e[x] = best
                 _front_insert(fr_pool, fr_start, fr_size, fr_cap, fr_used, c, lab_a[x])
         # Expand every label of the layer (pruned against the updated fronts).
@@ -658,15 +724,14 @@ def _sort_segment(vec, ids, a, b):
 
 
 @numba.njit(cache=True, nogil=True)
-def finish(n, el_cell, el_vec, el_par, flat_of_padded, ncell):
+def finish(n, el_cell, el_vec, el_par, el_mv, flat_of_padded, ncell, proto):
     """
-    Return ``(offsets, out, visible)``: the stored elements by flat cell, sorted.
+    Return ``(offsets, columns, visible, moves)``: the stored elements by flat cell.
 
     Visible: the elements of a cell not weakly dominated by an earlier one in
     lexicographic order (the non-dominated ones; vectors of a cell are
-    distinct); stored: the visible ones and every element on their paths.
-    ``out`` lists the stored element ids in CSR order, ``visible`` the flag
-    of each element id.
+    distinct); stored: the visible ones and every element on their paths,
+    sorted lexicographically per cell.  ``columns`` has the dtype of ``proto``.
     """
     nobj = el_vec.shape[0]
     start = np.zeros(ncell + 1, dtype=np.int64)
@@ -721,13 +786,19 @@ def finish(n, el_cell, el_vec, el_par, flat_of_padded, ncell):
             if stored[by_cell[i]]:
                 m += 1
         offsets[c + 1] = m
-    out = np.empty(m, dtype=np.int64)
+    columns = np.empty((nobj, m), dtype=proto.dtype)
+    vis = np.empty(m, dtype=np.bool_)
+    moves = np.empty(m, dtype=np.uint8)
     m = 0
     for i in range(n):
-        if stored[by_cell[i]]:
-            out[m] = by_cell[i]
+        e = by_cell[i]
+        if stored[e]:
+            for k in range(nobj):
+                columns[k, m] = el_vec[k, e]
+            vis[m] = visible[e]
+            moves[m] = el_mv[e]
             m += 1
-    return offsets, out, visible
+    return offsets, columns, vis, moves
 
 
 @numba.njit(cache=True, nogil=True)

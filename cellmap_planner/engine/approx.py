@@ -12,10 +12,11 @@ vector of a simple path that the database can walk back exactly (a route).
 
 Labels
 ------
-A label at cell ``n`` is a pair (apex ``a``, representative ``r``): ``r`` is
-the vector of one real path from ``n`` (an *element*, below), ``a <= r <=
-(1 + e) a`` componentwise, and ``a`` is a component-wise lower bound of the
-vectors of the paths the label stands for (A*pex, Zhang et al., ICAPS 2022).
+A label at cell ``n`` is a pair (apex ``a``, representative ``r``): ``a`` is a
+component-wise lower bound of the vectors of the paths the label stands for,
+``r`` the vector of one real path from ``n`` (an *element*, below) with ``r <=
+(1 + e) a`` componentwise (A*pex, Zhang et al., ICAPS 2022; ``r`` need not be
+one of the paths ``a`` stands for, nor above ``a``).
 ``e = num / den <= epsilon`` is a rational (``den`` a power of two), so that
 every test ``r <= (1 + e) a`` is exact integer arithmetic: ``r * den <= a *
 (den + num)``.  Extending a label by the move ``n -> m`` backwards (``d =
@@ -90,7 +91,7 @@ import numbers
 
 import numpy as np
 
-from .common import lex_less, storage_dtype
+from .common import index_dtype, lex_less, storage_dtype
 from ..errors import InvalidParameter
 from ..pareto import nondominated_sorted_groups
 
@@ -339,6 +340,9 @@ def _bi_objective(graph, watch, num, den):
     watch.check(els.n)
     ring = _Ring()
     slot = np.full(graph.size, -1, dtype=np.int64)
+    # The least f2 of the elements of each cell: an element weakly below a
+    # representative can only exist where it is not above the representative's f2.
+    emin2 = np.full(graph.size, top, dtype=np.int64)
 
     def expand(f1, cells, a2, eids):
         nb = cells[:, None] + offset
@@ -395,10 +399,9 @@ def _bi_objective(graph, watch, num, den):
                 keep[mark] = ~done[slot[pend[0][mark]]]
                 ring.put(f, _take(pend, np.flatnonzero(keep)))
         slot[cells] = -1
-        prev = g2min[cells].copy()
         g2min[cells] = a2
-        eids = _settle(els, cells, np.vstack([r1, r2]), par, mv, prev < top,
-                       r2 >= prev)
+        eids = _settle(els, cells, np.vstack([r1, r2]), par, mv, r2 >= emin2[cells])
+        np.minimum.at(emin2, els.cell[eids], els.vec[1, eids])
         settled += len(cells)
         expand(f1, cells, a2, eids)
         watch.check(els.n)
@@ -421,7 +424,7 @@ def _first_per_cell(batch):
     return _take(batch, idx)
 
 
-def _settle(els, cells, reps, par, mv, has_old, maybe):
+def _settle(els, cells, reps, par, mv, maybe):
     """
     Give each settled label (cells distinct) its element; return the element ids.
 
@@ -429,7 +432,7 @@ def _settle(els, cells, reps, par, mv, has_old, maybe):
     (``maybe`` marks the labels where one can exist); else add a new element.
     """
     eid = np.full(len(cells), -1, dtype=np.int64)
-    ask = np.flatnonzero(has_old & maybe)
+    ask = np.flatnonzero(maybe)
     if len(ask):
         eid[ask] = els.best_below(cells[ask], reps[:, ask])
     new = np.flatnonzero(eid < 0)
@@ -526,6 +529,9 @@ def _multi_objective(graph, watch, num, den):
     opp = _opposite(graph)
     smax = int(step.max())
     front = _Front(graph, ncost)
+    # The cost parts of the elements: an element weakly below a representative can
+    # only exist where one of them is (then the elements are searched).
+    efront = _Front(graph, ncost)
     els = _Elements(graph, nobj)
     goals = graph.goals
     gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
@@ -642,7 +648,7 @@ def _multi_objective(graph, watch, num, den):
             sel = sel[np.argsort(lab_g[sel])]
             c = lead[lab_g[sel]]
             r = lab_r[:, sel]
-            maybe = front.dominated(c, r[1:])
+            maybe = efront.dominated(c, r[1:])
             eid = np.full(len(sel), -1, dtype=np.int64)
             ask = np.flatnonzero(maybe)
             if len(ask):
@@ -650,6 +656,7 @@ def _multi_objective(graph, watch, num, den):
             new = np.flatnonzero(eid < 0)
             if len(new):
                 eid[new] = els.add(c[new], r[:, new], lab_p[sel][new], lab_m[sel][new])
+                efront.insert(c[new], r[1:, new])
             lab_e[sel] = eid
             front.insert(c, lab_a[:, sel])
         expand(f1, lead[lab_g], lab_a, lab_e)
@@ -679,7 +686,7 @@ class _Pool:
     def grow(self, need):
         if need <= self.cap:
             return
-        cap = max(2 * self.cap, int(need))
+        cap = max(self.cap + self.cap // 2, int(need))
         for name, old in self.arrays.items():
             new = np.empty(old.shape[:-1] + (cap,), dtype=old.dtype)
             new[..., :old.shape[-1]] = old
@@ -689,11 +696,12 @@ class _Pool:
         return self.arrays[name]
 
 
-def _element_pool(graph, nobj, goals, goal_vecs):
+def _element_pool(graph, nobj, goals, goal_vecs, vt=np.int64):
     n_free = int(graph.free.sum())
-    pool = _Pool({'el_cell': (np.int64, None), 'el_vec': (np.int64, nobj),
-                  'el_par': (np.int64, None), 'el_mv': (np.int64, None),
-                  'el_older': (np.int64, None)}, max(1024, 4 * n_free))
+    it = index_dtype(graph)
+    pool = _Pool({'el_cell': (it, None), 'el_vec': (vt, nobj), 'el_par': (np.int64, None),
+                  'el_mv': (np.uint8, None), 'el_older': (np.int64, None)},
+                 max(1024, 2 * n_free))
     g = len(goals)
     pool['el_cell'][:g] = goals
     pool['el_vec'][:, :g] = goal_vecs
@@ -711,40 +719,54 @@ def _slots(graph):
     return g, int(graph.step.max()) // g + 1
 
 
+def _value_dtype(graph):
+    """Return int32 when every objective value of a path (plus one move) fits, else int64."""
+    n_free = int(graph.free.sum())
+    top = max(int(graph.step.max()), int(graph.cost.max()) if graph.cost.size else 0)
+    return np.int32 if top * (n_free + 2) < np.iinfo(np.int32).max else np.int64
+
+
 def _numba_bi(graph, watch, num, den):
-    cost = graph.cost[0].astype(np.int64)
+    vt = _value_dtype(graph)
+    it = index_dtype(graph)
+    cost = graph.cost[0].astype(vt)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
-    opp = _opposite(graph)
+    opp = _opposite(graph).astype(np.uint8)
     g, nslot = _slots(graph)
-    top = np.iinfo(np.int64).max
-    g2min = np.where(graph.receives, top, -1).astype(np.int64)
+    top = np.iinfo(vt).max
+    g2min = np.where(graph.receives, top, -1).astype(vt)
     goals = graph.goals.astype(np.int64)
-    els, el_head = _element_pool(graph, 2, goals,
-                                 np.vstack([np.zeros(len(goals), np.int64), cost[goals]]))
-    ent = np.empty((nslot, max(1024, 8 * len(goals)), 6), dtype=np.int64)
+    els, el_head = _element_pool(graph, 2, goals, np.vstack([np.zeros(len(goals)), cost[goals]]),
+                                 vt)
+    # The pending entries: inline in a (cell, slot) table, and per slot the cells listed.
+    tv = np.empty((graph.size, nslot, 4), dtype=vt)
+    tv[:, :, 0] = top
+    tmv = np.zeros((graph.size, nslot), dtype=np.uint8)
+    emin2 = np.full(graph.size, top, dtype=vt)
+    s_cells = np.empty((nslot, max(1024, 8 * len(goals))), dtype=it)
     s_f1 = np.full(nslot, -1, dtype=np.int64)
     s_n = np.zeros(nslot, dtype=np.int64)
-    tbl = np.full((graph.size, nslot), -1, dtype=np.int32)
-    _nk.bi_seed(goals, cost, offset, step, opp, g, g2min, tbl, s_f1, s_n, ent)
+    _nk.bi_seed(goals, cost, offset, step, opp, g, g2min, top, tv, tmv, s_f1, s_n, s_cells)
     st = np.array([len(goals), 0, 0], dtype=np.int64)
     watch.check(int(st[_nk.N_EL]))
     while True:
         pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
-        code = _nk.bi_run(st, num, den, g2min, cost, offset, step, opp, g, tbl, s_f1, s_n, ent,
+        code = _nk.bi_run(st, num, den, g2min, cost, offset, step, opp, g, top, tv, tmv, s_f1,
+                          s_n, s_cells,
                           *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')), el_head,
-                          els['el_older'], pause)
+                          els['el_older'], emin2, pause)
         if code == _nk.GROW:
             need = int(st[_nk.NEED_E])
-            if need > ent.shape[1]:
-                bigger = np.empty((nslot, max(2 * ent.shape[1], need), 6), dtype=np.int64)
-                bigger[:, :ent.shape[1]] = ent
-                ent = bigger
+            if need > s_cells.shape[1]:
+                bigger = np.empty((nslot, max(2 * s_cells.shape[1], need)), dtype=it)
+                bigger[:, :s_cells.shape[1]] = s_cells
+                s_cells = bigger
             els.grow(int(st[_nk.NEED_EL]))
             continue
         watch.check(int(st[_nk.N_EL]))
         if code == _nk.DONE:
             break
-    del tbl, ent
+    del tv, tmv, s_cells, g2min
     return _numba_finish(graph, els, int(st[_nk.N_EL]))
 
 
@@ -752,7 +774,7 @@ def _numba_multi(graph, watch, num, den):
     ncost = graph.cost.shape[0]
     cost = graph.cost.astype(np.int64)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
-    opp = _opposite(graph)
+    opp = _opposite(graph).astype(np.uint8)
     g, nslot = _slots(graph)
     goals = graph.goals.astype(np.int64)
     gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
@@ -770,6 +792,12 @@ def _numba_multi(graph, watch, num, den):
     fr_size = np.zeros(graph.size, dtype=np.int64)
     fr_cap = np.zeros(graph.size, dtype=np.int64)
     fr_used = np.zeros(1, dtype=np.int64)
+    ef_pool = np.empty_like(fr_pool)
+    ef_start = np.zeros(graph.size, dtype=np.int64)
+    ef_size = np.zeros(graph.size, dtype=np.int64)
+    ef_cap = np.zeros(graph.size, dtype=np.int64)
+    ef_used = np.zeros(1, dtype=np.int64)
+    scratch = np.zeros(graph.size, dtype=np.int64)
     receives = graph.receives
     _nk.multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a, ent_r,
                    ent_i)
@@ -779,8 +807,8 @@ def _numba_multi(graph, watch, num, den):
         pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
         code = _nk.multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1,
                              s_n, ent_a, ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap,
-                             fr_used, *(els[k] for k in ('el_cell', 'el_vec', 'el_par',
-                                                         'el_mv')),
+                             fr_used, ef_pool, ef_start, ef_size, ef_cap, ef_used, scratch,
+                             *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')),
                              el_head, els['el_older'], pause)
         if code == _nk.GROW:
             need = int(st[_nk.NEED_E])
@@ -795,25 +823,32 @@ def _numba_multi(graph, watch, num, den):
             els.grow(int(st[_nk.NEED_EL]))
             continue
         if code == _nk.GROW_FRONT:
-            bigger = np.empty((max(2 * len(fr_pool), int(st[_nk.NEED_E])), ncost),
-                              dtype=np.int64)
-            bigger[:int(fr_used[0])] = fr_pool[:int(fr_used[0])]
-            fr_pool = bigger
+            pools = []
+            for pool, used, need in ((fr_pool, fr_used, _nk.NEED_E),
+                                     (ef_pool, ef_used, _nk.NEED_EL)):
+                if int(st[need]) > len(pool):
+                    bigger = np.empty((max(2 * len(pool), int(st[need])), ncost),
+                                      dtype=np.int64)
+                    bigger[:int(used[0])] = pool[:int(used[0])]
+                    pool = bigger
+                pools.append(pool)
+            fr_pool, ef_pool = pools
             continue
         watch.check(int(st[_nk.N_EL]))
         if code == _nk.DONE:
             break
-    del tbl, ent_a, ent_r, ent_i, fr_pool
+    del tbl, ent_a, ent_r, ent_i, fr_pool, ef_pool
     return _numba_finish(graph, els, int(st[_nk.N_EL]))
 
 
 def _numba_finish(graph, els, n):
-    offsets, out, visible = _nk.finish(n, els['el_cell'], els['el_vec'], els['el_par'],
-                                       graph.flat_of_padded.astype(np.int64),
-                                       graph.height * graph.width)
-    cols = els['el_vec'][:, out]
-    columns = cols.astype(storage_dtype(int(cols.max()) if cols.size else 0))
-    return ApproxStore(offsets, columns, visible[out], els['el_mv'][out].astype(np.uint8))
+    vec = els['el_vec']
+    top = int(vec[:, :n].max()) if n else 0
+    dtype = storage_dtype(top)
+    offsets, columns, visible, moves = _nk.finish(
+        n, els['el_cell'], vec, els['el_par'], els['el_mv'], graph.flat_of_padded,
+        graph.height * graph.width, np.zeros(0, dtype=dtype))
+    return ApproxStore(offsets, columns, visible, moves)
 
 
 # ---------------------------------------------------------------------------- finish

@@ -116,6 +116,10 @@ def _add_plan_parser(subparsers):
     p.add_argument('--diagonal', type=int, default=14, help='length of a diagonal step')
     p.add_argument('--max-labels', type=int, default=None, metavar='N',
                    help='stop the build beyond N stored labels')
+    p.add_argument('--epsilon', type=float, default=0.0, metavar='E',
+                   help='approximate database: for every exact Pareto-optimal vector v it '
+                        'keeps a real route within (1 + E) v in every objective, far fewer '
+                        'labels; no path counts (0: exact)')
     p.add_argument('--no-plots', action='store_true', help='do not draw the two pictures')
     p.set_defaults(func=_plan)
 
@@ -333,7 +337,7 @@ def _plan(args):
         db = build_database(free, costs, goals, straight=args.straight, diagonal=args.diagonal,
                             method=args.method, progress=progress,
                             max_labels=(DEFAULT_MAX_LABELS if args.max_labels is None
-                                        else args.max_labels))
+                                        else args.max_labels), epsilon=args.epsilon)
     finally:
         progress.done()
     t0 = time.perf_counter()
@@ -350,11 +354,16 @@ def _plan(args):
         text = '; '.join(f'({x:g}, {y:g}) m = cell ({r}, {c})'
                          for (r, c), (x, y) in zip(cells, xy(cells)))
         out.write(f'{role}: {text}\n')
-    out.write(f'database: {db.num_labels} labels in {db.build_seconds:.2f} s ({db.method}); '
-              f'query {query_seconds:.3f} s\n')
-    total = sum(q.counts)
+    kind = '' if db.exact else f', epsilon {db.epsilon:g} (+{db.num_support} support)'
+    out.write(f'database: {db.num_labels} labels{kind} in {db.build_seconds:.2f} s '
+              f'({db.method}); query {query_seconds:.3f} s\n')
+    total = None if q.counts is None else sum(q.counts)
     if len(q.front) == 0:
         out.write('no path: the start cannot reach the goal set\n')
+    elif total is None:
+        out.write(f'approximate Pareto front: {len(q.front)} vectors (every exact one within '
+                  f'a factor {1 + db.epsilon:g}), {int(q.coverage.sum())} cells covered\n\n')
+        _print_table(out, q.front, length_m, None, names)
     else:
         out.write(f'Pareto front: {len(q.front)} vectors, {total} optimal paths, '
                   f'{int(q.coverage.sum())} cells covered\n\n')
@@ -372,14 +381,15 @@ def _plan(args):
         'length_unit': 'length = sum of steps (straight/diagonal); metres = length * '
                        'resolution / straight',
         'method': db.method,
+        'epsilon': db.epsilon,
         'num_labels': db.num_labels,
         'build_seconds': db.build_seconds,
         'goals': {'cells': [list(c) for c in goals], 'xy': [list(p) for p in xy(goals)]},
         'start': {'cells': [list(c) for c in starts], 'xy': [list(p) for p in xy(starts)]},
         'front': q.front.tolist(),
         'length_m': length_m,
-        'counts': [int(c) for c in q.counts],
-        'total_paths': int(total),
+        'counts': None if total is None else [int(c) for c in q.counts],
+        'total_paths': None if total is None else int(total),
         'coverage_cells': int(q.coverage.sum()),
         'routes': [{'cells': route.tolist(), 'xy': [list(p) for p in xy(route)]}
                    for route in q.routes],
@@ -404,9 +414,9 @@ def _world_points(grid):
 
 
 def _print_table(out, front, length_m, counts, names):
-    headers = ['#', 'length [m]'] + names + ['paths']
+    headers = ['#', 'length [m]'] + names + ([] if counts is None else ['paths'])
     rows = [[str(i + 1), f'{length_m[i]:.3f}'] + [str(int(v)) for v in front[i, 1:]]
-            + [str(int(counts[i]))] for i in range(len(front))]
+            + ([] if counts is None else [str(int(counts[i]))]) for i in range(len(front))]
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(headers)]
     out.write('  '.join(h.rjust(w) for h, w in zip(headers, widths)) + '\n')
     for row in rows:
@@ -418,16 +428,21 @@ def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names
     ox, oy, yaw = grid.origin
     # The picture's axes are the grid's own; with a rotated origin they are labelled in cells.
     frame = (ox, oy, grid.resolution) if yaw == 0.0 else None
-    total = sum(q.counts)
+    if q.counts is None:
+        what = 'vectors of an approximate front'
+    else:
+        what = f'Pareto-optimal vectors, {sum(q.counts)} paths'
+
     routes_png = plot_routes(
         os.path.join(folder, 'routes.png'), free, costs, q.routes, coverage=q.coverage,
         goals=goals, start=starts, frame=frame,
-        title=f'{os.path.basename(name)}: {len(q.front)} Pareto-optimal vectors, '
-              f'{total} paths')
+        title=f'{os.path.basename(name)}: {len(q.front)} {what}')
     pts = q.front.astype(np.float64)
     if len(pts):
         pts[:, 0] = length_m
-    front_png = plot_front(os.path.join(folder, 'front.png'), pts, q.counts,
+    # An approximate front has no counts: every point is drawn as one path.
+    counts = q.counts if q.counts is not None else [1] * len(q.front)
+    front_png = plot_front(os.path.join(folder, 'front.png'), pts, counts,
                            labels=['length [m]'] + names)
     return [routes_png, front_png]
 

@@ -331,3 +331,28 @@ def test_damaged_approximate_file_is_refused(tmp_path):
         np.savez(tmp_path / 'b.npz', digest=np.array(storage.file_digest(arrays)), **arrays)
         with pytest.raises(CorruptDatabase):
             ParetoDatabase.load(tmp_path / 'b.npz')
+
+
+# ---------------------------------------------------------------------------- command line
+
+def test_cli_plan_with_epsilon(tmp_path, capsys):
+    import json
+    from cellmap_planner.io.demo_world import load_demo_world
+    from cellmap_planner.tools import cli
+    world = load_demo_world()
+    code = cli.main(['plan', '--epsilon', '0.05', '--out', str(tmp_path), '--no-plots'])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert 'epsilon 0.05' in out and 'approximate Pareto front' in out
+    doc = json.loads((tmp_path / 'front.json').read_text())
+    assert doc['epsilon'] == 0.05 and doc['counts'] is None and doc['total_paths'] is None
+    exact = build_database(world.free, world.cost, [world.goal_cell])
+    front = np.array(doc['front'])
+    for route, vector in zip(doc['routes'], doc['front']):
+        assert reference.walk_route(world.free, world.cost, [world.goal_cell],
+                                    np.array(route['cells']),
+                                    start=[world.start_cell]) == tuple(vector)
+    for v in exact.front(world.start_cell).tolist():
+        assert (front <= (1 + Fraction(0.05)) * np.array(v, dtype=object)).all(axis=1).any()
+    assert cli.main(['plan', '--epsilon', '-1', '--out', str(tmp_path), '--no-plots']) == 2
+    assert 'epsilon' in capsys.readouterr().err
