@@ -329,18 +329,17 @@ def _front_insert(pool, f_start, f_size, f_cap, used, c, vec):
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _cand_less(a_a, a_r, a_mv, b_a, b_r, b_mv):
-    """Return True when candidate a sorts before b: (apex costs, r[1:], r[0], move)."""
-    for k in range(a_a.shape[0]):
-        if a_a[k] != b_a[k]:
-            return a_a[k] < b_a[k]
-    nobj = a_r.shape[0]
-    for k in range(1, nobj):
-        if a_r[k] != b_r[k]:
-            return a_r[k] < b_r[k]
-    if a_r[0] != b_r[0]:
-        return a_r[0] < b_r[0]
-    return a_mv < b_mv
+def _entry_less(ent_a, ent_r, ent_i, k, e, f):
+    """Return True when entry e of slot k sorts before entry f: (apex costs, r[1:], r[0], move)."""
+    for a in range(ent_a.shape[2]):
+        if ent_a[k, e, a] != ent_a[k, f, a]:
+            return ent_a[k, e, a] < ent_a[k, f, a]
+    for a in range(1, ent_r.shape[2]):
+        if ent_r[k, e, a] != ent_r[k, f, a]:
+            return ent_r[k, e, a] < ent_r[k, f, a]
+    if ent_r[k, e, 0] != ent_r[k, f, 0]:
+        return ent_r[k, e, 0] < ent_r[k, f, 0]
+    return ent_i[k, e, M_MV] < ent_i[k, f, M_MV]
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
@@ -350,6 +349,85 @@ def _key_less(x, y):
         if x[k] != y[k]:
             return x[k] < y[k]
     return x[0] < y[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def _layer_order(ent_a, ent_r, ent_i, k, idx):
+    """
+    Return ``idx`` sorted by (cell, apex costs, r[1:], r[0], move) of the entries of slot k.
+
+    One sort of a packed (cell, apex costs) key when it fits int64, else one
+    stable sort per key; entries equal in that key (rare) are then ordered
+    by the rest with an insertion sort.
+    """
+    n = idx.shape[0]
+    ncost = ent_a.shape[2]
+    if n == 0:
+        return idx
+    lo = np.empty(ncost, dtype=np.int64)
+    hi = np.empty(ncost, dtype=np.int64)
+    top = 0
+    for a in range(ncost):
+        lo[a] = ent_a[k, idx[0], a]
+        hi[a] = lo[a]
+    for i in range(n):
+        e = idx[i]
+        if ent_i[k, e, M_CELL] > top:
+            top = ent_i[k, e, M_CELL]
+        for a in range(ncost):
+            v = ent_a[k, e, a]
+            if v < lo[a]:
+                lo[a] = v
+            elif v > hi[a]:
+                hi[a] = v
+    span = float(top) + 1.0
+    for a in range(ncost):
+        span *= float(hi[a] - lo[a] + 1)
+    keys = np.empty(n, dtype=np.int64)
+    if span < 4.0e18:
+        for i in range(n):
+            e = idx[i]
+            key = np.int64(ent_i[k, e, M_CELL])
+            for a in range(ncost):
+                key = key * (hi[a] - lo[a] + 1) + (ent_a[k, e, a] - lo[a])
+            keys[i] = key
+        order = np.argsort(keys)
+        idx = idx[order]
+        keys = keys[order]
+    else:
+        for a in range(ncost - 1, -1, -1):
+            for i in range(n):
+                keys[i] = ent_a[k, idx[i], a]
+            idx = idx[np.argsort(keys, kind='mergesort')]
+        for i in range(n):
+            keys[i] = ent_i[k, idx[i], M_CELL]
+        idx = idx[np.argsort(keys, kind='mergesort')]
+        # Runs of equal (cell, apex costs): mark them by a key that changes between runs.
+        run = 0
+        for i in range(n):
+            if i > 0:
+                e, f = idx[i], idx[i - 1]
+                same = ent_i[k, e, M_CELL] == ent_i[k, f, M_CELL]
+                for a in range(ncost):
+                    same = same and ent_a[k, e, a] == ent_a[k, f, a]
+                if not same:
+                    run += 1
+            keys[i] = run
+    # Within a run of equal keys: by (r[1:], r[0], move).
+    i = 0
+    while i < n:
+        j = i + 1
+        while j < n and keys[j] == keys[i]:
+            j += 1
+        for x in range(i + 1, j):
+            z = idx[x]
+            w = x - 1
+            while w >= i and _entry_less(ent_a, ent_r, ent_i, k, z, idx[w]):
+                idx[w + 1] = idx[w]
+                w -= 1
+            idx[w + 1] = z
+        i = j
+    return idx
 
 
 @numba.njit(cache=True, nogil=True)
@@ -410,6 +488,9 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
     lr = np.empty(nobj, dtype=np.int64)
     ma = np.empty(nobj, dtype=np.int64)
     na = np.empty(ncost, dtype=np.int64)
+    va = np.empty(ncost, dtype=np.int64)
+    vr = np.empty(nobj, dtype=np.int64)
+    vb = np.empty(nobj, dtype=np.int64)
     while True:
         f1 = -1
         k = -1
@@ -454,28 +535,12 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
             if c < 0:
                 continue
             tbl[c, k] = -1
-            if not _front_dominated(fr_pool, fr_start[c], fr_size[c], ent_a[k, i]):
+            for a in range(ncost):
+                va[a] = ent_a[k, i, a]
+            if not _front_dominated(fr_pool, fr_start[c], fr_size[c], va):
                 idx[n] = i
                 n += 1
-        idx = idx[:n]
-        keys = np.empty(n, dtype=np.int64)
-        for i in range(n):
-            keys[i] = ent_i[k, idx[i], M_MV]
-        idx = idx[np.argsort(keys, kind='mergesort')]
-        for i in range(n):
-            keys[i] = ent_r[k, idx[i], 0]
-        idx = idx[np.argsort(keys, kind='mergesort')]
-        for a in range(nobj - 1, 0, -1):
-            for i in range(n):
-                keys[i] = ent_r[k, idx[i], a]
-            idx = idx[np.argsort(keys, kind='mergesort')]
-        for a in range(ncost - 1, -1, -1):
-            for i in range(n):
-                keys[i] = ent_a[k, idx[i], a]
-            idx = idx[np.argsort(keys, kind='mergesort')]
-        for i in range(n):
-            keys[i] = ent_i[k, idx[i], M_CELL]
-        idx = idx[np.argsort(keys, kind='mergesort')]
+        idx = _layer_order(ent_a, ent_r, ent_i, k, idx[:n])
         # The other pending slots, by increasing f1: the order of the pulls.
         npo = 0
         for j in range(nslot):
@@ -540,7 +605,9 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
                 if mine or theirs:
                     for a in range(ncost):
                         la[a] = ma[a + 1]
-                    if theirs and (_key_less(ent_r[k, e], lr) or not mine):
+                    for a in range(nobj):
+                        vr[a] = ent_r[k, e, a]
+                    if theirs and (_key_less(vr, lr) or not mine):
                         for a in range(nobj):
                             lr[a] = ent_r[k, e, a]
                         lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
@@ -574,9 +641,7 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
                 for y in range(1, np_):
                     z = pend[y]
                     w = y - 1
-                    while w >= 0 and _cand_less(ent_a[kk, z], ent_r[kk, z], ent_i[kk, z, M_MV],
-                                                ent_a[kk, pend[w]], ent_r[kk, pend[w]],
-                                                ent_i[kk, pend[w], M_MV]):
+                    while w >= 0 and _entry_less(ent_a, ent_r, ent_i, kk, z, pend[w]):
                         pend[w + 1] = pend[w]
                         w -= 1
                     pend[w + 1] = z
@@ -607,7 +672,9 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
                             gone = True
                             for a in range(ncost):
                                 la[a] = ma[a + 1]
-                            if theirs and (_key_less(ent_r[kk, q], lr) or not mine):
+                            for a in range(nobj):
+                                vr[a] = ent_r[kk, q, a]
+                            if theirs and (_key_less(vr, lr) or not mine):
                                 for a in range(nobj):
                                     lr[a] = ent_r[kk, q, a]
                                 lpar, lmv = ent_i[kk, q, M_PAR], ent_i[kk, q, M_MV]
@@ -629,15 +696,21 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
             # Settle the labels of c in order: reuse an element, else add one.
             for x in range(first, nl):
                 best = -1
-                if _front_dominated(ef_pool, ef_start[c], ef_size[c], lab_r[x, 1:]):
+                for a in range(ncost):
+                    va[a] = lab_r[x, a + 1]
+                if _front_dominated(ef_pool, ef_start[c], ef_size[c], va):
                     y = el_head[c]
                     while y >= 0:
                         below = True
                         for a in range(nobj):
-                            if el_vec[a, y] > lab_r[x, a]:
+                            vr[a] = el_vec[a, y]
+                            if vr[a] > lab_r[x, a]:
                                 below = False
-                                break
-                        if below and (best < 0 or _key_less(el_vec[:, y], el_vec[:, best])):
+                        if below and best >= 0:
+                            for a in range(nobj):
+                                vb[a] = el_vec[a, best]
+                            below = _key_less(vr, vb)
+                        if below:
                             best = y
                         y = el_older[y]
                 if best < 0:
@@ -650,9 +723,11 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
                     el_older[best] = el_head[c]
                     el_head[c] = best
                     n_el += 1
-                    _front_insert(ef_pool, ef_start, ef_size, ef_cap, ef_used, c, lab_r[x, 1:])
+                    _front_insert(ef_pool, ef_start, ef_size, ef_cap, ef_used, c, va)
                 lab_e[x] = best
-                _front_insert(fr_pool, fr_start, fr_size, fr_cap, fr_used, c, lab_a[x])
+                for a in range(ncost):
+                    va[a] = lab_a[x, a]
+                _front_insert(fr_pool, fr_start, fr_size, fr_cap, fr_used, c, va)
         # Expand every label of the layer (pruned against the updated fronts).
         for d in range(8):
             ks[d] = ((f1 + step[d]) // g) % nslot
@@ -723,6 +798,33 @@ def _sort_segment(vec, ids, a, b):
     ids[a:b] = order
 
 
+@numba.njit(cache=True, nogil=True, inline='always')
+def _stair_add(stair, ns, v):
+    """Add the 2-vector ``v`` (not dominated) to the staircase ``stair[:ns]``; return its size."""
+    lo, hi = 0, ns
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if stair[mid, 0] < v[0]:
+            lo = mid + 1
+        else:
+            hi = mid
+    end = lo
+    while end < ns and stair[end, 1] >= v[1]:
+        end += 1
+    gone = end - lo
+    if gone == 0:
+        for i in range(ns, lo, -1):
+            stair[i, 0] = stair[i - 1, 0]
+            stair[i, 1] = stair[i - 1, 1]
+    elif gone > 1:
+        for i in range(end, ns):
+            stair[i - gone + 1, 0] = stair[i, 0]
+            stair[i - gone + 1, 1] = stair[i, 1]
+    stair[lo, 0] = v[0]
+    stair[lo, 1] = v[1]
+    return ns + 1 - gone
+
+
 @numba.njit(cache=True, nogil=True)
 def finish(n, el_cell, el_vec, el_par, el_mv, flat_of_padded, ncell, proto):
     """
@@ -746,6 +848,7 @@ def finish(n, el_cell, el_vec, el_par, el_mv, flat_of_padded, ncell, proto):
         by_cell[fill[c]] = e
         fill[c] += 1
     visible = np.zeros(n, dtype=np.bool_)
+    stair = np.empty((16, 2), dtype=el_vec.dtype)
     for c in range(ncell):
         a, b = start[c], start[c + 1]
         if b == a:
@@ -758,6 +861,20 @@ def finish(n, el_cell, el_vec, el_par, el_mv, flat_of_padded, ncell, proto):
                 if el_vec[1, e] < low:
                     visible[e] = True
                     low = el_vec[1, e]
+            continue
+        if nobj == 3:
+            # In lexicographic order an element is dominated exactly when the cost parts
+            # of an earlier visible one are weakly below its own: a staircase of them.
+            if stair.shape[0] < b - a:
+                stair = np.empty((2 * (b - a), 2), dtype=el_vec.dtype)
+            ns = 0
+            for i in range(a, b):
+                e = by_cell[i]
+                v = el_vec[1:, e]
+                if _front_dominated(stair, 0, ns, v):
+                    continue
+                visible[e] = True
+                ns = _stair_add(stair, ns, v)
             continue
         for i in range(a, b):
             e = by_cell[i]
