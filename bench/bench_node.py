@@ -16,6 +16,12 @@ domain of its own and prints its figures:
 * ``storm``: goal changes at random times while requests keep coming
   (``ros_harness.run_storm``): stale answers, builds and cancelled builds,
   threads and RSS before/after;
+* ``live``: a cost grid that changes every second on an N x N map (400 by
+  default, builds with the numba kernels) while requests keep coming:
+  answers per second, latency p50/p99, builds and cancelled builds (a
+  cost-only update never cancels one), how old the cost grid of an answer
+  was; a sample of the answers is checked against the library database of
+  the very cost grid each names (its inputs tag);
 * ``load``: two client nodes (two processes) send requests at a fixed total
   rate for a fixed time against the ready demo database: every request
   answered?  latency p50/p99/max, and RSS and threads of the node over time.
@@ -26,7 +32,7 @@ domain of its own and prints its figures:
 Every answer is checked against the library (routes re-walked by
 ``common.walk_route``).
 
-Run:  python bench/bench_node.py [warmup restart fuzz storm load] [--duration 60] ...
+Run:  python bench/bench_node.py [warmup restart fuzz storm live load] [--duration 60] ...
 """
 
 import argparse
@@ -51,7 +57,7 @@ from ros_harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa
                          PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
                          run_storm, terrain_world, World)
 
-PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'load')
+PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
 # Waits of this benchmark [s]: a cold numba compile on a loaded machine takes a while.
 LONG = 300.0
@@ -245,6 +251,136 @@ def bench_storm(args, domain, work):
     return result
 
 
+# --------------------------------------------------------------------------- live cost grid
+
+def bench_live(args, domain, work):
+    from cellmap_planner.ros.node import front_exact_counts, front_inputs
+    from cellmap_planner.service import parse_inputs
+    from std_msgs.msg import Float64MultiArray
+
+    n = args.live_size
+    print(f'\n== live: a cost grid changing every {args.live_period:g} s on a {n} x {n} map, '
+          f'{args.live_rate:g} path_request/s for {args.live_seconds:g} s')
+    world = terrain_world(n, seed=args.seed + 40, obstacle_p=0.05)
+    goal = (n // 2, n - 3)
+    rng = np.random.default_rng(args.seed + 41)
+    proc = PlannerProcess(domain, work / 'live', parameters=dict(
+        BASE, max_queued_requests=1000)).start()
+    costs = {0: world.cost}             # cost_map stamp (sec) -> cost grid
+    sent = {}                           # request stamp -> (start, time sent)
+    fronts, received = [], {}           # fronts in arrival order; stamp -> time complete
+    answers = RawAnswers(world.geometry)
+    try:
+        # Answers arrive as bytes (paths, markers): the client measures the node, not rclpy.
+        with GraphClient(domain, raw_answers=True) as c:
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
+                                       QoSProfile(depth=1000,
+                                                  reliability=ReliabilityPolicy.RELIABLE))
+            c.wait_for_planner(proc, timeout=LONG)
+            # The default fast path: wait for the compiled kernels (a child compiles them).
+            _, warm = c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
+                                        or 'unavailable' in v.get('kernel', ''), 0, LONG,
+                                        'the numba kernels', proc)
+            values = publish_world(c, proc, world, goal)
+            first_build = float(values['build_seconds'])
+            db = world.database([goal])
+            near = [cell for cell in world.free_cells() if cell != goal
+                    and 40 <= abs(cell[1] - goal[1]) <= 120 and len(db.front(cell))]
+            starts = [near[i] for i in rng.choice(len(near), min(50, len(near)), replace=False)]
+            t0 = time.monotonic()
+            next_cost = next_request = t0
+            k = 0
+
+            def collect():
+                c.drain()
+                answers.take(c)
+                now = time.monotonic()
+                for stamp in sent:
+                    if stamp not in received and answers.complete(stamp):
+                        received[stamp] = now
+
+            while time.monotonic() - t0 < args.live_seconds:
+                now = time.monotonic()
+                if now >= next_cost:
+                    # Inflation around a moving obstacle: a patch of the grid costs more.
+                    k += 1
+                    cost = world.cost.copy()
+                    r, col = (int(v) for v in rng.integers(0, n - 30, 2))
+                    cost[r:r + 30, col:col + 30] = np.minimum(cost[r:r + 30, col:col + 30] + 40,
+                                                              100)
+                    msg = World(world.occupancy, cost, world.resolution, world.origin).cost_msg()
+                    msg.header.stamp.sec = 10_000 + k
+                    costs[10_000 + k] = cost
+                    c.publish_grid('cost_map', msg)
+                    next_cost += args.live_period
+                if now >= next_request:
+                    start = starts[len(sent) % len(starts)]
+                    stamp, _ = c.send_request(*world.centre(start))
+                    sent[stamp] = (start, time.monotonic())
+                    next_request += 1.0 / args.live_rate
+                c.executor.spin_once(timeout_sec=0.002)
+                collect()
+            t_end = time.monotonic()
+            deadline = t_end + LONG
+            while len(received) < len(sent) and time.monotonic() < deadline:
+                c.executor.spin_once(timeout_sec=0.01)
+                collect()
+            c.spin_for(0.5)
+            values = c.last_values()
+            builds = [float(kv.value) for st in c.statuses for kv in st.values
+                      if kv.key == 'build_seconds' and kv.value]
+    finally:
+        code = proc.stop()
+    # Each answer goes out (front, paths, markers) under the service's lock: the i-th front
+    # belongs to the i-th markers array (indexed in arrival order).
+    order = list(answers.routes)
+    lat = [(received[s] - sent[s][1]) * 1e3 for s in sent if s in received]
+    in_time = [s for s in sent if received.get(s, float('inf')) <= t_end]
+    used = [parse_inputs(front_inputs(f)).get('cost_map') for f in fronts]
+
+    def published_at(t):
+        """Return the number of the latest cost grid published before time ``t``."""
+        return min(k, int((t - t0) / args.live_period) + 1)
+
+    behind = [max(0, published_at(received[s]) - max(0, u.sec - 10_000))
+              for s, u in zip(order, used) if u is not None and s in received]
+    library = {}
+    checked = 0
+    step = max(1, len(order) // max(1, args.live_check))
+    for stamp, front in list(zip(order, fronts))[::step]:
+        start = sent[stamp][0]
+        sec = parse_inputs(front_inputs(front))['cost_map'].sec
+        if sec not in library:
+            library[sec] = build_database_of(world, costs[sec], goal)
+        free, cost, ref = library[sec]
+        walked = [walk_route(free, cost, [goal], answers.cells(p), start=start)
+                  for p in answers.paths[stamp]]
+        if walked != [tuple(int(v) for v in row) for row in ref.front(start)] \
+                or front_exact_counts(front) != ref.path_counts(start):
+            raise RuntimeError(f'live: the answer to {stamp} from {start} differs from the '
+                               f'library database of cost grid {sec}')
+        checked += 1
+    print(f'  cost grids published: {k}; first build {first_build:.2f} s ({warm["kernel"]}), '
+          f'builds {values["builds"]}, cancelled {values["cancelled_builds"]}, build time '
+          f'p50 {percentile(builds, 50):.2f} s, max {max(builds, default=float("nan")):.2f} s')
+    print(f'  requests: {len(sent)} sent, {len(received)} answered, '
+          f'{len(in_time) / args.live_seconds:.1f} answers/s while the cost grid changed; '
+          f'{checked} checked against the library database of the cost grid they name')
+    print(f'  latency [ms]: p50 {percentile(lat, 50):.1f}, p99 {percentile(lat, 99):.1f}, '
+          f'max {max(lat, default=float("nan")):.1f}')
+    print(f'  cost grid of an answer: p50 {percentile(behind, 50):.0f}, max '
+          f'{max(behind, default=0)} updates behind the latest published when it arrived')
+    print(f'  crashes: {0 if code == 0 else 1}')
+    return lat
+
+
+def build_database_of(world, cost, goal):
+    """Return ``(free, cost, library database)`` of ``world`` with another cost grid."""
+    grid = World(world.occupancy, cost, world.resolution, world.origin)
+    return grid.free(), grid.cost, grid.database([goal])
+
+
 # --------------------------------------------------------------------------- load
 
 def load_client(argv):
@@ -405,7 +541,8 @@ def bench_load(args, domain, work):
     starts = [cells[i] for i in rng.choice(len(cells), min(500, len(cells)), replace=False)]
     folder = Path(tempfile.mkdtemp(prefix='load-', dir=work))
     (folder / 'starts.json').write_text(json.dumps(starts))
-    proc = PlannerProcess(domain, work / 'load', parameters={'diagnostics_period': 1.0}).start()
+    proc = PlannerProcess(domain, work / 'load', parameters={'diagnostics_period': 1.0,
+                                                             'map_yaml': 'demo'}).start()
     clients = []
     samples = []
     try:
@@ -517,6 +654,13 @@ def main(argv=None):
     ap.add_argument('--storm-rate', type=float, default=10.0, help='requests/s in the storm')
     ap.add_argument('--storm-size', type=int, default=200)
     ap.add_argument('--restart-size', type=int, default=300)
+    ap.add_argument('--live-size', type=int, default=400, help='live: map side [cells]')
+    ap.add_argument('--live-period', type=float, default=1.0,
+                    help='live: seconds between cost grids')
+    ap.add_argument('--live-rate', type=float, default=20.0, help='live: requests/s')
+    ap.add_argument('--live-seconds', type=float, default=30.0, help='live: duration [s]')
+    ap.add_argument('--live-check', type=int, default=20,
+                    help='live: answers checked against the library')
     ap.add_argument('--kind', default='get_plan', choices=['get_plan', 'path_request'])
     ap.add_argument('--rate', type=float, default=50.0, help='load requests/s, both clients')
     ap.add_argument('--duration', type=float, default=60.0, help='load duration [s]')

@@ -23,6 +23,7 @@ routes of the front); exact path counts are not available there
 """
 
 from dataclasses import dataclass
+import os
 import threading
 import time
 
@@ -36,8 +37,8 @@ from .graph import GridGraph
 from .grid import as_cells, validate_problem
 from .pareto import lex_order, nondominated_mask
 
-__all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'build_database',
-           'database_fingerprint']
+__all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'available_cores',
+           'build_database', 'database_fingerprint']
 
 #: Default limit on the number of stored labels: about 1.6 GB of database and
 #: a few GB at the peak of a build, comfortable on a machine with 8 GB or more.
@@ -73,6 +74,14 @@ class ParetoQuery:
     coverage: np.ndarray
 
 
+def available_cores():
+    """Return the number of cores this process may run on (its CPU affinity where known)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def database_fingerprint(free, costs, goals, straight=10, diagonal=14, epsilon=0.0):
     """Return the fingerprint a database built from these inputs carries."""
     fingerprint = validate_problem(free, costs, goals, straight, diagonal).fingerprint()
@@ -81,7 +90,7 @@ def database_fingerprint(free, costs, goals, straight=10, diagonal=14, epsilon=0
 
 def build_database(free, costs, goals, *, straight=10, diagonal=14, method='label_setting',
                    max_labels=DEFAULT_MAX_LABELS, cancel=None, progress=None, kernel='auto',
-                   epsilon=0.0):
+                   threads=None, max_bytes=None, epsilon=0.0):
     """
     Build the global Pareto database of a grid map for a goal set.
 
@@ -113,13 +122,25 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         Engine of the label-setting build and of the queries: the compiled
         numba kernels (``'auto'`` when numba imports) or the numpy ones.
         The iterative method always runs in numpy.
+    threads : int, optional
+        Threads the build may use (default: every core this process may run
+        on).  The compiled two-objective build splits each layer over them;
+        the other builds, and small maps, use one.  The database is the same
+        for any number of threads.
+    max_bytes : int, optional
+        Memory budget of the database [bytes]: labels plus index, as
+        :attr:`ParetoDatabase.nbytes` counts them (default: no budget; the
+        build itself peaks at about 1.2 times that with the compiled
+        two-objective build).  A build that would pass it stops with
+        :class:`~cellmap_planner.errors.DatabaseTooLarge` before it
+        allocates the database, saying how large it would be.
     epsilon : float
         ``0``: the exact database.  ``> 0``: an approximate one, for every
         free cell and every exact Pareto-optimal vector ``v`` holding the
         vector ``u`` of a real path with ``u[i] <= (1 + epsilon) * v[i]`` in
         every objective (see :mod:`cellmap_planner.engine.approx`); needs
-        ``method='label_setting'``.  ``max_labels`` then bounds the vectors
-        the build creates.
+        ``method='label_setting'`` and builds on one thread.  ``max_labels``
+        then bounds the vectors the build creates.
 
     Returns
     -------
@@ -132,6 +153,15 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     if isinstance(max_labels, bool) or not isinstance(max_labels, (int, np.integer)) \
             or max_labels < 1:
         raise InvalidParameter(f'max_labels: expected a positive integer, got {max_labels!r}')
+    if threads is None:
+        threads = available_cores()
+    elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise InvalidParameter(f'threads: expected a positive integer or None, got {threads!r}')
+    if max_bytes is not None and (isinstance(max_bytes, bool)
+                                  or not isinstance(max_bytes, (int, np.integer))
+                                  or max_bytes < 1):
+        raise InvalidParameter(f'max_bytes: expected a positive integer (bytes) or None, got '
+                               f'{max_bytes!r}')
     for name, fn in (('cancel', cancel), ('progress', progress)):
         if fn is not None and not callable(fn):
             raise InvalidParameter(f'{name}: expected a callable or None, got {fn!r}')
@@ -141,8 +171,13 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
                                f'method=label_setting, got {method!r}')
     engine = get_engine(kernel)
     t0 = time.perf_counter()
+    h, w = problem.shape
+    watch = Watch(int(max_labels), cancel, progress,
+                  max_bytes=None if max_bytes is None else int(max_bytes),
+                  label_bytes=4 * problem.num_objectives, fixed_bytes=8 * (h * w + 1))
+    # Refused before anything is allocated when the index and the goals' labels pass it.
+    watch.check(len(problem.goals))
     graph = GridGraph(problem)
-    watch = Watch(int(max_labels), cancel, progress)
     if epsilon > 0:
         store = approx.build(graph, watch, epsilon, engine.name)
         if progress is not None:
@@ -150,8 +185,10 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         return ParetoDatabase(problem, store.offsets, store.columns, method=method,
                               build_seconds=time.perf_counter() - t0, kernel=engine.name,
                               epsilon=epsilon, visible=store.visible, moves=store.moves)
-    build = engine.build if method == 'label_setting' else iterative
-    offsets, columns = build(graph, watch)
+    if method == 'label_setting':
+        offsets, columns = engine.build(graph, watch, threads=int(threads))
+    else:
+        offsets, columns = iterative(graph, watch)
     if progress is not None:
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
@@ -365,15 +402,15 @@ class ParetoDatabase:
                 f'path_counts: this database is approximate (epsilon={self._epsilon:g}); its '
                 'vectors are those of representative paths, exact counts exist only for an '
                 'exact database (epsilon=0)')
-        roots, dag = self._explore(self._start_cells(start))
-        return [] if dag is None else self._counts(roots, dag)
+        roots, answer = self._answer(self._start_cells(start), counts=True)
+        return [] if answer is None else self._counts(roots, answer)
 
     def routes(self, start):
         """Return one route per front row: int64 arrays (L, 2) of ``(row, col)``."""
         if self._store is not None:
             return self._approx_routes(self._start_cells(start))[1]
-        roots, dag = self._explore(self._start_cells(start))
-        return [] if dag is None else self._routes(roots, dag)
+        roots, answer = self._answer(self._start_cells(start), routes=True)
+        return [] if answer is None else answer.routes
 
     def coverage(self, start):
         """
@@ -383,8 +420,8 @@ class ParetoDatabase:
         """
         if self._store is not None:
             return self._route_coverage(self._approx_routes(self._start_cells(start))[1])
-        roots, dag = self._explore(self._start_cells(start))
-        return self._coverage(dag)
+        roots, answer = self._answer(self._start_cells(start), coverage=True)
+        return self._coverage(answer)
 
     def query(self, start):
         """Return front, path counts, routes and coverage of ``start`` as a ParetoQuery."""
@@ -397,13 +434,13 @@ class ParetoDatabase:
             for array in (result.start, result.front, result.coverage) + result.routes:
                 array.setflags(write=False)
             return result
-        roots, dag = self._explore(starts)
+        roots, answer = self._answer(starts, counts=True, routes=True, coverage=True)
         cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
-        if dag is None:
+        if answer is None:
             counts, routes = (), ()
         else:
-            counts, routes = tuple(self._counts(roots, dag)), tuple(self._routes(roots, dag))
-        result = ParetoQuery(cells, roots.front, counts, routes, self._coverage(dag))
+            counts, routes = tuple(self._counts(roots, answer)), tuple(answer.routes)
+        result = ParetoQuery(cells, roots.front, counts, routes, self._coverage(answer))
         for array in (result.start, result.front, result.coverage) + result.routes:
             array.setflags(write=False)
         return result
@@ -429,6 +466,7 @@ class ParetoDatabase:
             coverage[route[:, 0], route[:, 1]] = True
         return coverage
 
+
     def _get_graph(self):
         with self._graph_lock:
             if self._graph is None:
@@ -450,36 +488,37 @@ class ParetoDatabase:
         new_row[1:] = (vals[1:] != vals[:-1]).any(axis=1)
         return _Roots(vals[new_row], ids, np.cumsum(new_row) - 1)
 
-    def _explore(self, starts):
-        """Return ``(roots, dag)``: the roots and the DAG below them (None: empty front)."""
+    def _answer(self, starts, counts=False, routes=False, coverage=False):
+        """
+        Return ``(roots, answer)``: the roots and what the engine found below them.
+
+        ``answer`` (:class:`~cellmap_planner.engine.common.Answer`) is None
+        for an empty front.  Routes are asked from the first root of each
+        front row.
+        """
         roots = self._roots(starts)
         if len(roots.front) == 0:
             return roots, None
         g = self._get_graph()
         root_cells = np.searchsorted(self._offsets, roots.ids, side='right') - 1
-        dag = self._engine.explore(self._offsets, self._columns, g, roots.ids,
-                                   g.to_padded(root_cells))
-        return roots, dag
+        lead = np.flatnonzero(np.r_[True, roots.row[1:] != roots.row[:-1]]) if routes else None
+        answer = self._engine.answer(self._offsets, self._columns, g, roots.ids,
+                                     g.to_padded(root_cells), counts=counts, route_roots=lead,
+                                     coverage=coverage)
+        return roots, answer
 
-    def _counts(self, roots, dag):
+    @staticmethod
+    def _counts(roots, answer):
         """Return the path count of every front row (the roots of a row add up)."""
-        per_root = self._engine.count(dag, self._get_graph(), dag.root_nodes)
         per_row = [0] * len(roots.front)
-        for r, c in zip(roots.row.tolist(), per_root):
+        for r, c in zip(roots.row.tolist(), answer.counts):
             per_row[r] += c
         return per_row
 
-    def _routes(self, roots, dag):
-        """Return one route per front row: from its first root, always the first edge."""
-        lead = np.flatnonzero(np.r_[True, roots.row[1:] != roots.row[:-1]])
-        return self._engine.routes(dag, self._get_graph(), dag.root_nodes[lead])
-
-    def _coverage(self, dag):
-        h, w = self.shape
-        coverage = np.zeros(h * w, dtype=bool)
-        if dag is not None:
-            coverage[self._get_graph().flat_of_padded[dag.node_cells]] = True
-        return coverage.reshape(h, w)
+    def _coverage(self, answer):
+        if answer is None:
+            return np.zeros(self.shape, dtype=bool)
+        return answer.coverage
 
     # -- persistence -------------------------------------------------------------------
 

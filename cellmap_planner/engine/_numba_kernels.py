@@ -6,9 +6,12 @@ says so, and the package uses the numpy engine otherwise.  The kernels
 compute exactly what the numpy ones do (the tests require identical
 databases); they only replace numpy batches by loops.
 
-Candidates wait in one FIFO queue per distinct step length (two: straight
-and diagonal): a label of path length f1 pushes its moves with f1 + step,
-and layers are taken in increasing f1 (decreasing in the query walk), so
+The builds pull a layer's candidates from the layers one step length
+before it (the two-objective build on one or more threads: see
+:func:`bi_layers`).  The query walk queues them instead: candidates wait
+in one FIFO queue per distinct step length (two: straight and diagonal):
+a label of path length f1 pushes its moves with f1 - step,
+and layers are taken in decreasing f1, so
 every queue stays sorted by f1 and the next layer is at the heads.  Memory
 follows the pending candidates only, whatever the step lengths, and empty
 f1 values are never visited.  All the pushes of one layer into one queue
@@ -25,7 +28,12 @@ in inner loops are inlined: arrays passed to calls or rebound in loops cost
 atomic reference counting, which dominated the queries.
 """
 
+import sys
+
 import numba
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 import numpy as np
 
 # Return codes of the resumable kernels.
@@ -81,205 +89,378 @@ def _close_runs(run_f1, run_end, r_tail, q_tail, tail0, f1):
             r_tail[q] += 1
 
 
-@numba.njit(cache=True, nogil=True, inline='always')
-def _room(st, q_head, q_tail, cap, r_head, r_tail, rcap, m, out_need, out_size, nl,
-          layer_size):
-    """
-    Return DONE when the buffers can take the worst case of a layer of ``m`` candidates.
-
-    Otherwise return GROW_RING (queues or runs, ``st[NEED]`` entries) or GROW_OUT
-    (``st[NEED]`` labels): a layer pushes at most 8 moves per candidate into a queue,
-    one run per queue, and settles at most ``m`` labels.
-    """
-    need = 0
-    full = False
-    for q in range(q_head.shape[0]):
-        need = max(need, q_tail[q] - q_head[q] + 8 * m)
-        full = full or r_tail[q] - r_head[q] + 1 > rcap
-    if need > cap or full:
-        st[NEED] = need
-        return GROW_RING
-    if out_need > out_size or nl >= layer_size:
-        st[NEED] = m
-        return GROW_OUT
-    return DONE
+# Slot of a multi-objective build's state vector after NEED: the number of the first label
+# held by its working store.
+WBASE = 4
+# Above every cost value: the running minimum of an empty staircase.
+_ABOVE = np.iinfo(np.int64).max
 
 
 @numba.njit(cache=True, nogil=True)
-def bi_run(st, g2min, cost, offset, step, qof, qstep, q_cell, q_f2, q_head, q_tail, run_f1,
-           run_end, r_head, r_tail, stamp, touched, out_cell, out_f2, base, layer_f1,
-           layer_end, pause):
+def multi_run(st, cost, offset, qof, qstep, receives, src_head, w_cell, w_vec, slot, f_start,
+              f_size, f_cap, pool, pool_used, out_cell, out_vec, base, layer_f1, layer_end,
+              pause):
     """
-    Settle bi-objective layers until done, a buffer is full or ``pause`` labels are added.
+    Settle layers of three or more objectives (see :func:`bi_layers`).
 
-    Move ``d`` goes to queue ``qof[d]`` of step length ``qstep[qof[d]]``.
-    Settled labels go to the output chunk ``out_cell, out_f2``, whose first
-    entry is label number ``base``.
-    """
-    nq, cap = q_cell.shape
-    mask = cap - 1
-    n, nl, lid = st[LABELS], st[LAYERS], st[STAMP]
-    stop = n + pause
-    q_end = np.empty(nq, dtype=np.int64)
-    tail0 = np.empty(nq, dtype=np.int64)
-    run_next = np.empty(nq, dtype=np.int64)
-    code = DONE
-    while True:
-        f1, m = _next_layer(run_f1, run_end, r_head, r_tail, q_head, q_end, True)
-        if f1 < 0:
-            break
-        code = _room(st, q_head, q_tail, cap, r_head, r_tail, run_f1.shape[1], m,
-                     n - base + m, out_cell.shape[0], nl, layer_f1.shape[0])
-        if code != DONE:
-            break
-        lid += 1
-        # Pass 1: the smallest f2 per cell among the live candidates of the layer.
-        nt = 0
-        for q in range(nq):
-            for i in range(q_head[q], q_end[q]):
-                c = q_cell[q, i & mask]
-                v = q_f2[q, i & mask]
-                if v < g2min[c]:
-                    g2min[c] = v
-                    if stamp[c] != lid:
-                        stamp[c] = lid
-                        touched[nt] = c
-                        nt += 1
-        _take_layer(r_head, q_head, q_end)
-        if nt == 0:
-            continue
-        # Pass 2: settle one label per touched cell and push its moves.
-        for q in range(nq):
-            tail0[q] = q_tail[q]
-            run_next[q] = f1 + qstep[q]
-        for j in range(nt):
-            c = touched[j]
-            v = g2min[c]
-            out_cell[n - base] = c
-            out_f2[n - base] = v
-            n += 1
-            for d in range(8):
-                p = c + offset[d]
-                nv = v + cost[p]
-                if nv < g2min[p]:
-                    q = qof[d]
-                    k = q_tail[q] & mask
-                    q_cell[q, k] = p
-                    q_f2[q, k] = nv
-                    q_tail[q] += 1
-        _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
-        layer_f1[nl] = f1
-        layer_end[nl] = n
-        nl += 1
-        if n >= stop:
-            code = PAUSE
-            break
-    st[LABELS], st[LAYERS], st[STAMP] = n, nl, lid
-    return code
+    Candidates are not queued: the layer of path length ``f1`` takes, for
+    every step length ``qstep[q]``, the labels settled in the layer of path
+    length ``f1 - qstep[q]`` (layer ``src_head[q]``: the first layer that
+    step ``q`` has not moved yet) and moves them to their neighbours by the
+    moves ``d`` of that step (``qof[d] == q``).  The labels one cell settles
+    in one layer are a *run*, in lexicographic order; a cell receives at
+    most one run per move, so its candidates of a layer are the merge of at
+    most 8 runs, shifted by its cost, and are never sorted, queued or
+    checked twice.
 
-
-@numba.njit(cache=True, nogil=True)
-def multi_run(st, cost, offset, step, qof, qstep, receives, q_cell, q_vec, q_head, q_tail,
-              run_f1, run_end, r_head, r_tail, f_start, f_size, f_cap, pool, pool_used,
-              out_cell, out_vec, base, layer_f1, layer_end, pause):
-    """
-    Settle layers of three or more objectives (see :func:`bi_run`).
+    The recent layers' labels are kept in a working store ``w_cell, w_vec``
+    (label ``i`` at ``i - st[WBASE]``), which drops the layers every step
+    has moved when it is full; GROW_RING asks the driver for a larger one.
 
     ``pool`` holds, per cell, its truncated front (the cost components of
     the settled labels minus those weakly dominated by a later one) in a
     block ``pool[f_start[c] : f_start[c] + f_cap[c]]`` of which ``f_size[c]``
-    rows are used.  A full block moves to the end of the pool at twice the
-    size; the driver grows the pool when a layer could pass its end.
-    For two cost components a block is kept sorted by the first one (the
-    second then decreases), so a dominance check is one binary search.
+    rows are used; a block that must grow moves to the end of the pool at
+    twice the size (or more), and the driver grows the pool when a layer
+    could pass its end.  With two cost components a front is a staircase,
+    sorted, and a cell's layer is one linear merge of it with the union of
+    the runs (:func:`_union_runs`, :func:`_merge_front`); with more, the
+    runs are merged in lexicographic order and every candidate is checked
+    against the front (in insertion order), as it stands after the earlier
+    ones.  ``slot`` is -1 for every cell between layers.
     """
-    nq, cap = q_cell.shape
-    mask = cap - 1
-    ncost = q_vec.shape[2]
-    n, nl = st[LABELS], st[LAYERS]
+    nq = qstep.shape[0]
+    ncost = cost.shape[0]
+    n, nl, wbase = st[LABELS], st[LAYERS], st[WBASE]
     stop = n + pause
-    q_end = np.empty(nq, dtype=np.int64)
-    tail0 = np.empty(nq, dtype=np.int64)
-    run_next = np.empty(nq, dtype=np.int64)
+    wcap = w_cell.shape[0]
+    # Scratch of one layer, grown (rarely) when a layer needs more: the runs (next run of
+    # the same target, first and end label), the targets (cell, first run, candidates).
+    runs = np.empty((3, 1024), dtype=np.int64)
+    tgts = np.empty((3, 1024), dtype=np.int64)
+    # Scratch of one cell: two buffers for the union of its runs, the merged front.
+    rbuf = np.empty((2, 64, ncost), dtype=pool.dtype)
+    fbuf = np.empty((64, ncost), dtype=pool.dtype)
     code = DONE
     while True:
-        f1, m = _next_layer(run_f1, run_end, r_head, r_tail, q_head, q_end, True)
+        f1 = -1
+        for q in range(nq):
+            if src_head[q] < nl:
+                v = layer_f1[src_head[q]] + qstep[q]
+                if f1 < 0 or v < f1:
+                    f1 = v
         if f1 < 0:
             break
-        code = _room(st, q_head, q_tail, cap, r_head, r_tail, run_f1.shape[1], m,
-                     n - base + m, out_cell.shape[0], nl, layer_f1.shape[0])
-        if code != DONE:
-            break
-        # The layer's queue slots, in lexicographic order of (cell, costs): a candidate
-        # can then only be dominated by an earlier one or by a label of an earlier layer.
-        slot_q = np.empty(m, dtype=np.int64)
-        slot_i = np.empty(m, dtype=np.int64)
-        j = 0
+        # An upper bound of the runs and candidates of the layer.
+        bound = 0
         for q in range(nq):
-            for i in range(q_head[q], q_end[q]):
-                slot_q[j] = q
-                slot_i[j] = i & mask
-                j += 1
-        order = _layer_order(q_cell, q_vec, slot_q, slot_i)
-        # Pool rows the layer may take: a cell receiving j candidates doubles its block
-        # (see _insert) until it could hold f_size + j vectors.
+            h = src_head[q]
+            if h < nl and layer_f1[h] + qstep[q] == f1:
+                moves = 0
+                for d in range(8):
+                    if qof[d] == q:
+                        moves += 1
+                bound += moves * (layer_end[h] - (layer_end[h - 1] if h > 0 else 0))
+        if n - wbase + bound > wcap:
+            # Drop the layers every step has moved.
+            keep = n
+            for q in range(nq):
+                h = src_head[q]
+                if h < nl:
+                    keep = min(keep, layer_end[h - 1] if h > 0 else 0)
+            for i in range(keep - wbase, n - wbase):
+                w_cell[i - (keep - wbase)] = w_cell[i]
+                for a in range(ncost):
+                    w_vec[a, i - (keep - wbase)] = w_vec[a, i]
+            wbase = keep
+            if n - wbase + bound > wcap:
+                st[NEED] = n - wbase + bound
+                code = GROW_RING
+                break
+        if bound > runs.shape[1]:
+            runs = np.empty((3, max(bound, 2 * runs.shape[1])), dtype=np.int64)
+            tgts = np.empty((3, runs.shape[1]), dtype=np.int64)
+        # The runs, linked per target cell.
+        nr = 0
+        nt = 0
+        cands = 0
+        for q in range(nq):
+            h = src_head[q]
+            if h >= nl or layer_f1[h] + qstep[q] != f1:
+                continue
+            i = (layer_end[h - 1] if h > 0 else 0) - wbase
+            end = layer_end[h] - wbase
+            while i < end:
+                c = w_cell[i]
+                j = i + 1
+                while j < end and w_cell[j] == c:
+                    j += 1
+                for d in range(8):
+                    if qof[d] != q:
+                        continue
+                    p = c + offset[d]
+                    if not receives[p]:
+                        continue
+                    t = slot[p]
+                    if t < 0:
+                        t = nt
+                        nt += 1
+                        slot[p] = t
+                        tgts[0, t] = p
+                        tgts[1, t] = -1
+                        tgts[2, t] = 0
+                    runs[0, nr] = tgts[1, t]
+                    runs[1, nr] = i
+                    runs[2, nr] = j
+                    tgts[1, t] = nr
+                    tgts[2, t] += j - i
+                    cands += j - i
+                    nr += 1
+                i = j
+        # Pool rows the layer may take: a cell receiving k candidates doubles its block
+        # until it could hold f_size + k vectors.
         need = pool_used[0]
-        i = 0
-        while i < m:
-            c = q_cell[slot_q[order[i]], slot_i[order[i]]]
-            j = i
-            while j < m and q_cell[slot_q[order[j]], slot_i[order[j]]] == c:
-                j += 1
-            size_cap = f_cap[c]
-            while f_size[c] + (j - i) > size_cap:
+        most = 0
+        for t in range(nt):
+            p, k = tgts[0, t], tgts[2, t]
+            size_cap = f_cap[p]
+            while f_size[p] + k > size_cap:
                 size_cap = max(4, 2 * size_cap)
                 need += size_cap
-            i = j
-        if need > pool.shape[0]:
+            most = max(most, f_size[p] + k)
+        if n - base + cands > out_cell.shape[0] or nl >= layer_f1.shape[0]:
+            st[NEED] = cands
+            code = GROW_OUT
+        elif need > pool.shape[0]:
             st[NEED] = need
             code = GROW_POOL
+        if code != DONE:
+            for t in range(nt):
+                slot[tgts[0, t]] = -1
             break
+        if most > fbuf.shape[0]:
+            size = max(most, 2 * fbuf.shape[0])
+            rbuf = np.empty((2, size, ncost), dtype=pool.dtype)
+            fbuf = np.empty((size, ncost), dtype=pool.dtype)
+        for q in range(nq):
+            h = src_head[q]
+            if h < nl and layer_f1[h] + qstep[q] == f1:
+                src_head[q] = h + 1
         start_n = n
-        for i in range(m):
-            q, k = slot_q[order[i]], slot_i[order[i]]
-            c = q_cell[q, k]
-            vec = q_vec[q, k]
-            if _dominated(pool, f_start[c], f_size[c], vec):
+        for t in range(nt):
+            p = tgts[0, t]
+            slot[p] = -1
+            if ncost == 2:
+                side, m = _union_runs(w_vec, runs, tgts[1, t], cost[0, p], cost[1, p], rbuf)
+                n = _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf,
+                                 out_cell, out_vec, n - base, w_cell, w_vec, n - wbase) + n
                 continue
-            _insert(pool, f_start, f_size, f_cap, pool_used, c, vec)
-            out_cell[n - base] = c
-            for a in range(ncost):
-                out_vec[a, n - base] = vec[a]
-            n += 1
-        _take_layer(r_head, q_head, q_end)
+            side, m = _merge_runs(w_vec, runs, tgts[1, t], cost[:, p], rbuf)
+            for i in range(m):
+                vec = rbuf[side, i]
+                if _dominated(pool, f_start[p], f_size[p], vec):
+                    continue
+                _insert(pool, f_start, f_size, f_cap, pool_used, p, vec)
+                out_cell[n - base] = p
+                w_cell[n - wbase] = p
+                for a in range(ncost):
+                    out_vec[a, n - base] = vec[a]
+                    w_vec[a, n - wbase] = vec[a]
+                n += 1
         if n == start_n:
             continue
-        for q in range(nq):
-            tail0[q] = q_tail[q]
-            run_next[q] = f1 + qstep[q]
-        for j in range(start_n - base, n - base):
-            c = out_cell[j]
-            for d in range(8):
-                p = c + offset[d]
-                if not receives[p]:
-                    continue
-                q = qof[d]
-                k = q_tail[q] & mask
-                for a in range(ncost):
-                    q_vec[q, k, a] = out_vec[a, j] + cost[a, p]
-                if _dominated(pool, f_start[p], f_size[p], q_vec[q, k]):
-                    continue
-                q_cell[q, k] = p
-                q_tail[q] += 1
-        _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
         layer_f1[nl] = f1
         layer_end[nl] = n
         nl += 1
         if n >= stop:
             code = PAUSE
             break
-    st[LABELS], st[LAYERS] = n, nl
+    st[LABELS], st[LAYERS], st[WBASE] = n, nl, wbase
     return code
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _union_runs(w_vec, runs, r, c0, c1, rbuf):
+    """
+    Return ``(side, m)``: the union of a target's runs is in ``rbuf[side, :m]``.
+
+    Runs of two cost components are staircases (component 0 rising,
+    component 1 falling); their union, shifted by the target's cost
+    ``(c0, c1)``, keeps in lexicographic order the vectors not weakly
+    dominated by an earlier one: a running minimum of component 1.
+    """
+    side, m = 0, 0
+    first = True
+    while r >= 0:
+        a, b = runs[1, r], runs[2, r]
+        r = runs[0, r]
+        if first:
+            for j in range(a, b):
+                rbuf[0, j - a, 0] = w_vec[0, j] + c0
+                rbuf[0, j - a, 1] = w_vec[1, j] + c1
+            m = b - a
+            first = False
+            continue
+        src, dst = side, 1 - side
+        i, j, o = 0, a, 0
+        best = _ABOVE
+        while i < m and j < b:
+            x0, x1 = rbuf[src, i, 0], rbuf[src, i, 1]
+            y0, y1 = w_vec[0, j] + c0, w_vec[1, j] + c1
+            if x0 < y0 or (x0 == y0 and x1 <= y1):
+                i += 1
+            else:
+                x0, x1 = y0, y1
+                j += 1
+            if x1 < best:
+                rbuf[dst, o, 0] = x0
+                rbuf[dst, o, 1] = x1
+                o += 1
+                best = x1
+        # What remains of either is a staircase: past its first survivor all survive.
+        while i < m and rbuf[src, i, 1] >= best:
+            i += 1
+        while i < m:
+            rbuf[dst, o, 0] = rbuf[src, i, 0]
+            rbuf[dst, o, 1] = rbuf[src, i, 1]
+            o += 1
+            i += 1
+        while j < b and w_vec[1, j] + c1 >= best:
+            j += 1
+        while j < b:
+            rbuf[dst, o, 0] = w_vec[0, j] + c0
+            rbuf[dst, o, 1] = w_vec[1, j] + c1
+            o += 1
+            j += 1
+        side, m = dst, o
+    return side, m
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _merge_front(pool, f_start, f_size, f_cap, pool_used, p, rbuf, side, m, fbuf, out_cell,
+                 out_vec, o, w_cell, w_vec, wo):
+    """
+    Merge the staircase ``rbuf[side, :m]`` of candidates into the front of cell ``p``.
+
+    Front and candidates are merged in lexicographic order (a front vector
+    before an equal candidate) keeping the vectors below the running
+    minimum of component 1: a candidate that survives is settled (written
+    at ``out_*[o]`` and ``w_*[wo]`` on), a front vector that does not is
+    dropped.  The front before the first candidate is not touched, the
+    merged part goes through ``fbuf``, and what follows only shifts.
+    Return the number of labels settled.
+    """
+    s, size = f_start[p], f_size[p]
+    end = s + size
+    x0, x1 = rbuf[side, 0, 0], rbuf[side, 0, 1]
+    lo, hi = s, end
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if pool[mid, 0] < x0 or (pool[mid, 0] == x0 and pool[mid, 1] <= x1):
+            lo = mid + 1
+        else:
+            hi = mid
+    a = lo
+    best = pool[a - 1, 1] if a > s else _ABOVE
+    i, k, settled = a, 0, 0
+    for e in range(m):
+        x0, x1 = rbuf[side, e, 0], rbuf[side, e, 1]
+        while i < end and (pool[i, 0] < x0 or (pool[i, 0] == x0 and pool[i, 1] <= x1)):
+            if pool[i, 1] < best:
+                fbuf[k, 0] = pool[i, 0]
+                fbuf[k, 1] = pool[i, 1]
+                k += 1
+                best = pool[i, 1]
+            i += 1
+        if x1 < best:
+            fbuf[k, 0] = x0
+            fbuf[k, 1] = x1
+            k += 1
+            best = x1
+            out_cell[o + settled] = p
+            out_vec[0, o + settled] = x0
+            out_vec[1, o + settled] = x1
+            w_cell[wo + settled] = p
+            w_vec[0, wo + settled] = x0
+            w_vec[1, wo + settled] = x1
+            settled += 1
+    while i < end and pool[i, 1] >= best:
+        i += 1
+    # The front becomes pool[s:a], fbuf[:k], pool[i:end].
+    tail = end - i
+    new_size = (a - s) + k + tail
+    if new_size > f_cap[p]:
+        new_cap = f_cap[p]
+        while new_cap < new_size:
+            new_cap = max(4, 2 * new_cap)
+        ns = pool_used[0]
+        pool_used[0] = ns + new_cap
+        for j in range(a - s):
+            pool[ns + j, 0] = pool[s + j, 0]
+            pool[ns + j, 1] = pool[s + j, 1]
+        for j in range(tail):
+            pool[ns + a - s + k + j, 0] = pool[i + j, 0]
+            pool[ns + a - s + k + j, 1] = pool[i + j, 1]
+        a = ns + a - s
+        f_start[p] = ns
+        f_cap[p] = new_cap
+    elif a + k > i:
+        for j in range(tail - 1, -1, -1):
+            pool[a + k + j, 0] = pool[i + j, 0]
+            pool[a + k + j, 1] = pool[i + j, 1]
+    elif a + k < i:
+        for j in range(tail):
+            pool[a + k + j, 0] = pool[i + j, 0]
+            pool[a + k + j, 1] = pool[i + j, 1]
+    for j in range(k):
+        pool[a + j, 0] = fbuf[j, 0]
+        pool[a + j, 1] = fbuf[j, 1]
+    f_size[p] = new_size
+    return settled
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _merge_runs(w_vec, runs, r, shift, rbuf):
+    """
+    Return ``(side, m)``: a target's runs, shifted by its cost, merged into ``rbuf[side, :m]``.
+
+    Lexicographic order, duplicates kept (they are dominated when checked).
+    """
+    ncost = w_vec.shape[0]
+    side, m = 0, 0
+    first = True
+    while r >= 0:
+        a, b = runs[1, r], runs[2, r]
+        r = runs[0, r]
+        if first:
+            for j in range(a, b):
+                for k in range(ncost):
+                    rbuf[0, j - a, k] = w_vec[k, j] + shift[k]
+            m = b - a
+            first = False
+            continue
+        src, dst = side, 1 - side
+        i, j, o = 0, a, 0
+        while i < m or j < b:
+            take_i = j >= b
+            if i < m and j < b:
+                take_i = True
+                for k in range(ncost):
+                    y = w_vec[k, j] + shift[k]
+                    if rbuf[src, i, k] != y:
+                        take_i = rbuf[src, i, k] < y
+                        break
+            if take_i:
+                for k in range(ncost):
+                    rbuf[dst, o, k] = rbuf[src, i, k]
+                i += 1
+            else:
+                for k in range(ncost):
+                    rbuf[dst, o, k] = w_vec[k, j] + shift[k]
+                j += 1
+            o += 1
+        side, m = dst, o
+    return side, m
 
 
 @numba.njit(cache=True, nogil=True)
@@ -337,19 +518,6 @@ def _layer_order(q_cell, q_vec, slot_q, slot_i):
 def _dominated(pool, start, size, vec):
     """Return True when a vector of the block is weakly below ``vec`` in every component."""
     ncost = vec.shape[0]
-    if size == 0:
-        return False
-    if ncost == 2:
-        # Sorted by component 0 ascending (component 1 descending): only the last
-        # entry whose component 0 is <= vec[0] can dominate.
-        lo, hi = start, start + size
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if pool[mid, 0] <= vec[0]:
-                lo = mid + 1
-            else:
-                hi = mid
-        return lo > start and pool[lo - 1, 1] <= vec[1]
     for i in range(start, start + size):
         ok = True
         for k in range(ncost):
@@ -366,39 +534,6 @@ def _insert(pool, f_start, f_size, f_cap, pool_used, c, vec):
     """Add ``vec`` (not dominated) to the front of cell ``c``, dropping what it makes redundant."""
     ncost = vec.shape[0]
     s, size = f_start[c], f_size[c]
-    if ncost == 2:
-        # Staircase: the vectors vec weakly dominates are the run from the first one
-        # with component 0 >= vec[0] while component 1 >= vec[1].
-        lo, hi = s, s + size
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if pool[mid, 0] < vec[0]:
-                lo = mid + 1
-            else:
-                hi = mid
-        end = lo
-        while end < s + size and pool[end, 1] >= vec[1]:
-            end += 1
-        gone = end - lo
-        if gone == 0 and size == f_cap[c]:
-            old = s
-            s = _move_block(pool, f_start, f_cap, pool_used, c, size)
-            lo = s + (lo - old)
-        tail = s + size
-        if gone == 0:
-            # Open one row at lo.
-            for i in range(tail, lo, -1):
-                pool[i, 0] = pool[i - 1, 0]
-                pool[i, 1] = pool[i - 1, 1]
-        elif gone > 1:
-            # Close gone - 1 rows after lo.
-            for i in range(end, tail):
-                pool[i - gone + 1, 0] = pool[i, 0]
-                pool[i - gone + 1, 1] = pool[i, 1]
-        pool[lo, 0] = vec[0]
-        pool[lo, 1] = vec[1]
-        f_size[c] = size + 1 - gone
-        return
     # Compact away the entries vec makes redundant (order is kept).
     w = s
     for i in range(s, s + size):
@@ -465,6 +600,344 @@ def scatter(out_cell, out_vec, base, layer_f1, layer_end, li, flat_of_padded, co
     return li
 
 
+# -- the two-objective build, on one thread or several ------------------------------------
+#
+# The rows of the map are cut into stripes, owned in turn by the threads (stripe s by
+# thread s % T); a thread settles the labels of its own cells only.  A layer *pulls* its
+# candidates from the layers one step length before it (nothing is queued): each thread
+# moves its own labels of those layers into its own cells, and the labels of the last
+# (first) row of the stripes above (below) its own ones down (up) into them.  Each thread
+# keeps the labels of the recent layers in three rings (the inner, first and last rows of
+# its stripes); a barrier ends every layer, and the last thread to reach it commits the
+# layer and plans the next one (bi_plan).  Every settled label also goes to the stream of
+# its stripe (chunks of an arena, where a marker word (-1, layer) opens each layer), which
+# bi_assemble turns into the CSR database stripe by stripe.  The database is the same for
+# any number of threads: the labels of a cell are what they are, and its CSR row lists
+# them by f1, the order in which they are settled.
+
+# Columns of ``info``, one row per padded cell: cost, smallest f2 settled so far (-1 where
+# a cell never receives a label), the layer that last touched it, and its stripe * 4 + ring.
+I_COST, I_G2, I_STAMP, I_CODE = range(4)
+# Slots of the control vector of a build (the labels first, as the other state vectors):
+# labels, the planned layer (f1, stamp, number), the stop code (RUNNING, DONE, PAUSE or
+# what to grow), where to pause, the ring size asked for; per step length, the source layer
+# of the planned layer (-1: none) and the first layer that step has not moved yet.
+C_LABELS, C_F1, C_LID, C_NL, C_STOP, C_STOP_AT, C_NEED = range(7)
+C_SRC, C_HEAD = 8, 12
+RUNNING, GROW_ARENA, GROW_LAYERS = -1, 5, 6
+# Columns of a thread's status row (one cache line each): labels it settled in the layer,
+# the largest f2 it has settled.
+S_COUNT, S_MAXF2 = 0, 1
+# Columns of a stream's row (one cache line each): first and last chunk, words in the last
+# one, layer of its last marker, labels.
+B_FIRST, B_LAST, B_FILL, B_LAYER, B_COUNT = range(5)
+# Slots of the barrier vector (one cache line each): arrivals, generation, abort flag.
+BAR_COUNT, BAR_GEN, BAR_ABORT = 0, 8, 16
+# Ring kinds: the inner rows of a thread's stripes, their first rows, their last rows.
+RING_INNER, RING_FIRST, RING_LAST = range(3)
+
+
+@intrinsic
+def _atomic_add(typingctx, array, index, value):
+    """Add ``value`` to ``array[index]`` (int64) atomically; return the old value."""
+    if not (isinstance(array, types.Array) and array.dtype == types.int64):
+        return None
+    sig = types.int64(array, index, value)
+
+    def codegen(context, builder, signature, args):
+        aryty, idxty, valty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = context.cast(builder, args[1], idxty, types.intp)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        val = context.cast(builder, args[2], valty, types.int64)
+        return builder.atomic_rmw('add', ptr, val, 'seq_cst')
+    return sig, codegen
+
+
+@intrinsic
+def _atomic_load(typingctx, array, index):
+    """Return ``array[index]`` (int64), loaded atomically with acquire ordering."""
+    if not (isinstance(array, types.Array) and array.dtype == types.int64):
+        return None
+    sig = types.int64(array, index)
+
+    def codegen(context, builder, signature, args):
+        aryty, idxty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = context.cast(builder, args[1], idxty, types.intp)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        return builder.load_atomic(ptr, 'acquire', 8)
+    return sig, codegen
+
+
+@intrinsic
+def _yield_cpu(typingctx):
+    """Let another thread run (``sched_yield``; nothing on Windows)."""
+    sig = types.int32()
+
+    def codegen(context, builder, signature, args):
+        if sys.platform == 'win32':
+            return context.get_constant(types.int32, 0)
+        ir = cgutils.ir   # llvmlite's, as numba imports it
+        fnty = ir.FunctionType(ir.IntType(32), [])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, 'sched_yield')
+        return builder.call(fn, [])
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate, alloc):
+    """
+    Record label ``(p, v)`` of ``layer`` in thread ``t``'s ring and in its stripe's stream.
+
+    The stream gets a marker word first when ``layer`` is new to it, and a new
+    chunk of the arena when its last one is full.  (No helper calls here: an
+    array passed to a call in this loop costs atomic reference counting.)
+    """
+    code = info[p, I_CODE]
+    rk, b = code & 3, code >> 2
+    pos = rpos[rk]
+    k = pos & (ring_cell.shape[2] - 1)
+    ring_cell[t, rk, k] = p
+    ring_f2[t, rk, k] = v
+    rpos[rk] = pos + 1
+    first = 1
+    if bstate[b, B_LAYER] != layer:
+        bstate[b, B_LAYER] = layer
+        first = 0
+    last, fill = bstate[b, B_LAST], bstate[b, B_FILL]
+    for word in range(first, 2):
+        if last < 0 or fill == arena.shape[1]:
+            ch = _atomic_add(alloc, 0, 1)
+            chunk_next[ch] = -1
+            if last < 0:
+                bstate[b, B_FIRST] = ch
+            else:
+                chunk_next[last] = ch
+            last, fill = ch, 0
+            bstate[b, B_LAST] = ch
+        if word == 0:
+            arena[last, fill, 0] = -1
+            arena[last, fill, 1] = layer
+        else:
+            arena[last, fill, 0] = p
+            arena[last, fill, 1] = v
+        fill += 1
+    bstate[b, B_FILL] = fill
+    bstate[b, B_COUNT] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_seed(goals, info, ring_cell, ring_f2, rtail, ring_end, status, arena, chunk_next,
+            bstate, alloc):
+    """Settle the goals' labels (f1 = 0, f2 = their cost) as layer 0, each by its owner."""
+    nthr = status.shape[0]
+    rpos = np.empty(3, dtype=np.int64)
+    for t in range(nthr):
+        rpos[:] = rtail[t]
+        for g in goals:
+            if (info[g, I_CODE] >> 2) % nthr == t:
+                v = info[g, I_COST]
+                _settle(t, g, v, 0, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
+                        alloc)
+                status[t, S_COUNT] += 1
+                status[t, S_MAXF2] = max(status[t, S_MAXF2], v)
+        rtail[t] = rpos
+        ring_end[t, :, 0] = rpos
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_plan(ctrl, qstep, layer_f1, layer_n, status, rtail, ring_end, ring_cap, ncells, nrecv,
+            alloc, nchunks, headroom, chunk_words):
+    """
+    Commit the layer just settled (its labels are counted in ``status``) and plan the next.
+
+    Run by the last thread to reach the barrier, and once after the seed.  A
+    layer is recorded when it holds labels; the next one is the smallest
+    ``f1 + step`` over the first layer each step has not moved yet.  Sets
+    ``ctrl[C_STOP]`` to DONE when nothing is left, or stops the threads before
+    that layer when a buffer may be too small for it (GROW_LAYERS, GROW_RING:
+    ``ctrl[C_NEED]`` entries, GROW_ARENA) or when the labels have reached
+    ``ctrl[C_STOP_AT]`` (PAUSE).
+    """
+    nthr, nq = status.shape[0], qstep.shape[0]
+    total = 0
+    for t in range(nthr):
+        total += status[t, S_COUNT]
+        status[t, S_COUNT] = 0
+    nl = ctrl[C_NL]
+    if total > 0:
+        layer_f1[nl] = ctrl[C_F1]
+        layer_n[nl] = total
+        nl += 1
+        ctrl[C_NL] = nl
+        ctrl[C_LABELS] += total
+    f1 = -1
+    oldest = nl
+    for q in range(nq):
+        h = ctrl[C_HEAD + q]
+        oldest = min(oldest, h)
+        if h < nl and (f1 < 0 or layer_f1[h] + qstep[q] < f1):
+            f1 = layer_f1[h] + qstep[q]
+    if f1 < 0:
+        ctrl[C_STOP] = DONE
+        return
+    sources = 0
+    for q in range(nq):
+        h = ctrl[C_HEAD + q]
+        ctrl[C_SRC + q] = -1
+        if h < nl and layer_f1[h] + qstep[q] == f1:
+            ctrl[C_SRC + q] = h
+            ctrl[C_HEAD + q] = h + 1
+            sources += layer_n[h]
+    ctrl[C_F1] = f1
+    ctrl[C_LID] += 1
+    # A layer settles at most one label per cell and eight per source label; the rings
+    # keep every layer from the oldest source on.
+    need = 0
+    for t in range(nthr):
+        for k in range(3):
+            live = rtail[t, k] - (ring_end[t, k, oldest - 1] if oldest > 0 else 0)
+            need = max(need, live + min(ncells[t, k], 8 * sources))
+    chunks = alloc[0] + headroom + min(nrecv, 8 * sources) // chunk_words
+    if nl + 1 >= layer_f1.shape[0]:
+        ctrl[C_STOP] = GROW_LAYERS
+    elif need > ring_cap:
+        ctrl[C_NEED] = need
+        ctrl[C_STOP] = GROW_RING
+    elif chunks > nchunks:
+        ctrl[C_NEED] = chunks
+        ctrl[C_STOP] = GROW_ARENA
+    elif ctrl[C_LABELS] >= ctrl[C_STOP_AT]:
+        ctrl[C_STOP] = PAUSE
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_layers(t, info, offs, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status, ring_cell,
+              ring_f2, rtail, ring_end, ncells, nrecv, touched, arena, chunk_next, bstate,
+              alloc, headroom):
+    """
+    Settle two-objective layers as thread ``t`` of ``status.shape[0]`` until they all stop.
+
+    ``offs[kind, q, :nmoves[kind, q]]`` are the offsets of the moves of step
+    ``qstep[q]`` that a label of ring ``kind`` makes into the thread's cells:
+    kinds 0-2 are its own rings (inner, first and last rows), 3 the last-row
+    ring of the thread above, 4 the first-row ring of the thread below.
+    Returns when ``ctrl[C_STOP]`` is no longer RUNNING (set by bi_plan) or the
+    driver sets the abort flag.
+    """
+    nthr, nq = status.shape[0], qstep.shape[0]
+    rmask = ring_cell.shape[2] - 1
+    kinds = 5 if nthr > 1 else 1
+    up, down = (t + nthr - 1) % nthr, (t + 1) % nthr
+    rpos = np.empty(3, dtype=np.int64)
+    while ctrl[C_STOP] == RUNNING:
+        lid, layer = ctrl[C_LID], ctrl[C_NL]
+        # Pass 1: the smallest f2 each own cell receives, and the cells it lowers.
+        nt = 0
+        for q in range(nq):
+            src = ctrl[C_SRC + q]
+            if src < 0:
+                continue
+            for kind in range(kinds):
+                owner, rk = t, kind
+                if kind == 3:
+                    owner, rk = up, RING_LAST
+                elif kind == 4:
+                    owner, rk = down, RING_FIRST
+                lo = ring_end[owner, rk, src - 1] if src > 0 else 0
+                hi = ring_end[owner, rk, src]
+                nm = nmoves[kind, q]
+                for i in range(lo, hi):
+                    c = ring_cell[owner, rk, i & rmask]
+                    v = ring_f2[owner, rk, i & rmask]
+                    for j in range(nm):
+                        p = c + offs[kind, q, j]
+                        nv = v + info[p, I_COST]
+                        if nv < info[p, I_G2]:
+                            info[p, I_G2] = nv
+                            if info[p, I_STAMP] != lid:
+                                info[p, I_STAMP] = lid
+                                touched[t, nt] = p
+                                nt += 1
+        # Pass 2: settle one label per lowered cell.
+        rpos[:] = rtail[t]
+        top = status[t, S_MAXF2]
+        for j in range(nt):
+            p = touched[t, j]
+            v = info[p, I_G2]
+            _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
+                    alloc)
+            top = max(top, v)
+        rtail[t] = rpos
+        ring_end[t, :, layer] = rpos
+        status[t, S_COUNT] = nt
+        status[t, S_MAXF2] = top
+        # The barrier; the last thread to reach it plans the next layer.
+        gen = _atomic_load(bar, BAR_GEN)
+        if _atomic_add(bar, BAR_COUNT, 1) == nthr - 1:
+            bar[BAR_COUNT] = 0
+            bi_plan(ctrl, qstep, layer_f1, layer_n, status, rtail, ring_end, rmask + 1, ncells,
+                    nrecv, alloc, chunk_next.shape[0], headroom, arena.shape[1])
+            _atomic_add(bar, BAR_GEN, 1)
+        else:
+            spins = 0
+            while _atomic_load(bar, BAR_GEN) == gen:
+                if _atomic_load(bar, BAR_ABORT) != 0:
+                    return
+                spins += 1
+                if spins > 64:
+                    _yield_cpu()
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_assemble(arena, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, base, offsets,
+                columns, fill, chunks):
+    """
+    Write the labels of one stripe's stream (flat cells ``f0:f_end``) into the CSR database.
+
+    Its labels take ``columns[:, base:]``; sets ``offsets[f0:f_end]``.  A
+    cell's labels come in the order they were settled (f1 increasing), so
+    each cell ends sorted.  Writes the stream's chunks to ``chunks`` and
+    returns their number (the driver gives their memory back).
+    """
+    k = arena.shape[1]
+    ncell = f_end - f0
+    fill[:ncell] = 0
+    nch = 0
+    ch = brow[B_FIRST]
+    while ch >= 0:
+        end = brow[B_FILL] if ch == brow[B_LAST] else k
+        for i in range(end):
+            a = arena[ch, i, 0]
+            if a >= 0:
+                fill[flat_of_padded[a] - f0] += 1
+        chunks[nch] = ch
+        nch += 1
+        ch = chunk_next[ch]
+    pos = base
+    for i in range(ncell):
+        c = fill[i]
+        fill[i] = pos
+        offsets[f0 + i] = pos
+        pos += c
+    f1 = 0
+    for j in range(nch):
+        ch = chunks[j]
+        end = brow[B_FILL] if ch == brow[B_LAST] else k
+        for i in range(end):
+            a = arena[ch, i, 0]
+            if a < 0:
+                f1 = layer_f1[arena[ch, i, 1]]
+            else:
+                c = flat_of_padded[a] - f0
+                p = fill[c]
+                fill[c] = p + 1
+                columns[0, p] = f1
+                columns[1, p] = arena[ch, i, 1]
+    return nch
+
+
 @numba.njit(cache=True, nogil=True, inline='always')
 def _find(columns, lo, hi, t1, tcost):
     """Return the index of label ``(t1, *tcost)`` in ``columns[:, lo:hi]``, or -1."""
@@ -508,25 +981,35 @@ Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
 
 
 @numba.njit(cache=True, nogil=True)
-def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
-                flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail,
-                run_f1, run_end, r_head, r_tail, tmp_id, tmp_cell, tmp_tag, node_id, node_cell,
-                edge_start, edge_dst, root_local, tcost):
+def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
+            flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1,
+            run_end, r_head, r_tail, stamp, node_at, cursor, node_id, node_cell, node_chain,
+            edge_start, edge_dst, root_local, tcost, covered):
     """
-    Walk the DAG of optimal labels from the roots, numbering its nodes.
+    Walk the DAG of optimal labels from the roots in one pass, numbering nodes as they come.
 
-    Roots must be sorted by f1 descending.  Labels are taken in decreasing
-    f1 (an edge lowers f1 by a step length), so every label is expanded
-    once, after all its predecessors: nodes are numbered in topological
-    order (decreasing f1, then increasing label id).  Node ``i`` (label
-    ``node_id[i]``) has the edges ``edge_start[i]:edge_start[i + 1]`` (in
-    motion order) to the nodes ``edge_dst``.  Returns GROW_RING or GROW_OUT
-    (state kept, nothing done) when a buffer may be too small for the next
-    layer, DONE at the end.  ``tmp_*`` must hold every queued entry and root.
+    Roots must be sorted by f1 descending.  Layers are taken in decreasing
+    f1 (an edge lowers f1 by a step length), so every node is created and
+    expanded once, after all its predecessors: nodes are numbered in a
+    topological order, the order in which the layer's entries arrive (no
+    sort).  A label reached twice in a layer is found again through its
+    cell: ``stamp[p]`` is the last f1 that created a node on padded cell
+    ``p``, ``node_at[p]`` that node, ``node_chain`` the previous node of the
+    same cell and f1 (three or more objectives only: two objectives have one
+    label per cell and f1).  Node ``i`` (label ``node_id[i]``) has the edges
+    ``edge_start[i]:edge_start[i + 1]`` (in motion order) to the nodes
+    ``edge_dst``; ``covered[p]`` is set on the cell of every node.  With two
+    objectives the nodes of a cell come in decreasing f1, so the successor
+    through move ``d`` of the next node of cell ``p`` is never above
+    ``cursor[p, d]``, where the search for the previous one stopped: a merge
+    that steps down from there (set up when ``p`` gets its first node).  Returns
+    GROW_RING or GROW_OUT (state kept, nothing done) when a buffer may be
+    too small for the next layer, DONE at the end.
     """
     nq, cap = q_id.shape
     mask = cap - 1
     ncost = cost.shape[0]
+    two = columns.shape[0] == 2
     nroots = root_ids.shape[0]
     ri, nn, ne = st[Q_ROOT], st[Q_NODES], st[Q_EDGES]
     q_end = np.empty(nq, dtype=np.int64)
@@ -560,61 +1043,81 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
             st[Q_NEED_EDGES] = ne + 8 * m
             code = GROW_OUT
             break
-        # Gather the layer: queued entries, then its roots (tag -2 - root index).
-        j = 0
-        for q in range(nq):
-            for i in range(q_head[q], q_end[q]):
-                tmp_id[j] = q_id[q, i & mask]
-                tmp_cell[j] = q_cell[q, i & mask]
-                tmp_tag[j] = q_tag[q, i & mask]
-                j += 1
-        _take_layer(r_head, q_head, q_end)
-        for _ in range(r):
-            tmp_id[j] = root_ids[ri]
-            tmp_cell[j] = root_cells[ri]
-            tmp_tag[j] = -2 - ri
-            j += 1
-            ri += 1
         for q in range(nq):
             tail0[q] = q_tail[q]
             run_next[q] = f1 - qstep[q]
-        order = np.argsort(tmp_id[:m], kind='mergesort')
-        prev = -1
-        for j in range(m):
-            i = order[j]
-            lab = tmp_id[i]
-            if lab != prev:
-                prev = lab
-                cell = tmp_cell[i]
-                node_id[nn] = lab
-                node_cell[nn] = cell
-                edge_start[nn] = ne
-                nn += 1
-                if not is_goal[cell]:
-                    for k in range(ncost):
-                        tcost[k] = columns[k + 1, lab] - cost[k, cell]
-                    for d in range(8):
-                        p = cell + offset[d]
-                        t1 = f1 - step[d]
-                        if not free[p] or t1 < 0:
-                            continue
-                        fp = flat_of_padded[p]
-                        found = _find(columns, offsets[fp], offsets[fp + 1], t1, tcost)
-                        if found < 0:
-                            continue
-                        q = qof[d]
-                        k = q_tail[q] & mask
-                        q_id[q, k] = found
-                        q_cell[q, k] = p
-                        q_tag[q, k] = ne
-                        q_tail[q] += 1
-                        edge_dst[ne] = -1
-                        ne += 1
-            tag = tmp_tag[i]
-            if tag >= 0:
-                edge_dst[tag] = nn - 1
-            else:
-                root_local[-2 - tag] = nn - 1
+        # The layer's entries straight from the queues (pushes go to later layers, and the
+        # room check keeps them clear of the entries read here), then its roots.
+        for src in range(nq + 1):
+            first, last = (q_head[src], q_end[src]) if src < nq else (0, r)
+            for i in range(first, last):
+                if src < nq:
+                    k = i & mask
+                    lab, p, tag = q_id[src, k], q_cell[src, k], q_tag[src, k]
+                else:
+                    lab, p, tag = root_ids[ri], root_cells[ri], -2 - ri
+                    ri += 1
+                nd = -1
+                if stamp[p] == f1:
+                    x = node_at[p]
+                    if two:
+                        nd = x
+                    while x >= 0 and nd < 0:
+                        if node_id[x] == lab:
+                            nd = x
+                        x = node_chain[x]
+                if nd < 0:
+                    nd = nn
+                    if not two:
+                        node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
+                    fresh = stamp[p] < 0
+                    stamp[p] = f1
+                    node_at[p] = nn
+                    node_id[nn] = lab
+                    node_cell[nn] = p
+                    edge_start[nn] = ne
+                    covered[p] = True
+                    nn += 1
+                    live = not is_goal[p]
+                    for a in range(ncost):
+                        tcost[a] = columns[a + 1, lab] - cost[a, p]
+                        live = live and tcost[a] >= 0
+                    if live:
+                        for d in range(8):
+                            to = p + offset[d]
+                            t1 = f1 - step[d]
+                            if not free[to] or t1 < 0:
+                                continue
+                            fp = flat_of_padded[to]
+                            lo, hi = offsets[fp], offsets[fp + 1]
+                            if lo == hi:
+                                continue
+                            if two:
+                                # The nodes of one cell come in decreasing f1: the answer
+                                # for (p, d) only moves down the labels of ``to``.
+                                at = hi - 1 if fresh else cursor[p, d]
+                                while at >= lo and columns[0, at] > t1:
+                                    at -= 1
+                                cursor[p, d] = at
+                                if at < lo or columns[0, at] != t1 or columns[1, at] != tcost[0]:
+                                    continue
+                                found = at
+                            else:
+                                found = _find(columns, lo, hi, t1, tcost)
+                                if found < 0:
+                                    continue
+                            q = qof[d]
+                            k = q_tail[q] & mask
+                            q_id[q, k] = found
+                            q_cell[q, k] = to
+                            q_tag[q, k] = ne
+                            q_tail[q] += 1
+                            ne += 1
+                if tag >= 0:
+                    edge_dst[tag] = nd
+                else:
+                    root_local[-2 - tag] = nd
+        _take_layer(r_head, q_head, q_end)
         _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
     st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
     edge_start[nn] = ne
@@ -622,24 +1125,101 @@ def explore_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qs
 
 
 @numba.njit(cache=True, nogil=True)
-def count_paths(node_cell, is_goal, edge_start, edge_dst, counts):
-    """Count the paths below every node (reverse topological order); return overflow."""
-    limit = np.iinfo(np.int64).max
-    overflow = False
-    for i in range(counts.shape[0] - 1, -1, -1):
-        if is_goal[node_cell[i]]:
-            counts[i] = 1
-            continue
-        s = 0
+def count_paths(node_cell, is_goal, edge_start, edge_dst, want, n_want):
+    """
+    Count the paths below every node exactly, in multi-limb unsigned integers.
+
+    Nodes are counted in reverse topological order (every edge goes to a
+    later node): a goal node counts 1 path, any other node the sum of its
+    successors' counts (0 without successors).  A count is little-endian
+    uint64 limbs, as many as it uses: a node copies its first successor's
+    limbs and adds the others one by one, carrying into at most one more
+    limb than its widest successor.  Only the counts of the last ``reach``
+    nodes can still be read (``reach``: the longest edge, in node numbers),
+    so they live in a ring of limbs that stays in cache, grown when a node
+    would overwrite a live count.  ``want[i]`` is the output slot of node
+    ``i`` (-1: not asked); returns ``(start, limbs, used)``: slot ``k``'s
+    count is ``limbs[start[k]:start[k] + used[k]]`` (the highest limb is
+    non-zero, or the count is 0 in one limb).
+    """
+    n = node_cell.shape[0]
+    reach = 1
+    for i in range(n):
         for e in range(edge_start[i], edge_start[i + 1]):
-            c = counts[edge_dst[e]]
-            if s > limit - c:
-                overflow = True
-                s = limit
-                break
-            s += c
-        counts[i] = s
-    return overflow
+            reach = max(reach, edge_dst[e] - i)
+    cap = 1 << 12
+    ring = np.empty(cap, dtype=np.uint64)
+    pos = np.empty(n, dtype=np.int64)
+    used = np.empty(n, dtype=np.int32)
+    out_start = np.zeros(n_want, dtype=np.int64)
+    out_used = np.ones(n_want, dtype=np.int64)
+    out = np.zeros(max(16, 4 * n_want), dtype=np.uint64)
+    out_top = 0
+    zero, one = np.uint64(0), np.uint64(1)
+    top = 0
+    for i in range(n - 1, -1, -1):
+        e0, e1 = edge_start[i], edge_start[i + 1]
+        wide = 0
+        for e in range(e0, e1):
+            wide = max(wide, used[edge_dst[e]])
+        # The live counts: nodes i + 1 .. i + reach, from the oldest one's limbs to top.
+        low = pos[i + reach] if i + reach < n else 0
+        if top + wide + 1 - low > cap:
+            new_cap = cap
+            while top + wide + 1 - low > new_cap:
+                new_cap *= 2
+            bigger = np.empty(new_cap, dtype=np.uint64)
+            for v in range(low, top):
+                bigger[v & (new_cap - 1)] = ring[v & (cap - 1)]
+            ring, cap = bigger, new_cap
+        mask = cap - 1
+        s = top
+        pos[i] = s
+        if is_goal[node_cell[i]] or e0 == e1:
+            ring[s & mask] = one if is_goal[node_cell[i]] else zero
+            w = 1
+        else:
+            j = edge_dst[e0]
+            a, w = pos[j], used[j]
+            for k in range(w):
+                ring[(s + k) & mask] = ring[(a + k) & mask]
+            for e in range(e0 + 1, e1):
+                j = edge_dst[e]
+                a, u = pos[j], used[j]
+                for k in range(w, u):
+                    ring[(s + k) & mask] = zero
+                w = max(w, u)
+                carry = zero
+                for k in range(u):
+                    y = ring[(s + k) & mask]
+                    z = y + ring[(a + k) & mask]
+                    c = z < y
+                    z2 = z + carry
+                    carry = np.uint64(c | (z2 < z))
+                    ring[(s + k) & mask] = z2
+                k = u
+                while carry != zero and k < w:
+                    z = ring[(s + k) & mask] + one
+                    ring[(s + k) & mask] = z
+                    carry = one if z == zero else zero
+                    k += 1
+                if carry != zero:
+                    ring[(s + w) & mask] = one
+                    w += 1
+        used[i] = w
+        top += w
+        slot = want[i]
+        if slot >= 0:
+            if out_top + w > out.shape[0]:
+                bigger = np.zeros(max(2 * out.shape[0], out_top + w), dtype=np.uint64)
+                bigger[:out_top] = out[:out_top]
+                out = bigger
+            for k in range(w):
+                out[out_top + k] = ring[(s + k) & mask]
+            out_start[slot] = out_top
+            out_used[slot] = w
+            out_top += w
+    return out_start, out[:out_top], out_used
 
 
 @numba.njit(cache=True, nogil=True)
@@ -663,5 +1243,71 @@ def walk(edge_start, edge_dst, node_cell, starts):
             i = edge_dst[edge_start[i]]
             cells[k] = node_cell[i]
             k += 1
+        ends[r] = k
+    return cells, ends
+
+
+@numba.njit(cache=True, nogil=True)
+def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padded, root_ids,
+               root_cells, cap, memo_lab, memo_pos, memo_route):
+    """
+    Walk one route from each root label along its first successor, without the DAG.
+
+    The same route as the first edges of the DAG: from label ``(f1, *c)`` on
+    padded cell ``p``, the first move ``d`` (motion order) whose cell stores
+    ``(f1 - step[d], *(c - cost[:, p]))``, down to a goal.  Returns
+    ``(cells, ends)`` as :func:`walk` does.  ``cap`` must hold every route
+    (a route of length f1 has at most ``f1 // min(step) + 1`` cells); the
+    ends of routes that would not fit stay -1.  The walk from a label is
+    always the same, so routes that meet share their rest: ``memo_lab[p]``
+    (-1 at first) is the last label walked on padded cell ``p``, at
+    position ``memo_pos[p]`` of route ``memo_route[p]``, whose rest a later
+    route reaching that label copies instead of searching again.
+    """
+    ncost = cost.shape[0]
+    tcost = np.empty(ncost, dtype=np.int64)
+    cells = np.empty(cap, dtype=np.int64)
+    ends = np.full(root_ids.shape[0], -1, dtype=np.int64)
+    k = 0
+    for r in range(root_ids.shape[0]):
+        lab, p = root_ids[r], root_cells[r]
+        while True:
+            if memo_lab[p] == lab:
+                a, b = memo_pos[p], ends[memo_route[p]]
+                if k + b - a > cap:
+                    return cells, ends
+                for i in range(a, b):
+                    cells[k] = cells[i]
+                    k += 1
+                break
+            if k >= cap:
+                return cells, ends
+            memo_lab[p] = lab
+            memo_pos[p] = k
+            memo_route[p] = r
+            cells[k] = p
+            k += 1
+            if is_goal[p]:
+                break
+            f1 = columns[0, lab]
+            live = True
+            for a in range(ncost):
+                tcost[a] = columns[a + 1, lab] - cost[a, p]
+                live = live and tcost[a] >= 0
+            nxt = -1
+            if live:
+                for d in range(8):
+                    to = p + offset[d]
+                    t1 = f1 - step[d]
+                    if not free[to] or t1 < 0:
+                        continue
+                    fp = flat_of_padded[to]
+                    nxt = _find(columns, offsets[fp], offsets[fp + 1], t1, tcost)
+                    if nxt >= 0:
+                        p = to
+                        break
+            if nxt < 0:
+                break
+            lab = nxt
         ends[r] = k
     return cells, ends

@@ -8,8 +8,11 @@ Rules and helpers shared by every engine: one home each.
 - :func:`lex_less`: lexicographic comparison of label columns;
 - :class:`Dag`: the DAG of optimal labels a query explores, the one form
   that every engine's ``explore`` returns and ``count``/``routes`` take;
-- :func:`exact_counts`: path counts in Python integers, the fallback when
-  a fixed-width count may overflow.
+- :func:`count_bits` (:data:`BITS_STEP`): the bound on the bit length of
+  the exact path counts that sizes the numpy engine's fixed-width digits
+  (the compiled engine gives each count the limbs it uses), and
+  :func:`limbs_to_int`, the conversion of limbs to Python integers;
+- :class:`Answer`: what one query asked of an engine (counts, routes, coverage).
 """
 
 from dataclasses import dataclass
@@ -20,8 +23,8 @@ import numpy as np
 from ..conventions import label_dtype
 from ..errors import BuildCancelled, DatabaseTooLarge
 
-__all__ = ['Dag', 'Watch', 'exact_counts', 'index_dtype', 'lex_less', 'storage_dtype',
-           'working_dtype']
+__all__ = ['Answer', 'BITS_STEP', 'Dag', 'Watch', 'count_bits', 'index_dtype', 'lex_less',
+           'limbs_to_int', 'storage_dtype', 'working_dtype']
 
 # Seconds between two calls of the progress callback.
 PROGRESS_PERIOD = 0.25
@@ -30,15 +33,24 @@ _INT32_MAX = int(np.iinfo(np.int32).max)
 
 class Watch:
     """
-    Polls the cancel callback, reports progress and enforces ``max_labels``.
+    Polls the cancel callback, reports progress and enforces ``max_labels`` and ``max_bytes``.
 
     Every build calls :meth:`check` with the number of labels settled so
-    far, between two slices of its work.
+    far, between two slices of its work, and before it allocates the
+    database.  The size of the database is estimated as ``labels *
+    label_bytes + fixed_bytes`` (the index); a build raises ``label_bytes``
+    when its values need int64, so the estimate never exceeds the real size.
     """
 
-    def __init__(self, max_labels, cancel=None, progress=None):
+    def __init__(self, max_labels, cancel=None, progress=None, *, max_bytes=None,
+                 label_bytes=8, fixed_bytes=0):
         self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
+        self.max_bytes, self.label_bytes, self.fixed_bytes = max_bytes, label_bytes, fixed_bytes
         self.next_report = time.monotonic() + PROGRESS_PERIOD
+
+    def database_bytes(self, labels):
+        """Return the size of a database of ``labels`` labels as estimated now [bytes]."""
+        return int(labels) * self.label_bytes + self.fixed_bytes
 
     def check(self, labels):
         """Raise DatabaseTooLarge or BuildCancelled, or report progress now and then."""
@@ -47,6 +59,17 @@ class Watch:
                 f'build stopped at {labels} labels, over max_labels={self.max_labels}; '
                 'the Pareto sets of this map, cost grid and goal are too large to store',
                 labels=labels, max_labels=self.max_labels)
+        size = self.database_bytes(labels)
+        if self.max_bytes is not None and size > self.max_bytes:
+            raise DatabaseTooLarge(
+                f'the database would take {size / 2 ** 20:.1f} MB or more ({labels} labels '
+                f'of {self.label_bytes} B so far and an index of {self.fixed_bytes} B), over '
+                f'max_bytes={self.max_bytes} ({self.max_bytes / 2 ** 20:.1f} MB); allow more '
+                'memory (max_bytes; the node parameter max_database_mb) or make the problem '
+                'smaller: '
+                'a smaller or coarser map, fewer cost layers, costs with fewer distinct values',
+                labels=labels, max_labels=self.max_labels, max_bytes=self.max_bytes,
+                estimated_bytes=size)
         if self.cancel is not None and self.cancel():
             raise BuildCancelled(f'build cancelled after {labels} labels')
         if self.progress is not None and time.monotonic() >= self.next_report:
@@ -106,8 +129,9 @@ class Dag:
     ----------
     node_ids : ndarray of int64, shape (N,)
         The label (column of the database) of each node.
-    node_f1 : ndarray of int64, shape (N,)
-        Its path length f1.
+    node_f1 : ndarray of int64, shape (N,), or None
+        Its path length f1 (None in the DAG an engine walks for itself,
+        whose nodes are in some other topological order).
     node_cells : ndarray of int64, shape (N,)
         Its padded cell.
     edge_start : ndarray of int64, shape (N + 1,)
@@ -133,19 +157,45 @@ class Dag:
         return len(self.node_ids)
 
 
-def exact_counts(dag, at_goal):
+@dataclass(frozen=True, eq=False)
+class Answer:
     """
-    Return the number of paths below every node of ``dag`` as Python integers.
+    The parts of a query an engine was asked for (None: not asked).
 
-    The one fallback of every engine when a fixed-width count may have
-    overflowed; ``at_goal[i]`` tells whether node ``i`` is at a goal cell.
+    Attributes
+    ----------
+    counts : list of int or None
+        The exact path count below each root, in the order of the roots.
+    routes : list of ndarray or None
+        From each asked root, the route along first edges: int64 (L, 2) cells.
+    coverage : ndarray of bool, shape (H, W), or None
+        The cells of every node of the DAG below the roots.
+
     """
-    at_goal = np.asarray(at_goal).tolist()
-    edge_start, edge_dst = dag.edge_start.tolist(), dag.edge_dst.tolist()
-    counts = [0] * len(at_goal)
-    for i in range(len(at_goal) - 1, -1, -1):
-        if at_goal[i]:
-            counts[i] = 1
-        else:
-            counts[i] = sum(counts[j] for j in edge_dst[edge_start[i]:edge_start[i + 1]])
-    return counts
+
+    counts: list = None
+    routes: list = None
+    coverage: np.ndarray = None
+
+
+#: Bits a node's path count may have beyond its largest successor's, by number of edges
+#: ``d`` (at most 8, one per move): ``ceil(log2(d))``, since d counts below ``2 ** b`` sum
+#: to less than ``2 ** (b + ceil(log2(d)))``.
+BITS_STEP = np.array([0, 0, 1, 2, 2, 3, 3, 3, 3], dtype=np.int64)
+
+
+def count_bits(successor_bits, degree, at_goal):
+    """
+    Return the bound on the bit length of path counts: the one rule of every engine.
+
+    A goal node counts one path (1 bit); any other node has at most
+    ``BITS_STEP[degree]`` bits more than its largest successor bound (0 bits
+    for no successor: no path).  Arrays, one entry per node.
+    """
+    return np.where(at_goal, 1, successor_bits + BITS_STEP[degree])
+
+
+def limbs_to_int(limbs):
+    """Return the Python integer of little-endian unsigned limbs (any unsigned dtype)."""
+    limbs = np.asarray(limbs)
+    return int.from_bytes(limbs.astype(limbs.dtype.newbyteorder('<')).tobytes(), 'little')
