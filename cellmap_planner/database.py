@@ -466,7 +466,6 @@ class ParetoDatabase:
             coverage[route[:, 0], route[:, 1]] = True
         return coverage
 
-
     def _get_graph(self):
         with self._graph_lock:
             if self._graph is None:
