@@ -32,7 +32,7 @@ import numpy as np
 from . import storage
 from .engine import approx, get_engine, iterative, METHODS
 from .engine.common import Watch
-from .errors import CountsUnavailable, InvalidParameter
+from .errors import CountsUnavailable, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
 from .pareto import lex_order, nondominated_mask
@@ -133,7 +133,10 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         build itself peaks at about 1.2 times that with the compiled
         two-objective build).  A build that would pass it stops with
         :class:`~cellmap_planner.errors.DatabaseTooLarge` before it
-        allocates the database, saying how large it would be.
+        allocates the database, saying how large it would be.  A refused
+        build then tries approximate databases within the same limits
+        (epsilon 0.2, 0.05, 0.01) and its message names the least epsilon
+        that fits.
     epsilon : float
         ``0``: the exact database.  ``> 0``: an approximate one, for every
         free cell and every exact Pareto-optimal vector ``v`` holding the
@@ -178,21 +181,39 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     # Refused before anything is allocated when the index and the goals' labels pass it.
     watch.check(len(problem.goals))
     graph = GridGraph(problem)
-    if epsilon > 0:
-        store = approx.build(graph, watch, epsilon, engine.name)
-        if progress is not None:
-            progress(int(store.visible.sum()))
-        return ParetoDatabase(problem, store.offsets, store.columns, method=method,
-                              build_seconds=time.perf_counter() - t0, kernel=engine.name,
-                              epsilon=epsilon, visible=store.visible, moves=store.moves)
-    if method == 'label_setting':
-        offsets, columns = engine.build(graph, watch, threads=int(threads))
-    else:
-        offsets, columns = iterative(graph, watch)
+    try:
+        if epsilon > 0:
+            store = approx.build(graph, watch, epsilon, engine.name)
+            if progress is not None:
+                progress(int(store.visible.sum()))
+            return ParetoDatabase(problem, store.offsets, store.columns, method=method,
+                                  build_seconds=time.perf_counter() - t0, kernel=engine.name,
+                                  epsilon=epsilon, visible=store.visible, moves=store.moves)
+        if method == 'label_setting':
+            offsets, columns = engine.build(graph, watch, threads=int(threads))
+        else:
+            offsets, columns = iterative(graph, watch)
+    except DatabaseTooLarge as exc:
+        raise _with_epsilon_hint(exc, epsilon, graph, watch, engine) from None
     if progress is not None:
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
                           build_seconds=time.perf_counter() - t0, kernel=engine.name)
+
+
+def _with_epsilon_hint(exc, epsilon, graph, watch, engine):
+    """Return ``exc`` (a refused build) with the least probed epsilon whose database fits."""
+    def fits(eps):
+        probe = Watch(watch.max_labels, watch.cancel, None, max_bytes=watch.max_bytes,
+                      label_bytes=watch.label_bytes, fixed_bytes=watch.fixed_bytes)
+        try:
+            return int(approx.build(graph, probe, eps, engine.name).visible.sum())
+        except DatabaseTooLarge:
+            return None
+
+    return DatabaseTooLarge(str(exc) + approx.suggest_epsilon(fits, epsilon), labels=exc.labels,
+                            max_labels=exc.max_labels, max_bytes=exc.max_bytes,
+                            estimated_bytes=exc.estimated_bytes)
 
 
 class ParetoDatabase:

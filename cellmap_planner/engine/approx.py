@@ -104,7 +104,8 @@ else:
     IMPORT_ERROR = None
 
 __all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_fingerprint', 'epsilon_ratio',
-           'find_vectors', 'front_ids', 'validate_epsilon', 'walk_routes']
+           'find_vectors', 'front_ids', 'suggest_epsilon', 'validate_epsilon', 'walk_routes',
+           'warmup']
 
 # Exponent of the power-of-two denominator of the rational epsilon (at most).
 _DEN_BITS = 30
@@ -148,6 +149,34 @@ def epsilon_ratio(graph, epsilon):
     return num, den
 
 
+#: Epsilons a refused build tries, largest (cheapest) first (see :func:`suggest_epsilon`).
+PROBE_EPSILONS = (0.2, 0.05, 0.01)
+
+
+def suggest_epsilon(fits, epsilon=0.0):
+    """
+    Return a sentence naming the least probed epsilon whose database fits.
+
+    ``fits(eps)`` builds the approximate database within the refused build's
+    limits and returns its labels, or None when it is refused too.  Epsilons
+    of :data:`PROBE_EPSILONS` above ``epsilon`` are tried from the largest
+    down, until one does not fit.
+    """
+    best = None
+    for eps in PROBE_EPSILONS:
+        if eps <= epsilon:
+            break
+        labels = fits(eps)
+        if labels is None:
+            break
+        best = (eps, labels)
+    if best is None:
+        return (f'; no approximate database with epsilon up to {PROBE_EPSILONS[0]:g} fits '
+                'either: make the problem smaller (a coarser map, fewer cost layers)')
+    return (f'; an approximate database fits: epsilon={best[0]:g} (checked: {best[1]} labels; '
+            f'every exact Pareto vector within a factor {1 + best[0]:g})')
+
+
 def _opposite(graph):
     """Return, per move, the index of the reverse move."""
     off = graph.offset
@@ -169,11 +198,15 @@ class ApproxStore:
         True for the vectors of ``U(n)``; False for support elements.
     moves : ndarray of uint8, shape (n,)
         The first move of each element's route (``GOAL_MOVE`` at a goal).
+    created : int
+        Elements the build created (``max_labels`` bounds these); those
+        neither visible nor support are dropped at the end.
 
     """
 
-    def __init__(self, offsets, columns, visible, moves):
+    def __init__(self, offsets, columns, visible, moves, created=None):
         self.offsets, self.columns, self.visible, self.moves = offsets, columns, visible, moves
+        self.created = created
 
     @property
     def nbytes(self):
@@ -848,7 +881,7 @@ def _numba_finish(graph, els, n):
     offsets, columns, visible, moves = _nk.finish(
         n, els['el_cell'], vec, els['el_par'], els['el_mv'], graph.flat_of_padded,
         graph.height * graph.width, np.zeros(0, dtype=dtype))
-    return ApproxStore(offsets, columns, visible, moves)
+    return ApproxStore(offsets, columns, visible, moves, n)
 
 
 # ---------------------------------------------------------------------------- finish
@@ -870,7 +903,7 @@ def _finish(graph, els):
     cols = vec[:, keep]
     columns = cols.astype(storage_dtype(int(cols.max()) if cols.size else 0))
     return ApproxStore(offsets, columns, visible[keep],
-                       els.move[keep].astype(np.uint8))
+                       els.move[keep].astype(np.uint8), n)
 
 
 def _support(parent, visible):
@@ -981,3 +1014,26 @@ def walk_routes(store, graph, ids, kernel='numpy'):
         flat = graph.to_flat(col)
         routes.append(np.stack(np.divmod(flat, graph.width), axis=1))
     return routes
+
+
+def warmup():
+    """
+    Compile the approximate build and walk kernels on a tiny grid; return the seconds taken.
+
+    0.0 without numba.  With numba's on-disk cache this is fast after the first run.
+    """
+    import time
+    from ..graph import GridGraph
+    from ..grid import validate_problem
+    from .common import Watch
+    if _nk is None:
+        return 0.0
+    t0 = time.perf_counter()
+    free = np.ones((4, 5), dtype=bool)
+    layer = np.arange(20).reshape(4, 5) % 3
+    for costs in (layer, np.stack([layer, np.arange(20).reshape(4, 5) % 2])):
+        for big in (1, 2 ** 33):
+            graph = GridGraph(validate_problem(free, costs * big, [(0, 4)]))
+            store = build(graph, Watch(10 ** 6), 0.1, 'numba')
+            walk_routes(store, graph, np.flatnonzero(store.visible)[:3], 'numba')
+    return time.perf_counter() - t0

@@ -16,6 +16,7 @@ from cellmap_planner import (build_database, CorruptDatabase, DatabaseTooLarge,
                              InvalidParameter, ParetoDatabase, StaleDatabase)
 from cellmap_planner.database import database_fingerprint
 from cellmap_planner.engine import approx, compiled
+from cellmap_planner.engine.common import Watch
 from cellmap_planner.errors import CountsUnavailable
 from cellmap_planner.graph import GridGraph
 import numpy as np
@@ -221,6 +222,20 @@ def test_guarantee_on_a_larger_inflation_map():
         assert_all_stored_walk(db, sample=400)
 
 
+@pytest.mark.parametrize('kernel', KERNELS)
+def test_guarantee_on_a_nav2_like_warehouse(kernel):
+    from cellmap_planner.io.robot_maps import warehouse_map
+    world = warehouse_map((150, 170), seed=3)
+    exact = build_database(world.free, world.cost, [world.goal], kernel=kernel)
+    for epsilon in (0.01, 0.05):
+        db = build_database(world.free, world.cost, [world.goal], kernel=kernel,
+                            epsilon=epsilon)
+        assert_guarantee(db, exact, epsilon)
+        assert_all_stored_walk(db, sample=300)
+        assert_queries(db, exact, world.start)
+        assert db.num_labels < exact.num_labels
+
+
 def test_zero_epsilon_is_the_exact_database_bit_for_bit():
     for _, free, costs, goals in instances(3, 6):
         for kernel in ('numpy',) + (('numba',) if compiled.AVAILABLE else ()):
@@ -269,6 +284,32 @@ def test_max_labels_bounds_an_approximate_build():
     cost = reference.smooth_terrain(rng, 30, 30)
     with pytest.raises(DatabaseTooLarge):
         build_database(free, cost, [(0, 0)], epsilon=0.01, max_labels=100, kernel='numpy')
+
+
+def test_a_refused_build_says_which_epsilon_fits():
+    rng = np.random.default_rng(2)
+    free = np.ones((40, 40), dtype=bool)
+    cost = reference.smooth_terrain(rng, 40, 40)
+    exact = build_database(free, cost, [(0, 0)])
+    graph = GridGraph(exact._problem)
+    # max_labels bounds the elements a build creates.
+    sizes = {eps: approx.build(graph, Watch(10 ** 9), eps, exact.kernel).created
+             for eps in approx.PROBE_EPSILONS}
+    assert sizes[0.2] <= sizes[0.05] <= sizes[0.01] < exact.num_labels
+    for limit, expect in ((sizes[0.01], 0.01), (sizes[0.05], 0.05), (sizes[0.2], 0.2)):
+        with pytest.raises(DatabaseTooLarge, match=f'fits: epsilon={expect:g} .checked') as info:
+            build_database(free, cost, [(0, 0)], max_labels=limit)
+        assert info.value.max_labels == limit and info.value.labels > limit
+    with pytest.raises(DatabaseTooLarge, match='no approximate database'):
+        build_database(free, cost, [(0, 0)], max_labels=sizes[0.2] - 1)
+    # A refused approximate build only tries larger epsilons.
+    with pytest.raises(DatabaseTooLarge, match='epsilon=0.05'):
+        build_database(free, cost, [(0, 0)], max_labels=sizes[0.05], epsilon=0.01)
+
+
+@needs_numba
+def test_warmup_compiles_the_approximate_kernels():
+    assert approx.warmup() > 0.0
 
 
 def test_epsilon_ratio_is_below_epsilon_and_exact():
