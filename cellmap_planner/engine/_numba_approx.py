@@ -1,0 +1,982 @@
+"""
+Compiled (numba) kernels of the approximate build and of its route walk.
+
+Imported only when numba imports (:mod:`cellmap_planner.engine.approx`
+falls back to numpy otherwise).  They compute exactly what the numpy build
+of :mod:`.approx` computes; the tests require identical databases.
+
+Pending candidates are *entries* of the slot of their f1: every pending f1
+is in ``(F, F + max step]`` for the layer ``F`` being settled, so ``R = max
+step / g + 1`` slots (``g`` the gcd of the step lengths) hold them all,
+slot ``(f1 // g) % R``.  With two objectives the candidates of one cell and
+layer are merged on arrival into the least one by ``(apex f2, r2, r1,
+move)``, what the numpy build takes from the whole group: one entry per
+cell and slot, kept in the table ``tv[cell, slot]`` itself, so that a label
+pulls by reading its cell's row.  With three or more objectives a cell may
+have several entries per slot: they are kept in per-slot arrays, linked
+from ``tbl[cell, slot]``.
+
+Kernels run in slices like the exact ones: they return GROW (a pool or the
+element arrays may be too small for the next layer, nothing done) or PAUSE
+(every ``pause`` elements, so that the driver can poll ``watch``).
+"""
+
+import numba
+import numpy as np
+
+DONE, GROW, PAUSE = 0, 1, 3
+# Slots of the state vector: elements, and the sizes a GROW return asks for (entries of a
+# slot, elements).
+N_EL, NEED_E, NEED_EL = range(3)
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _le(r, a, num, den):
+    """Return ``r <= (1 + num / den) a``."""
+    return r * den <= a * (den + num)
+
+
+# Fields of a two-objective entry in the table: apex f2 (EMPTY: none), r1, r2, parent.
+T_A2, T_R1, T_R2, T_PAR = range(4)
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _push2(p, k, nf1, na2, nr1, nr2, y, mvd, empty, tv, tmv, s_f1, s_n, s_cells):
+    """Merge a candidate into the entry of cell ``p`` in slot ``k`` (f1 ``nf1``), or add it."""
+    if s_f1[k] < 0:
+        s_f1[k] = nf1
+        s_n[k] = 0
+    o2 = tv[p, k, T_A2]
+    if o2 == empty:
+        tv[p, k, T_A2] = na2
+        tv[p, k, T_R1] = nr1
+        tv[p, k, T_R2] = nr2
+        tv[p, k, T_PAR] = y
+        tmv[p, k] = mvd
+        i = s_n[k]
+        s_n[k] = i + 1
+        s_cells[k, i] = p
+        return
+    if na2 < o2 or (na2 == o2 and (
+            nr2 < tv[p, k, T_R2] or (nr2 == tv[p, k, T_R2] and (
+                nr1 < tv[p, k, T_R1] or (nr1 == tv[p, k, T_R1] and mvd < tmv[p, k]))))):
+        tv[p, k, T_A2] = na2
+        tv[p, k, T_R1] = nr1
+        tv[p, k, T_R2] = nr2
+        tv[p, k, T_PAR] = y
+        tmv[p, k] = mvd
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_seed(goals, cost, offset, step, opp, g, g2min, empty, tv, tmv, s_f1, s_n, s_cells):
+    """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
+    nslot = s_f1.shape[0]
+    for i in range(goals.shape[0]):
+        c = goals[i]
+        for d in range(8):
+            p = c + offset[d]
+            na2 = cost[c] + cost[p]
+            if na2 < g2min[p]:
+                _push2(p, (step[d] // g) % nslot, step[d], na2, step[d], na2, i, opp[d], empty,
+                       tv, tmv, s_f1, s_n, s_cells)
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_run(st, num, den, g2min, cost, offset, step, opp, g, empty, tv, tmv, s_f1, s_n, s_cells,
+           el_cell, el_vec, el_par, el_mv, el_head, el_older, emin2, pause):
+    """
+    Settle two-objective layers until done, a buffer is full or ``pause`` elements are added.
+
+    Pending candidates live in one slot per pending f1 (``(f1 // g) % R``, ``g`` the
+    gcd of the step lengths): the entry of a cell is ``tv[cell, slot]`` (fields
+    ``T_*``, apex f2 ``empty`` when there is none) and ``tmv[cell, slot]`` its move;
+    ``s_cells[slot, :s_n[slot]]`` lists the cells that got one (a cell whose entry
+    was pulled and pushed again is listed twice; the second finds it taken).
+    ``emin2[c]``: the least f2 of the elements of ``c`` (only below it is an element
+    weakly below a representative possible).
+    """
+    nslot = s_f1.shape[0]
+    n_el = st[N_EL]
+    stop = n_el + pause
+    cap = s_cells.shape[1]
+    elcap = el_cell.shape[0]
+    code = DONE
+    lab_c = np.empty(16, dtype=np.int64)
+    lab_el = np.empty(16, dtype=np.int64)
+    lab_a2 = np.empty(16, dtype=np.int64)
+    po = np.empty(nslot, dtype=np.int64)
+    ks = np.empty(8, dtype=np.int64)
+    while True:
+        f1 = -1
+        k = -1
+        for j in range(nslot):
+            if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
+                f1 = s_f1[j]
+                k = j
+        if f1 < 0:
+            break
+        m = s_n[k]
+        # Worst case of the layer: 8 pushes per label into one slot, one element per label.
+        most = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0 and s_n[j] > most:
+                most = s_n[j]
+        if most + 8 * m > cap or n_el + m > elcap:
+            st[NEED_E] = most + 8 * m
+            st[NEED_EL] = n_el + m
+            code = GROW
+            break
+        if lab_c.shape[0] < m:
+            lab_c = np.empty(2 * m, dtype=np.int64)
+            lab_el = np.empty(2 * m, dtype=np.int64)
+            lab_a2 = np.empty(2 * m, dtype=np.int64)
+        # The other pending slots, by increasing f1: the order of the pulls.
+        npo = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0:
+                x = npo
+                while x > 0 and s_f1[po[x - 1]] > s_f1[j]:
+                    po[x] = po[x - 1]
+                    x -= 1
+                po[x] = j
+                npo += 1
+        nl = 0
+        for i in range(m):
+            c = s_cells[k, i]
+            a2 = tv[c, k, T_A2]
+            if a2 == empty:
+                continue
+            tv[c, k, T_A2] = empty
+            if a2 >= g2min[c]:
+                continue
+            r1, r2, par, mv = tv[c, k, T_R1], tv[c, k, T_R2], tv[c, k, T_PAR], tmv[c, k]
+            # Pull the entries pending at c, by increasing f1.
+            for x in range(npo):
+                kk = po[x]
+                y2 = tv[c, kk, T_A2]
+                if y2 == empty:
+                    continue
+                gone = a2 <= y2
+                if not gone:
+                    o1, o2 = tv[c, kk, T_R1], tv[c, kk, T_R2]
+                    mine = _le(r1, f1, num, den) and _le(r2, y2, num, den)
+                    theirs = _le(o1, f1, num, den) and _le(o2, y2, num, den)
+                    if mine or theirs:
+                        gone = True
+                        a2 = y2
+                        if theirs and (o2 < r2 or (o2 == r2 and o1 < r1) or not mine):
+                            r1, r2, par, mv = o1, o2, tv[c, kk, T_PAR], tmv[c, kk]
+                if gone:
+                    tv[c, kk, T_A2] = empty
+            g2min[c] = a2
+            # Reuse the best element of c weakly below the representative.
+            best = -1
+            if r2 >= emin2[c]:
+                y = el_head[c]
+                while y >= 0:
+                    v1, v2 = el_vec[0, y], el_vec[1, y]
+                    if v1 <= r1 and v2 <= r2 and (best < 0 or v2 < el_vec[1, best] or (
+                            v2 == el_vec[1, best] and v1 < el_vec[0, best])):
+                        best = y
+                    y = el_older[y]
+            if best < 0:
+                best = n_el
+                el_cell[best] = c
+                el_vec[0, best] = r1
+                el_vec[1, best] = r2
+                el_par[best] = par
+                el_mv[best] = mv
+                el_older[best] = el_head[c]
+                el_head[c] = best
+                n_el += 1
+                if r2 < emin2[c]:
+                    emin2[c] = r2
+            lab_c[nl] = c
+            lab_el[nl] = best
+            lab_a2[nl] = a2
+            nl += 1
+        s_n[k] = 0
+        s_f1[k] = -1
+        # Expand every label of the layer (pruned against the updated g2min).
+        for d in range(8):
+            ks[d] = ((f1 + step[d]) // g) % nslot
+        for j in range(nl):
+            c = lab_c[j]
+            a2 = lab_a2[j]
+            y = lab_el[j]
+            v1, v2 = el_vec[0, y], el_vec[1, y]
+            for d in range(8):
+                p = c + offset[d]
+                na2 = a2 + cost[p]
+                if na2 < g2min[p]:
+                    _push2(p, ks[d], f1 + step[d], na2, v1 + step[d], v2 + cost[p], y, opp[d],
+                           empty, tv, tmv, s_f1, s_n, s_cells)
+        if n_el >= stop:
+            code = PAUSE
+            break
+    st[N_EL] = n_el
+    return code
+
+
+# Fields of the integer part of a multi-objective entry: cell (-1: dead), parent element,
+# move, next entry of the same cell and slot (-1: last).
+M_CELL, M_PAR, M_MV, M_NEXT = range(4)
+GROW_FRONT = 2
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _front_dominated(pool, start, size, vec):
+    """
+    Return True when a front vector ``pool[start:start + size]`` is weakly below ``vec``.
+
+    With two components the front is a staircase (component 0 ascending,
+    component 1 descending): only the last vector with component 0 at most
+    ``vec[0]`` can be below, found by binary search.
+    """
+    ncost = vec.shape[0]
+    if size == 0:
+        return False
+    if ncost == 2:
+        lo, hi = start, start + size
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if pool[mid, 0] <= vec[0]:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo > start and pool[lo - 1, 1] <= vec[1]
+    for i in range(start, start + size):
+        ok = True
+        for k in range(ncost):
+            if pool[i, k] > vec[k]:
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _front_insert(pool, f_start, f_size, f_cap, used, c, vec):
+    """Add ``vec`` to the front of ``c``, dropping the vectors it weakly dominates."""
+    ncost = vec.shape[0]
+    s0, size = f_start[c], f_size[c]
+    if ncost == 2:
+        # The dominated vectors are the run from the first one with component 0 >= vec[0]
+        # while component 1 >= vec[1]; vec goes where the run starts.
+        lo, hi = s0, s0 + size
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if pool[mid, 0] < vec[0]:
+                lo = mid + 1
+            else:
+                hi = mid
+        end = lo
+        while end < s0 + size and pool[end, 1] >= vec[1]:
+            end += 1
+        gone = end - lo
+        if gone == 0 and size == f_cap[c]:
+            cap = max(4, 2 * f_cap[c])
+            ns = used[0]
+            used[0] = ns + cap
+            for i in range(size):
+                pool[ns + i, 0] = pool[s0 + i, 0]
+                pool[ns + i, 1] = pool[s0 + i, 1]
+            lo = ns + (lo - s0)
+            end = ns + (end - s0)
+            f_start[c] = ns
+            f_cap[c] = cap
+            s0 = ns
+        tail = s0 + size
+        if gone == 0:
+            for i in range(tail, lo, -1):
+                pool[i, 0] = pool[i - 1, 0]
+                pool[i, 1] = pool[i - 1, 1]
+        elif gone > 1:
+            for i in range(end, tail):
+                pool[i - gone + 1, 0] = pool[i, 0]
+                pool[i - gone + 1, 1] = pool[i, 1]
+        pool[lo, 0] = vec[0]
+        pool[lo, 1] = vec[1]
+        f_size[c] = size + 1 - gone
+        return
+    w = s0
+    for i in range(s0, s0 + size):
+        gone = True
+        for k in range(ncost):
+            if vec[k] > pool[i, k]:
+                gone = False
+                break
+        if not gone:
+            if w != i:
+                for k in range(ncost):
+                    pool[w, k] = pool[i, k]
+            w += 1
+    size = w - s0
+    if size == f_cap[c]:
+        cap = max(4, 2 * f_cap[c])
+        ns = used[0]
+        used[0] = ns + cap
+        for i in range(size):
+            for k in range(ncost):
+                pool[ns + i, k] = pool[s0 + i, k]
+        f_start[c] = ns
+        f_cap[c] = cap
+        s0 = ns
+    for k in range(ncost):
+        pool[s0 + size, k] = vec[k]
+    f_size[c] = size + 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _entry_less(ent_a, ent_r, ent_i, k, e, f):
+    """Return True when entry e of slot k sorts before entry f: (apex costs, r[1:], r[0], move)."""
+    for a in range(ent_a.shape[2]):
+        if ent_a[k, e, a] != ent_a[k, f, a]:
+            return ent_a[k, e, a] < ent_a[k, f, a]
+    for a in range(1, ent_r.shape[2]):
+        if ent_r[k, e, a] != ent_r[k, f, a]:
+            return ent_r[k, e, a] < ent_r[k, f, a]
+    if ent_r[k, e, 0] != ent_r[k, f, 0]:
+        return ent_r[k, e, 0] < ent_r[k, f, 0]
+    return ent_i[k, e, M_MV] < ent_i[k, f, M_MV]
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _key_less(x, y):
+    """Return True when vector x is before y in the order (f2, ..., f_last, f1)."""
+    for k in range(1, x.shape[0]):
+        if x[k] != y[k]:
+            return x[k] < y[k]
+    return x[0] < y[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def _layer_order(ent_a, ent_r, ent_i, k, idx):
+    """
+    Return ``idx`` sorted by (cell, apex costs, r[1:], r[0], move) of the entries of slot k.
+
+    One sort of a packed (cell, apex costs) key when it fits int64, else one
+    stable sort per key; entries equal in that key (rare) are then ordered
+    by the rest with an insertion sort.
+    """
+    n = idx.shape[0]
+    ncost = ent_a.shape[2]
+    if n == 0:
+        return idx
+    lo = np.empty(ncost, dtype=np.int64)
+    hi = np.empty(ncost, dtype=np.int64)
+    top = 0
+    for a in range(ncost):
+        lo[a] = ent_a[k, idx[0], a]
+        hi[a] = lo[a]
+    for i in range(n):
+        e = idx[i]
+        if ent_i[k, e, M_CELL] > top:
+            top = ent_i[k, e, M_CELL]
+        for a in range(ncost):
+            v = ent_a[k, e, a]
+            if v < lo[a]:
+                lo[a] = v
+            elif v > hi[a]:
+                hi[a] = v
+    span = float(top) + 1.0
+    for a in range(ncost):
+        span *= float(hi[a] - lo[a] + 1)
+    keys = np.empty(n, dtype=np.int64)
+    if span < 4.0e18:
+        for i in range(n):
+            e = idx[i]
+            key = np.int64(ent_i[k, e, M_CELL])
+            for a in range(ncost):
+                key = key * (hi[a] - lo[a] + 1) + (ent_a[k, e, a] - lo[a])
+            keys[i] = key
+        order = np.argsort(keys)
+        idx = idx[order]
+        keys = keys[order]
+    else:
+        for a in range(ncost - 1, -1, -1):
+            for i in range(n):
+                keys[i] = ent_a[k, idx[i], a]
+            idx = idx[np.argsort(keys, kind='mergesort')]
+        for i in range(n):
+            keys[i] = ent_i[k, idx[i], M_CELL]
+        idx = idx[np.argsort(keys, kind='mergesort')]
+        # Runs of equal (cell, apex costs): mark them by a key that changes between runs.
+        run = 0
+        for i in range(n):
+            if i > 0:
+                e, f = idx[i], idx[i - 1]
+                same = ent_i[k, e, M_CELL] == ent_i[k, f, M_CELL]
+                for a in range(ncost):
+                    same = same and ent_a[k, e, a] == ent_a[k, f, a]
+                if not same:
+                    run += 1
+            keys[i] = run
+    # Within a run of equal keys: by (r[1:], r[0], move).
+    i = 0
+    while i < n:
+        j = i + 1
+        while j < n and keys[j] == keys[i]:
+            j += 1
+        for x in range(i + 1, j):
+            z = idx[x]
+            w = x - 1
+            while w >= i and _entry_less(ent_a, ent_r, ent_i, k, z, idx[w]):
+                idx[w + 1] = idx[w]
+                w -= 1
+            idx[w + 1] = z
+        i = j
+    return idx
+
+
+@numba.njit(cache=True, nogil=True)
+def multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a, ent_r,
+               ent_i):
+    """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
+    nslot = s_f1.shape[0]
+    ncost = cost.shape[0]
+    for i in range(goals.shape[0]):
+        c = goals[i]
+        for d in range(8):
+            p = c + offset[d]
+            if not receives[p]:
+                continue
+            k = (step[d] // g) % nslot
+            if s_f1[k] < 0:
+                s_f1[k] = step[d]
+                s_n[k] = 0
+            j = s_n[k]
+            s_n[k] = j + 1
+            ent_r[k, j, 0] = step[d]
+            for a in range(ncost):
+                ent_a[k, j, a] = cost[a, c] + cost[a, p]
+                ent_r[k, j, a + 1] = cost[a, c] + cost[a, p]
+            ent_i[k, j, M_CELL] = p
+            ent_i[k, j, M_PAR] = i
+            ent_i[k, j, M_MV] = opp[d]
+            ent_i[k, j, M_NEXT] = tbl[p, k]
+            tbl[p, k] = j
+
+
+@numba.njit(cache=True, nogil=True)
+def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a,
+              ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap, fr_used, ef_pool, ef_start,
+              ef_size, ef_cap, ef_used, scratch, el_cell, el_vec, el_par, el_mv, el_head,
+              el_older, pause):
+    """
+    Settle layers of three or more objectives (see :func:`bi_run`).
+
+    Entries of a slot are ``ent_a`` (apex costs), ``ent_r`` (representative) and
+    ``ent_i`` (fields ``M_*``); ``tbl[cell, slot]`` is the first entry of a cell
+    in a slot, the others follow through ``M_NEXT``.  The front of apex costs of
+    cell ``c`` is ``fr_pool[fr_start[c]:fr_start[c] + fr_size[c]]``; ``ef_*`` is
+    the front of the cost parts of its elements, which tells when an element
+    weakly below a representative can exist (only then are they searched).
+    """
+    nslot = s_f1.shape[0]
+    ncost = cost.shape[0]
+    nobj = ncost + 1
+    n_el = st[N_EL]
+    stop = n_el + pause
+    cap = ent_a.shape[1]
+    elcap = el_cell.shape[0]
+    code = DONE
+    po = np.empty(nslot, dtype=np.int64)
+    ks = np.empty(8, dtype=np.int64)
+    la = np.empty(ncost, dtype=np.int64)
+    lr = np.empty(nobj, dtype=np.int64)
+    ma = np.empty(nobj, dtype=np.int64)
+    na = np.empty(ncost, dtype=np.int64)
+    va = np.empty(ncost, dtype=np.int64)
+    vr = np.empty(nobj, dtype=np.int64)
+    vb = np.empty(nobj, dtype=np.int64)
+    while True:
+        f1 = -1
+        k = -1
+        for j in range(nslot):
+            if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
+                f1 = s_f1[j]
+                k = j
+        if f1 < 0:
+            break
+        m = s_n[k]
+        most = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0 and s_n[j] > most:
+                most = s_n[j]
+        if most + 8 * m > cap or n_el + m > elcap:
+            st[NEED_E] = most + 8 * m
+            st[NEED_EL] = n_el + m
+            code = GROW
+            break
+        # Front rows the layer may take: a cell given j vectors may double its block
+        # until it holds size + j, at most 4 (cap + j) + 8 new rows.
+        need = fr_used[0]
+        for i in range(m):
+            c = ent_i[k, i, M_CELL]
+            if c >= 0:
+                scratch[c] += 1
+        for i in range(m):
+            c = ent_i[k, i, M_CELL]
+            if c >= 0 and scratch[c] > 0:
+                need += 4 * (fr_cap[c] + scratch[c]) + 8
+                scratch[c] = 0
+        if need > fr_pool.shape[0] or need - fr_used[0] + ef_used[0] > ef_pool.shape[0]:
+            st[NEED_E] = need
+            st[NEED_EL] = need - fr_used[0] + ef_used[0]
+            code = GROW_FRONT
+            break
+        # The live entries of the layer, in (cell, apex costs, r[1:], r[0], move) order.
+        idx = np.empty(m, dtype=np.int64)
+        n = 0
+        for i in range(m):
+            c = ent_i[k, i, M_CELL]
+            if c < 0:
+                continue
+            tbl[c, k] = -1
+            for a in range(ncost):
+                va[a] = ent_a[k, i, a]
+            if not _front_dominated(fr_pool, fr_start[c], fr_size[c], va):
+                idx[n] = i
+                n += 1
+        idx = _layer_order(ent_a, ent_r, ent_i, k, idx[:n])
+        # The other pending slots, by increasing f1: the order of the pulls.
+        npo = 0
+        for j in range(nslot):
+            if j != k and s_f1[j] >= 0:
+                x = npo
+                while x > 0 and s_f1[po[x - 1]] > s_f1[j]:
+                    po[x] = po[x - 1]
+                    x -= 1
+                po[x] = j
+                npo += 1
+        # Labels of the layer: cell, apex costs, representative, parent, move, element.
+        lab_c = np.empty(n, dtype=np.int64)
+        lab_a = np.empty((n, ncost), dtype=np.int64)
+        lab_r = np.empty((n, nobj), dtype=np.int64)
+        lab_p = np.empty(n, dtype=np.int64)
+        lab_m = np.empty(n, dtype=np.int64)
+        lab_e = np.empty(n, dtype=np.int64)
+        nl = 0
+        pend = np.empty(16, dtype=np.int64)
+        i = 0
+        while i < n:
+            c = ent_i[k, idx[i], M_CELL]
+            first = nl
+            e = idx[i]
+            for a in range(ncost):
+                la[a] = ent_a[k, e, a]
+            for a in range(nobj):
+                lr[a] = ent_r[k, e, a]
+            lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
+            i += 1
+            while i < n and ent_i[k, idx[i], M_CELL] == c:
+                e = idx[i]
+                i += 1
+                drop = True
+                for a in range(ncost):
+                    if la[a] > ent_a[k, e, a]:
+                        drop = False
+                        break
+                if not drop:
+                    for x in range(first, nl):
+                        below = True
+                        for a in range(ncost):
+                            if lab_a[x, a] > ent_a[k, e, a]:
+                                below = False
+                                break
+                        if below:
+                            drop = True
+                            break
+                if drop:
+                    continue
+                # Merge with the running label when a representative allows it.
+                ma[0] = f1
+                for a in range(ncost):
+                    ma[a + 1] = min(la[a], ent_a[k, e, a])
+                mine = True
+                theirs = True
+                for a in range(nobj):
+                    if not _le(lr[a], ma[a], num, den):
+                        mine = False
+                    if not _le(ent_r[k, e, a], ma[a], num, den):
+                        theirs = False
+                if mine or theirs:
+                    for a in range(ncost):
+                        la[a] = ma[a + 1]
+                    for a in range(nobj):
+                        vr[a] = ent_r[k, e, a]
+                    if theirs and (_key_less(vr, lr) or not mine):
+                        for a in range(nobj):
+                            lr[a] = ent_r[k, e, a]
+                        lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
+                    continue
+                lab_c[nl] = c
+                lab_a[nl] = la
+                lab_r[nl] = lr
+                lab_p[nl] = lpar
+                lab_m[nl] = lmv
+                nl += 1
+                for a in range(ncost):
+                    la[a] = ent_a[k, e, a]
+                for a in range(nobj):
+                    lr[a] = ent_r[k, e, a]
+                lpar, lmv = ent_i[k, e, M_PAR], ent_i[k, e, M_MV]
+            # The running label pulls the entries pending at c, slot by slot.
+            for x in range(npo):
+                kk = po[x]
+                q = tbl[c, kk]
+                if q < 0:
+                    continue
+                np_ = 0
+                while q >= 0:
+                    if np_ == pend.shape[0]:
+                        bigger = np.empty(2 * np_, dtype=np.int64)
+                        bigger[:np_] = pend
+                        pend = bigger
+                    pend[np_] = q
+                    np_ += 1
+                    q = ent_i[kk, q, M_NEXT]
+                for y in range(1, np_):
+                    z = pend[y]
+                    w = y - 1
+                    while w >= 0 and _entry_less(ent_a, ent_r, ent_i, kk, z, pend[w]):
+                        pend[w + 1] = pend[w]
+                        w -= 1
+                    pend[w + 1] = z
+                head = -1
+                for y in range(np_ - 1, -1, -1):
+                    q = pend[y]
+                    ent_i[kk, q, M_NEXT] = -2    # not decided yet
+                for y in range(np_):
+                    q = pend[y]
+                    dom = True
+                    for a in range(ncost):
+                        if la[a] > ent_a[kk, q, a]:
+                            dom = False
+                            break
+                    gone = dom
+                    if not dom:
+                        ma[0] = f1
+                        for a in range(ncost):
+                            ma[a + 1] = min(la[a], ent_a[kk, q, a])
+                        mine = True
+                        theirs = True
+                        for a in range(nobj):
+                            if not _le(lr[a], ma[a], num, den):
+                                mine = False
+                            if not _le(ent_r[kk, q, a], ma[a], num, den):
+                                theirs = False
+                        if mine or theirs:
+                            gone = True
+                            for a in range(ncost):
+                                la[a] = ma[a + 1]
+                            for a in range(nobj):
+                                vr[a] = ent_r[kk, q, a]
+                            if theirs and (_key_less(vr, lr) or not mine):
+                                for a in range(nobj):
+                                    lr[a] = ent_r[kk, q, a]
+                                lpar, lmv = ent_i[kk, q, M_PAR], ent_i[kk, q, M_MV]
+                    if gone:
+                        ent_i[kk, q, M_CELL] = -1
+                # Relink the entries that stay.
+                for y in range(np_ - 1, -1, -1):
+                    q = pend[y]
+                    if ent_i[kk, q, M_CELL] >= 0:
+                        ent_i[kk, q, M_NEXT] = head
+                        head = q
+                tbl[c, kk] = head
+            lab_c[nl] = c
+            lab_a[nl] = la
+            lab_r[nl] = lr
+            lab_p[nl] = lpar
+            lab_m[nl] = lmv
+            nl += 1
+            # Settle the labels of c in order: reuse an element, else add one.
+            for x in range(first, nl):
+                best = -1
+                for a in range(ncost):
+                    va[a] = lab_r[x, a + 1]
+                if _front_dominated(ef_pool, ef_start[c], ef_size[c], va):
+                    y = el_head[c]
+                    while y >= 0:
+                        below = True
+                        for a in range(nobj):
+                            vr[a] = el_vec[a, y]
+                            if vr[a] > lab_r[x, a]:
+                                below = False
+                        if below and best >= 0:
+                            for a in range(nobj):
+                                vb[a] = el_vec[a, best]
+                            below = _key_less(vr, vb)
+                        if below:
+                            best = y
+                        y = el_older[y]
+                if best < 0:
+                    best = n_el
+                    el_cell[best] = c
+                    for a in range(nobj):
+                        el_vec[a, best] = lab_r[x, a]
+                    el_par[best] = lab_p[x]
+                    el_mv[best] = lab_m[x]
+                    el_older[best] = el_head[c]
+                    el_head[c] = best
+                    n_el += 1
+                    _front_insert(ef_pool, ef_start, ef_size, ef_cap, ef_used, c, va)
+                lab_e[x] = best
+                for a in range(ncost):
+                    va[a] = lab_a[x, a]
+                _front_insert(fr_pool, fr_start, fr_size, fr_cap, fr_used, c, va)
+        # Expand every label of the layer (pruned against the updated fronts).
+        for d in range(8):
+            ks[d] = ((f1 + step[d]) // g) % nslot
+        for x in range(nl):
+            c = lab_c[x]
+            y = lab_e[x]
+            for d in range(8):
+                p = c + offset[d]
+                if not receives[p]:
+                    continue
+                for a in range(ncost):
+                    na[a] = lab_a[x, a] + cost[a, p]
+                if _front_dominated(fr_pool, fr_start[p], fr_size[p], na):
+                    continue
+                kk = ks[d]
+                if s_f1[kk] < 0:
+                    s_f1[kk] = f1 + step[d]
+                    s_n[kk] = 0
+                j = s_n[kk]
+                s_n[kk] = j + 1
+                for a in range(ncost):
+                    ent_a[kk, j, a] = na[a]
+                    ent_r[kk, j, a + 1] = el_vec[a + 1, y] + cost[a, p]
+                ent_r[kk, j, 0] = el_vec[0, y] + step[d]
+                ent_i[kk, j, M_CELL] = p
+                ent_i[kk, j, M_PAR] = y
+                ent_i[kk, j, M_MV] = opp[d]
+                ent_i[kk, j, M_NEXT] = tbl[p, kk]
+                tbl[p, kk] = j
+        s_n[k] = 0
+        s_f1[k] = -1
+        if n_el >= stop:
+            code = PAUSE
+            break
+    st[N_EL] = n_el
+    return code
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _lex_greater(vec, e, f):
+    """Return True when vector ``vec[:, e]`` sorts after ``vec[:, f]``."""
+    for k in range(vec.shape[0]):
+        a, b = vec[k, e], vec[k, f]
+        if a != b:
+            return a > b
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _sort_segment(vec, ids, a, b):
+    """Sort ``ids[a:b]`` by their vectors, lexicographically (in place)."""
+    if b - a <= 48:
+        # Elements of a cell come nearly sorted (by apex f1): insertion sort.
+        for i in range(a + 1, b):
+            x = ids[i]
+            j = i - 1
+            while j >= a and _lex_greater(vec, ids[j], x):
+                ids[j + 1] = ids[j]
+                j -= 1
+            ids[j + 1] = x
+        return
+    order = ids[a:b].copy()
+    keys = np.empty(b - a, dtype=np.int64)
+    for k in range(vec.shape[0] - 1, -1, -1):
+        for i in range(b - a):
+            keys[i] = vec[k, order[i]]
+        order = order[np.argsort(keys, kind='mergesort')]
+    ids[a:b] = order
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _stair_add(stair, ns, v):
+    """Add the 2-vector ``v`` (not dominated) to the staircase ``stair[:ns]``; return its size."""
+    lo, hi = 0, ns
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if stair[mid, 0] < v[0]:
+            lo = mid + 1
+        else:
+            hi = mid
+    end = lo
+    while end < ns and stair[end, 1] >= v[1]:
+        end += 1
+    gone = end - lo
+    if gone == 0:
+        for i in range(ns, lo, -1):
+            stair[i, 0] = stair[i - 1, 0]
+            stair[i, 1] = stair[i - 1, 1]
+    elif gone > 1:
+        for i in range(end, ns):
+            stair[i - gone + 1, 0] = stair[i, 0]
+            stair[i - gone + 1, 1] = stair[i, 1]
+    stair[lo, 0] = v[0]
+    stair[lo, 1] = v[1]
+    return ns + 1 - gone
+
+
+@numba.njit(cache=True, nogil=True)
+def finish(n, el_cell, el_vec, el_par, el_mv, flat_of_padded, ncell, proto):
+    """
+    Return ``(offsets, columns, visible, moves)``: the stored elements by flat cell.
+
+    Visible: the elements of a cell not weakly dominated by an earlier one in
+    lexicographic order (the non-dominated ones; vectors of a cell are
+    distinct); stored: the visible ones and every element on their paths,
+    sorted lexicographically per cell.  ``columns`` has the dtype of ``proto``.
+    """
+    nobj = el_vec.shape[0]
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for e in range(n):
+        start[flat_of_padded[el_cell[e]] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    by_cell = np.empty(n, dtype=np.int64)
+    for e in range(n):
+        c = flat_of_padded[el_cell[e]]
+        by_cell[fill[c]] = e
+        fill[c] += 1
+    visible = np.zeros(n, dtype=np.bool_)
+    stair = np.empty((16, 2), dtype=el_vec.dtype)
+    for c in range(ncell):
+        a, b = start[c], start[c + 1]
+        if b == a:
+            continue
+        _sort_segment(el_vec, by_cell, a, b)
+        if nobj == 2:
+            low = el_vec[1, by_cell[a]] + 1
+            for i in range(a, b):
+                e = by_cell[i]
+                if el_vec[1, e] < low:
+                    visible[e] = True
+                    low = el_vec[1, e]
+            continue
+        if nobj == 3:
+            # In lexicographic order an element is dominated exactly when the cost parts
+            # of an earlier visible one are weakly below its own: a staircase of them.
+            if stair.shape[0] < b - a:
+                stair = np.empty((2 * (b - a), 2), dtype=el_vec.dtype)
+            ns = 0
+            for i in range(a, b):
+                e = by_cell[i]
+                v = el_vec[1:, e]
+                if _front_dominated(stair, 0, ns, v):
+                    continue
+                visible[e] = True
+                ns = _stair_add(stair, ns, v)
+            continue
+        for i in range(a, b):
+            e = by_cell[i]
+            ok = True
+            for j in range(a, i):
+                f = by_cell[j]
+                if not visible[f]:
+                    continue
+                below = True
+                for k in range(nobj):
+                    if el_vec[k, f] > el_vec[k, e]:
+                        below = False
+                        break
+                if below:
+                    ok = False
+                    break
+            visible[e] = ok
+    stored = visible.copy()
+    for e in range(n - 1, -1, -1):
+        if stored[e] and el_par[e] >= 0:
+            stored[el_par[e]] = True
+    offsets = np.zeros(ncell + 1, dtype=np.int64)
+    m = 0
+    for c in range(ncell):
+        for i in range(start[c], start[c + 1]):
+            if stored[by_cell[i]]:
+                m += 1
+        offsets[c + 1] = m
+    columns = np.empty((nobj, m), dtype=proto.dtype)
+    vis = np.empty(m, dtype=np.bool_)
+    moves = np.empty(m, dtype=np.uint8)
+    m = 0
+    for i in range(n):
+        e = by_cell[i]
+        if stored[e]:
+            for k in range(nobj):
+                columns[k, m] = el_vec[k, e]
+            vis[m] = visible[e]
+            moves[m] = el_mv[e]
+            m += 1
+    return offsets, columns, vis, moves
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(columns, lo, hi, target):
+    """Return the index of vector ``target`` in ``columns[:, lo:hi]`` (sorted), or -1."""
+    nobj = columns.shape[0]
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        less = False
+        for k in range(nobj):
+            a = columns[k, mid]
+            if a != target[k]:
+                less = a < target[k]
+                break
+        if less:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo >= end:
+        return -1
+    for k in range(nobj):
+        if columns[k, lo] != target[k]:
+            return -1
+    return lo
+
+
+@numba.njit(cache=True, nogil=True)
+def walk(offsets, columns, moves, cost, offset, step, flat_of_padded, ids, cells, goal_move):
+    """
+    Walk the route of each stored element ``ids`` (at padded ``cells``).
+
+    Return ``(path, ends)``: padded cells of every route, one after the
+    other, and where each ends; ``ends[0] = -1`` when an element is missing.
+    """
+    nobj = columns.shape[0]
+    target = np.empty(nobj, dtype=np.int64)
+    total = 0
+    out = np.empty(1024, dtype=np.int64)
+    ends = np.empty(ids.shape[0], dtype=np.int64)
+    for r in range(ids.shape[0]):
+        cur = ids[r]
+        c = cells[r]
+        while True:
+            if total == out.shape[0]:
+                bigger = np.empty(2 * total, dtype=np.int64)
+                bigger[:total] = out
+                out = bigger
+            out[total] = c
+            total += 1
+            mv = moves[cur]
+            if mv == goal_move:
+                break
+            target[0] = columns[0, cur] - step[mv]
+            for k in range(1, nobj):
+                target[k] = columns[k, cur] - cost[k - 1, c]
+            c = c + offset[mv]
+            f = flat_of_padded[c]
+            cur = _find(columns, offsets[f], offsets[f + 1], target)
+            if cur < 0:
+                ends[0] = -1
+                return out[:total], ends
+        ends[r] = total
+    return out[:total], ends

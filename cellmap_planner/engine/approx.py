@@ -1,0 +1,1039 @@
+"""
+epsilon-approximate Pareto databases: apex/representative labels with a proven bound.
+
+For ``epsilon > 0`` the build stores, for every free cell ``n``, a set ``U(n)``
+of vectors of real paths from ``n`` to the goal set such that
+
+    (G) for every exact Pareto-optimal vector ``v`` of ``n`` some ``u`` in
+        ``U(n)`` has ``u[i] <= (1 + epsilon) v[i]`` for every objective ``i``;
+
+``U(n)`` is an antichain (mutually non-dominated), and every ``u`` is the
+vector of a simple path that the database can walk back exactly (a route).
+
+Labels
+------
+A label at cell ``n`` is a pair (apex ``a``, representative ``r``): ``a`` is a
+component-wise lower bound of the vectors of the paths the label stands for,
+``r`` the vector of one real path from ``n`` (an *element*, below) with ``r <=
+(1 + e) a`` componentwise (A*pex, Zhang et al., ICAPS 2022; ``r`` need not be
+one of the paths ``a`` stands for, nor above ``a``).
+``e = num / den <= epsilon`` is a rational (``den`` a power of two), so that
+every test ``r <= (1 + e) a`` is exact integer arithmetic: ``r * den <= a *
+(den + num)``.  Extending a label by the move ``n -> m`` backwards (``d =
+(step, cost(p))`` for the predecessor ``p``, all components >= 0) gives ``(a
++ d, r + d)``, and ``r + d <= (1 + e) a + d <= (1 + e) (a + d)``.  Merging two
+labels of one cell gives the apex ``min(a1, a2)`` with whichever of ``r1``,
+``r2`` is within ``(1 + e)`` of it (none: no merge).
+
+Order
+-----
+Labels are settled (expanded) in layers of increasing apex ``f1``, as in the
+exact label-setting build; a candidate (a pushed extension) is dropped when
+its apex is weakly dominated by the apex of a label settled at its cell.
+Before a label of layer ``F`` at cell ``n`` is expanded it *pulls* the
+candidates still pending at ``n`` (apex ``f1`` in ``(F, F + max step]``):
+a pulled candidate whose apex it weakly dominates is deleted, one it can
+merge with is merged into it (its apex ``f1`` stays ``F``), the others stay.
+Candidates of one cell and layer are merged into the least one by ``(apex
+f2, r2, r1, move)`` (two objectives).
+
+Proof of (G)
+------------
+Invariant (I): for every cell ``n`` and every exact Pareto vector ``v`` of
+``n``, some label settled at ``n`` has its apex ``a <= v``.  By induction on
+``v[0]``.  A goal cell settles ``(v, v)``.  Otherwise (Bellman) ``v = d +
+v'`` for an exact Pareto vector ``v'`` of the next cell ``m`` of an optimal
+path, ``v'[0] < v[0]``: by induction a label with apex ``a' <= v'`` was
+settled at ``m``, and when it was expanded it pushed the candidate ``a' + d
+<= v`` to ``n``.  From then on some candidate pending at ``n`` or some label
+settled at ``n`` has an apex ``<= v``: a merge only lowers an apex; a
+candidate is dropped or deleted only for an apex ``<= `` its own that is
+settled (or being settled) at ``n``; and every pending candidate is
+eventually taken.  A label's apex never changes once it is expanded, and it
+is expanded with apex ``f1 = F`` while every candidate it pushes or still
+pulls has ``f1 > F``: layers stay in order and the dominance test against
+the labels settled so far stays exact.  Every representative stays within
+``(1 + e)`` of its apex (seeds ``r = a``; extension and merge shown above;
+the element reuse below only replaces ``r`` by an element ``y <= r``).  So
+the label of (I) has ``r <= (1 + e) a <= (1 + e) v``, and the stored set
+(the non-dominated elements of ``n``, each weakly below some representative)
+holds a ``u <= r``: (G).  The error does not compound, because the invariant
+is about apexes, which are exact lower bounds, never about representatives;
+a candidate is never dropped because a *representative* covers it.
+
+Elements and routes
+-------------------
+An element is ``(cell, vector, parent element, move)``: a real path, its
+first move and the element of the rest of it.  A label that settles with a
+representative ``r`` reuses the element ``y`` of its cell with ``y <= r``
+that has the smallest ``(f2, ..., f1)`` (a better real path, so still within
+the bound); only when there is none does ``r`` become a new element.  So the
+elements of a cell are distinct, none is weakly dominated by an older one,
+and the path of an element is simple: a path that came back to ``n`` would
+end in an older element ``y`` of ``n`` with ``y <= r`` (costs are not
+negative and steps positive), which reuse excludes.  The database stores the
+*visible* elements (per cell the non-dominated ones: ``U(n)``) and, as
+*support*, every element on the path of a visible one; a stored element
+keeps its move, and the next element of its route is the stored vector
+``u - (step, cost(n))`` of the next cell (vectors of a cell are distinct).
+
+What is not proven: that no cell stores more visible vectors than the exact
+database has labels.  A merge can produce an apex below no exact vector (in
+the notch between two consecutive exact vectors); its label covers none, yet
+its element can be non-dominated.  The tests check the bound against the
+exact build on every map they use.
+"""
+
+import hashlib
+import heapq
+import math
+import numbers
+
+import numpy as np
+
+from .common import index_dtype, lex_less, storage_dtype
+from ..errors import InvalidParameter
+from ..pareto import nondominated_sorted_groups
+
+try:
+    from . import _numba_approx as _nk
+except Exception as exc:  # numba missing or broken in this environment
+    _nk = None
+    IMPORT_ERROR = f'{type(exc).__name__}: {exc}'
+else:
+    IMPORT_ERROR = None
+
+__all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_fingerprint', 'epsilon_ratio',
+           'find_vectors', 'front_ids', 'suggest_epsilon', 'validate_epsilon', 'walk_routes',
+           'warmup']
+
+# Exponent of the power-of-two denominator of the rational epsilon (at most).
+_DEN_BITS = 30
+# Move value of a stored element at a goal cell: the route ends there.
+GOAL_MOVE = 255
+
+
+def validate_epsilon(epsilon):
+    """Return ``epsilon`` as a float, or raise InvalidParameter (finite, not negative)."""
+    if isinstance(epsilon, (bool, np.bool_)) or not isinstance(epsilon, numbers.Real) \
+            or not math.isfinite(float(epsilon)) or float(epsilon) < 0:
+        raise InvalidParameter(f'epsilon: expected a finite number >= 0, got {epsilon!r}')
+    return float(epsilon)
+
+
+def epsilon_fingerprint(fingerprint, epsilon):
+    """
+    Return the fingerprint of a database built with ``epsilon`` from inputs of ``fingerprint``.
+
+    ``epsilon == 0`` (exact) keeps the inputs' fingerprint unchanged.
+    """
+    if epsilon == 0:
+        return fingerprint
+    return hashlib.sha256(f'{fingerprint};epsilon={float(epsilon)!r}'.encode()).hexdigest()
+
+
+def epsilon_ratio(graph, epsilon):
+    """
+    Return ``(num, den)``: the rational ``num / den <= epsilon`` the build uses.
+
+    ``den`` is a power of two (at most ``2 ** 30``) and ``num`` is capped so
+    that ``value * (den + num)`` fits int64 for every objective value a
+    simple path of this graph (plus one move) can have.
+    """
+    n_free = int(graph.free.sum())
+    top = max(int(graph.step.max()), int(graph.cost.max()) if graph.cost.size else 0)
+    bound = top * (n_free + 2) + 1
+    spare = 62 - bound.bit_length() - (int(epsilon) + 2).bit_length()
+    den = 1 << max(0, min(_DEN_BITS, spare))
+    num = min(int(math.floor(float(epsilon) * den)), max(0, (1 << 62) // bound - den))
+    return num, den
+
+
+#: Epsilons a refused build tries, largest (cheapest) first (see :func:`suggest_epsilon`).
+PROBE_EPSILONS = (0.2, 0.05, 0.01)
+
+
+def suggest_epsilon(fits, epsilon=0.0):
+    """
+    Return a sentence naming the least probed epsilon whose database fits.
+
+    ``fits(eps)`` builds the approximate database within the refused build's
+    limits and returns its labels, or None when it is refused too.  Epsilons
+    of :data:`PROBE_EPSILONS` above ``epsilon`` are tried from the largest
+    down, until one does not fit.
+    """
+    best = None
+    for eps in PROBE_EPSILONS:
+        if eps <= epsilon:
+            break
+        labels = fits(eps)
+        if labels is None:
+            break
+        best = (eps, labels)
+    if best is None:
+        return (f'; no approximate database with epsilon up to {PROBE_EPSILONS[0]:g} fits '
+                'either: make the problem smaller (a coarser map, fewer cost layers)')
+    return (f'; an approximate database fits: epsilon={best[0]:g} (checked: {best[1]} labels; '
+            f'every exact Pareto vector within a factor {1 + best[0]:g})')
+
+
+def _opposite(graph):
+    """Return, per move, the index of the reverse move."""
+    off = graph.offset
+    return np.array([int(np.flatnonzero(off == -o)[0]) for o in off], dtype=np.int64)
+
+
+class ApproxStore:
+    """
+    The stored elements of an approximate database, by cell (CSR).
+
+    Attributes
+    ----------
+    offsets : ndarray of int64, shape (H * W + 1,)
+        Elements of flat cell ``i`` at ``offsets[i]:offsets[i + 1]``, sorted
+        lexicographically (visible and support together).
+    columns : ndarray, shape (1 + K, n)
+        Their vectors (int32 or int64 by the storage rule).
+    visible : ndarray of bool, shape (n,)
+        True for the vectors of ``U(n)``; False for support elements.
+    moves : ndarray of uint8, shape (n,)
+        The first move of each element's route (``GOAL_MOVE`` at a goal).
+    created : int
+        Elements the build created (``max_labels`` bounds these); those
+        neither visible nor support are dropped at the end.
+
+    """
+
+    def __init__(self, offsets, columns, visible, moves, created=None):
+        self.offsets, self.columns, self.visible, self.moves = offsets, columns, visible, moves
+        self.created = created
+
+    @property
+    def nbytes(self):
+        """Return the memory of the arrays [bytes]."""
+        return int(self.offsets.nbytes + self.columns.nbytes + self.visible.nbytes
+                   + self.moves.nbytes)
+
+
+def build(graph, watch, epsilon, kernel='numpy'):
+    """
+    Build the approximate database of ``graph``; return an :class:`ApproxStore`.
+
+    ``kernel`` is ``'numpy'`` or ``'numba'`` (identical results).
+    """
+    num, den = epsilon_ratio(graph, epsilon)
+    if kernel == 'numba' and _nk is None:
+        raise InvalidParameter(f'kernel: the compiled approximate build is not available '
+                               f'({IMPORT_ERROR})')
+    if kernel == 'numba':
+        if graph.cost.shape[0] == 1:
+            return _numba_bi(graph, watch, num, den)
+        return _numba_multi(graph, watch, num, den)
+    if graph.cost.shape[0] == 1:
+        els = _bi_objective(graph, watch, num, den)
+    else:
+        els = _multi_objective(graph, watch, num, den)
+    return _finish(graph, els)
+
+
+# ---------------------------------------------------------------------------- numpy build
+
+class _Ring:
+    """Pending candidates bucketed by apex f1: per f1 one list of column batches."""
+
+    def __init__(self):
+        self._layers = {}
+        self._pending = []
+
+    def push(self, f1, batch):
+        layer = self._layers.get(f1)
+        if layer is None:
+            self._layers[f1] = layer = []
+            heapq.heappush(self._pending, f1)
+        layer.append(batch)
+
+    def pop(self):
+        """Return ``(f1, batch)`` of the lowest pending layer, or None."""
+        while self._pending:
+            f1 = heapq.heappop(self._pending)
+            batch = _concat(self._layers.pop(f1))
+            if batch[0].shape[0]:
+                return f1, batch
+        return None
+
+    def window(self, lo, hi):
+        """Return the pending f1 values in ``(lo, hi]``, increasing."""
+        return sorted(f for f in self._layers if lo < f <= hi)
+
+    def get(self, f1):
+        batch = _concat(self._layers[f1])
+        self._layers[f1] = [batch]
+        return batch
+
+    def put(self, f1, batch):
+        self._layers[f1] = [batch]
+
+
+def _concat(batches):
+    if len(batches) == 1:
+        return batches[0]
+    return tuple(np.concatenate(cols, axis=-1) for cols in zip(*batches))
+
+
+def _take(batch, idx):
+    return tuple(col[..., idx] for col in batch)
+
+
+class _Elements:
+    """Elements in creation order: cell, vector (1 + K rows), parent element, move."""
+
+    def __init__(self, graph, nobj):
+        self.n = 0
+        cap = 1024
+        self.cell = np.empty(cap, dtype=np.int64)
+        self.vec = np.empty((nobj, cap), dtype=np.int64)
+        self.parent = np.empty(cap, dtype=np.int64)
+        self.move = np.empty(cap, dtype=np.int64)
+        # Per cell: the newest element, and per element the next older one of its cell.
+        self.head = np.full(graph.size, -1, dtype=np.int64)
+        self.older = np.empty(cap, dtype=np.int64)
+
+    def add(self, cells, vecs, parents, moves):
+        """Append elements (cells distinct, or in creation order); return their ids."""
+        m = len(cells)
+        while self.n + m > len(self.cell):
+            cap = 2 * len(self.cell)
+            for name in ('cell', 'parent', 'move', 'older'):
+                old = getattr(self, name)
+                new = np.empty(cap, dtype=old.dtype)
+                new[:self.n] = old[:self.n]
+                setattr(self, name, new)
+            vec = np.empty((self.vec.shape[0], cap), dtype=np.int64)
+            vec[:, :self.n] = self.vec[:, :self.n]
+            self.vec = vec
+        ids = np.arange(self.n, self.n + m)
+        self.cell[ids] = cells
+        self.vec[:, ids] = vecs
+        self.parent[ids] = parents
+        self.move[ids] = moves
+        self.older[ids] = self.head[cells]
+        self.head[cells] = ids
+        self.n += m
+        return ids
+
+    def best_below(self, cells, vecs):
+        """
+        Return, per query, the element of ``cells[i]`` weakly below ``vecs[:, i]`` (or -1).
+
+        Among several: the least ``(f2, ..., f1)`` (elements of a cell are distinct).
+        """
+        best = np.full(len(cells), -1, dtype=np.int64)
+        cur = self.head[cells].copy()
+        nobj = self.vec.shape[0]
+        while True:
+            act = np.flatnonzero(cur >= 0)
+            if len(act) == 0:
+                return best
+            y = cur[act]
+            below = (self.vec[:, y] <= vecs[:, act]).all(axis=0)
+            b = best[act]
+            better = below & ((b < 0) | _key_less(self.vec[:, y], self.vec[:, np.maximum(b, 0)],
+                                                  nobj))
+            best[act[better]] = y[better]
+            cur[act] = self.older[y]
+
+
+def _key_less(x, y, nobj):
+    """Per column: is ``x`` before ``y`` in the order ``(f2, ..., f_last, f1)``."""
+    less = np.zeros(x.shape[1], dtype=bool)
+    order = list(range(1, nobj)) + [0]
+    for k in reversed(order):
+        less = (x[k] < y[k]) | ((x[k] == y[k]) & less)
+    return less
+
+
+def _within(r, a, num, den):
+    """Per column: ``r <= (1 + num / den) a`` in every row (exact integers)."""
+    return (r * den <= a * (den + num)).all(axis=0)
+
+
+def _bi_objective(graph, watch, num, den):
+    """Build with two objectives (one label per cell and layer); return the elements."""
+    cost = graph.cost[0]
+    offset, step = graph.offset, graph.step
+    opp = _opposite(graph)
+    smax = int(step.max())
+    top = np.iinfo(np.int64).max
+    g2min = np.where(graph.receives, top, -1).astype(np.int64)
+    els = _Elements(graph, 2)
+    goals = graph.goals
+    els.add(goals, np.vstack([np.zeros(len(goals), np.int64), cost[goals]]),
+            np.full(len(goals), -1), np.full(len(goals), GOAL_MOVE))
+    settled = len(goals)
+    watch.check(els.n)
+    ring = _Ring()
+    slot = np.full(graph.size, -1, dtype=np.int64)
+    # The least f2 of the elements of each cell: an element weakly below a
+    # representative can only exist where it is not above the representative's f2.
+    emin2 = np.full(graph.size, top, dtype=np.int64)
+
+    def expand(f1, cells, a2, eids):
+        nb = cells[:, None] + offset
+        na2 = a2[:, None] + cost[nb]
+        ok = na2 < g2min[nb]
+        for d in range(8):
+            sub = np.flatnonzero(ok[:, d])
+            if len(sub) == 0:
+                continue
+            to = nb[sub, d]
+            e = eids[sub]
+            ring.push(f1 + int(step[d]), (
+                to, na2[sub, d], els.vec[0, e] + step[d], els.vec[1, e] + cost[to], e,
+                np.full(len(sub), opp[d], dtype=np.int64)))
+
+    expand(0, goals, cost[goals], np.arange(len(goals)))
+    while True:
+        got = ring.pop()
+        if got is None:
+            break
+        f1, batch = got
+        cells, a2 = batch[0], batch[1]
+        live = np.flatnonzero(a2 < g2min[cells])
+        if len(live) == 0:
+            continue
+        lab = _first_per_cell(_take(batch, live))
+        cells, a2, r1, r2, par, mv = (col.copy() for col in lab)
+        # Pull the candidates still pending at these cells, layer by layer.
+        slot[cells] = np.arange(len(cells))
+        for f in ring.window(f1, f1 + smax):
+            pend = ring.get(f)
+            hit = np.flatnonzero(slot[pend[0]] >= 0)
+            if len(hit) == 0:
+                continue
+            e = _first_per_cell(_take(pend, hit))
+            i = slot[e[0]]
+            gone = a2[i] <= e[1]
+            # Merged apex (f1, e2): a representative within (1 + e) of it, the better first.
+            mine = (r1[i] * den <= f1 * (den + num)) & (r2[i] * den <= e[1] * (den + num))
+            theirs = (e[2] * den <= f1 * (den + num)) & (e[3] * den <= e[1] * (den + num))
+            theirs_better = (e[3] < r2[i]) | ((e[3] == r2[i]) & (e[2] < r1[i]))
+            take = ~gone & theirs & (theirs_better | ~mine)
+            merge = ~gone & (mine | theirs)
+            a2[i[merge]] = e[1][merge]
+            j = i[take]
+            r1[j], r2[j], par[j], mv[j] = e[2][take], e[3][take], e[4][take], e[5][take]
+            done_cells = e[0][gone | merge]
+            if len(done_cells):
+                keep = np.ones(len(pend[0]), dtype=bool)
+                mark = slot[pend[0]] >= 0
+                # Every pending candidate of a done cell goes (all are weakly above).
+                done = np.zeros(len(cells), dtype=bool)
+                done[slot[done_cells]] = True
+                keep[mark] = ~done[slot[pend[0][mark]]]
+                ring.put(f, _take(pend, np.flatnonzero(keep)))
+        slot[cells] = -1
+        g2min[cells] = a2
+        eids = _settle(els, cells, np.vstack([r1, r2]), par, mv, r2 >= emin2[cells])
+        np.minimum.at(emin2, els.cell[eids], els.vec[1, eids])
+        settled += len(cells)
+        expand(f1, cells, a2, eids)
+        watch.check(els.n)
+    return els
+
+
+def _first_per_cell(batch):
+    """
+    Return the least candidate of each cell: by (cell, apex f2, r2, r1, move).
+
+    Candidates equal in all of these are equal: the move gives the next
+    cell, and the representative its element there.
+    """
+    cells, a2, r1, r2, par, mv = batch
+    order = np.lexsort((mv, r1, r2, a2, cells))
+    c = cells[order]
+    first = np.ones(len(c), dtype=bool)
+    first[1:] = c[1:] != c[:-1]
+    idx = order[first]
+    return _take(batch, idx)
+
+
+def _settle(els, cells, reps, par, mv, maybe):
+    """
+    Give each settled label (cells distinct) its element; return the element ids.
+
+    Reuse the best element weakly below the representative when there is one
+    (``maybe`` marks the labels where one can exist); else add a new element.
+    """
+    eid = np.full(len(cells), -1, dtype=np.int64)
+    ask = np.flatnonzero(maybe)
+    if len(ask):
+        eid[ask] = els.best_below(cells[ask], reps[:, ask])
+    new = np.flatnonzero(eid < 0)
+    if len(new):
+        eid[new] = els.add(cells[new], reps[:, new], par[new], mv[new])
+    return eid
+
+
+class _Front:
+    """
+    Per cell, the apex cost parts of its settled labels (the non-dominated ones).
+
+    With labels settled in increasing apex f1, a candidate's apex is weakly
+    dominated by a settled one exactly when its cost part is weakly
+    dominated by one in the front of its cell.  Row ``r`` of the slab holds
+    ``fill[r]`` vectors of the cell ``cell_of_row[r]``.
+    """
+
+    def __init__(self, graph, ncost):
+        self.cell_of_row = np.flatnonzero(graph.receives)
+        self.row_of = np.full(graph.size, -1, dtype=np.int64)
+        self.row_of[self.cell_of_row] = np.arange(len(self.cell_of_row))
+        self.cap = 4
+        self.ncost = ncost
+        self.slab = np.zeros((len(self.cell_of_row), self.cap, ncost), dtype=np.int64)
+        self.fill = np.zeros(len(self.cell_of_row), dtype=np.int64)
+
+    def dominated(self, cells, vecs):
+        """Per query: is ``vecs[:, i]`` weakly above a front vector of ``cells[i]``."""
+        rows = self.row_of[cells]
+        n = self.fill[rows]
+        out = np.zeros(len(cells), dtype=bool)
+        q = np.repeat(np.arange(len(cells)), n)
+        if len(q) == 0:
+            return out
+        slot = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
+        below = (self.slab[rows[q], slot] <= vecs[:, q].T).all(axis=1)
+        out[q[below]] = True
+        return out
+
+    def insert(self, cells, vecs):
+        """Add vectors (cells distinct) and drop the front vectors they weakly dominate."""
+        rows = self.row_of[cells]
+        n = self.fill[rows]
+        q = np.repeat(np.arange(len(cells)), n)
+        slot = np.arange(len(q)) - np.repeat(np.cumsum(n) - n, n)
+        old = self.slab[rows[q], slot]
+        stay = ~(vecs[:, q].T <= old).all(axis=1)
+        kept_rows, kept = rows[q[stay]], old[stay]
+        all_rows = np.concatenate([kept_rows, rows])
+        all_vecs = np.concatenate([kept, vecs.T])
+        order = np.argsort(all_rows, kind='stable')
+        all_rows, all_vecs = all_rows[order], all_vecs[order]
+        first = np.flatnonzero(np.r_[True, all_rows[1:] != all_rows[:-1]])
+        sizes = np.diff(np.r_[first, len(all_rows)])
+        if sizes.max() > self.cap:
+            cap = 1 << int(sizes.max() - 1).bit_length()
+            wider = np.zeros((self.slab.shape[0], cap, self.ncost), dtype=np.int64)
+            wider[:, :self.cap] = self.slab
+            self.slab, self.cap = wider, cap
+        pos = np.arange(len(all_rows)) - np.repeat(first, sizes)
+        self.slab[all_rows, pos] = all_vecs
+        self.fill[all_rows[first]] = sizes
+
+
+def _sort_candidates(batch):
+    """Return the order of candidates by (cell, apex costs, r[1:], r[0], move)."""
+    cells, acost, rep, par, mv = batch
+    keys = [mv, rep[0]] + [rep[k] for k in range(rep.shape[0] - 1, 0, -1)]
+    keys += [acost[k] for k in range(acost.shape[0] - 1, -1, -1)] + [cells]
+    return np.lexsort(keys)
+
+
+def _merge_step(f1, l_a, l_r, c_a, c_r, num, den):
+    """
+    Return ``(merged apex costs, merge, take)`` for running labels and candidates.
+
+    ``merge``: a representative is within ``(1 + e)`` of the merged apex;
+    ``take``: the candidate's one is (and is better, or the label's is not).
+    """
+    m = np.minimum(l_a, c_a)
+    ma = np.vstack([np.full((1, m.shape[1]), f1, dtype=np.int64), m])
+    mine = _within(l_r, ma, num, den)
+    theirs = _within(c_r, ma, num, den)
+    take = theirs & (_key_less(c_r, l_r, c_r.shape[0]) | ~mine)
+    return m, mine | theirs, take
+
+
+def _multi_objective(graph, watch, num, den):
+    """Build with three or more objectives (chain rule per cell and layer); return elements."""
+    ncost = graph.cost.shape[0]
+    nobj = 1 + ncost
+    cost, offset, step, receives = graph.cost, graph.offset, graph.step, graph.receives
+    opp = _opposite(graph)
+    smax = int(step.max())
+    front = _Front(graph, ncost)
+    # The cost parts of the elements: an element weakly below a representative can
+    # only exist where one of them is (then the elements are searched).
+    efront = _Front(graph, ncost)
+    els = _Elements(graph, nobj)
+    goals = graph.goals
+    gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
+    els.add(goals, gvec, np.full(len(goals), -1), np.full(len(goals), GOAL_MOVE))
+    watch.check(els.n)
+    ring = _Ring()
+    group_of = np.full(graph.size, -1, dtype=np.int64)
+
+    def expand(f1, cells, acost, eids):
+        for d in range(8):
+            to = cells + offset[d]
+            ok = receives[to]
+            na = acost[:, ok] + cost[:, to[ok]]
+            to, e = to[ok], eids[ok]
+            live = ~front.dominated(to, na)
+            if not live.any():
+                continue
+            to, na, e = to[live], na[:, live], e[live]
+            rep = els.vec[:, e] + np.vstack([np.full((1, len(e)), step[d]), cost[:, to]])
+            ring.push(f1 + int(step[d]), (to, na, rep, e, np.full(len(e), opp[d])))
+
+    expand(0, goals, cost[:, goals], np.arange(len(goals)))
+    while True:
+        got = ring.pop()
+        if got is None:
+            break
+        f1, batch = got
+        live = np.flatnonzero(~front.dominated(batch[0], batch[1]))
+        if len(live) == 0:
+            continue
+        batch = _take(batch, live)
+        batch = _take(batch, _sort_candidates(batch))
+        cells, acost, rep, par, mv = batch
+        starts = np.flatnonzero(np.r_[True, cells[1:] != cells[:-1]])
+        sizes = np.diff(np.r_[starts, len(cells)])
+        ng = len(starts)
+        # The chain: a running label per cell (L_*), the closed ones in closed_*.
+        l_a, l_r = acost[:, starts].copy(), rep[:, starts].copy()
+        l_par, l_mv = par[starts].copy(), mv[starts].copy()
+        ncl = np.zeros(ng, dtype=np.int64)
+        closed = []   # (groups, apex costs, reps, parents, moves, rank)
+        width = int(sizes.max())
+        closed_a = np.zeros((ng, max(1, width), ncost), dtype=np.int64) if width > 1 else None
+        for j in range(1, width):
+            act = np.flatnonzero(sizes > j)
+            ci = starts[act] + j
+            c_a = acost[:, ci]
+            drop = (l_a[:, act] <= c_a).all(axis=0)
+            if j > 1 or ncl.any():
+                k = int(ncl[act].max())
+                if k:
+                    within_k = np.arange(k) < ncl[act][:, None]
+                    below = (closed_a[act, :k] <= c_a.T[:, None, :]).all(axis=2)
+                    drop |= (below & within_k).any(axis=1)
+            m, merge, take = _merge_step(f1, l_a[:, act], l_r[:, act], c_a, rep[:, ci], num,
+                                         den)
+            merge &= ~drop
+            take &= merge
+            new = ~drop & ~merge
+            g = act[merge]
+            l_a[:, g] = m[:, merge]
+            g, t = act[take], ci[take]
+            l_r[:, g], l_par[g], l_mv[g] = rep[:, t], par[t], mv[t]
+            g, t = act[new], ci[new]
+            if len(g):
+                closed.append((g, l_a[:, g].copy(), l_r[:, g].copy(), l_par[g].copy(),
+                               l_mv[g].copy(), ncl[g].copy()))
+                closed_a[g, ncl[g]] = l_a[:, g].T
+                ncl[g] += 1
+                l_a[:, g], l_r[:, g], l_par[g], l_mv[g] = acost[:, t], rep[:, t], par[t], mv[t]
+        # The running label pulls the candidates pending at its cell, layer by layer.
+        lead = cells[starts]
+        group_of[lead] = np.arange(ng)
+        for f in ring.window(f1, f1 + smax):
+            pend = ring.get(f)
+            hit = np.flatnonzero(group_of[pend[0]] >= 0)
+            if len(hit) == 0:
+                continue
+            hit = hit[_sort_candidates(_take(pend, hit))]
+            pc = pend[0][hit]
+            pstart = np.flatnonzero(np.r_[True, pc[1:] != pc[:-1]])
+            psize = np.diff(np.r_[pstart, len(pc)])
+            gone = np.zeros(len(hit), dtype=bool)
+            for j in range(int(psize.max())):
+                sel = np.flatnonzero(psize > j)
+                ei = hit[pstart[sel] + j]
+                g = group_of[pend[0][ei]]
+                e_a, e_r = pend[1][:, ei], pend[2][:, ei]
+                dom = (l_a[:, g] <= e_a).all(axis=0)
+                m, merge, take = _merge_step(f1, l_a[:, g], l_r[:, g], e_a, e_r, num, den)
+                merge &= ~dom
+                take &= merge
+                l_a[:, g[merge]] = m[:, merge]
+                gt, et = g[take], ei[take]
+                l_r[:, gt], l_par[gt], l_mv[gt] = e_r[:, take], pend[3][et], pend[4][et]
+                gone[pstart[sel] + j] = dom | merge
+            if gone.any():
+                keep = np.ones(len(pend[0]), dtype=bool)
+                keep[hit[gone]] = False
+                ring.put(f, _take(pend, np.flatnonzero(keep)))
+        group_of[lead] = -1
+        # Settle, rank by rank (closed labels in order, the running one last).
+        ranks = [(g, a, r, p_, m_, rk) for g, a, r, p_, m_, rk in closed]
+        ranks.append((np.arange(ng), l_a, l_r, l_par, l_mv, ncl))
+        lab_g = np.concatenate([x[0] for x in ranks])
+        lab_a = np.concatenate([x[1] for x in ranks], axis=1)
+        lab_r = np.concatenate([x[2] for x in ranks], axis=1)
+        lab_p = np.concatenate([x[3] for x in ranks])
+        lab_m = np.concatenate([x[4] for x in ranks])
+        lab_k = np.concatenate([x[5] for x in ranks])
+        lab_e = np.empty(len(lab_g), dtype=np.int64)
+        for k in range(int(lab_k.max()) + 1):
+            sel = np.flatnonzero(lab_k == k)
+            sel = sel[np.argsort(lab_g[sel])]
+            c = lead[lab_g[sel]]
+            r = lab_r[:, sel]
+            maybe = efront.dominated(c, r[1:])
+            eid = np.full(len(sel), -1, dtype=np.int64)
+            ask = np.flatnonzero(maybe)
+            if len(ask):
+                eid[ask] = els.best_below(c[ask], r[:, ask])
+            new = np.flatnonzero(eid < 0)
+            if len(new):
+                eid[new] = els.add(c[new], r[:, new], lab_p[sel][new], lab_m[sel][new])
+                efront.insert(c[new], r[1:, new])
+            lab_e[sel] = eid
+            front.insert(c, lab_a[:, sel])
+        expand(f1, lead[lab_g], lab_a, lab_e)
+        watch.check(els.n)
+    return els
+
+
+# ---------------------------------------------------------------------------- numba drivers
+
+# Elements a compiled build adds between two returns to Python (about 0.02 s of work).
+_PAUSE = 1 << 18
+
+
+class _Pool:
+    """Growable arrays of a compiled build: ``fields`` name -> (dtype, rows or None)."""
+
+    def __init__(self, fields, cap):
+        self.fields = fields
+        self.arrays = {name: np.empty(cap if rows is None else (rows, cap), dtype=dtype)
+                       for name, (dtype, rows) in fields.items()}
+
+    @property
+    def cap(self):
+        name = next(iter(self.fields))
+        return self.arrays[name].shape[-1]
+
+    def grow(self, need):
+        if need <= self.cap:
+            return
+        cap = max(self.cap + self.cap // 2, int(need))
+        for name, old in self.arrays.items():
+            new = np.empty(old.shape[:-1] + (cap,), dtype=old.dtype)
+            new[..., :old.shape[-1]] = old
+            self.arrays[name] = new
+
+    def __getitem__(self, name):
+        return self.arrays[name]
+
+
+def _element_pool(graph, nobj, goals, goal_vecs, vt=np.int64):
+    n_free = int(graph.free.sum())
+    it = index_dtype(graph)
+    pool = _Pool({'el_cell': (it, None), 'el_vec': (vt, nobj), 'el_par': (np.int64, None),
+                  'el_mv': (np.uint8, None), 'el_older': (np.int64, None)},
+                 max(1024, 2 * n_free))
+    g = len(goals)
+    pool['el_cell'][:g] = goals
+    pool['el_vec'][:, :g] = goal_vecs
+    pool['el_par'][:g] = -1
+    pool['el_mv'][:g] = GOAL_MOVE
+    pool['el_older'][:g] = -1
+    head = np.full(graph.size, -1, dtype=np.int64)
+    head[goals] = np.arange(g)
+    return pool, head
+
+
+def _slots(graph):
+    """Return ``(g, R)``: the gcd of the step lengths and the number of pending slots."""
+    g = int(np.gcd.reduce(graph.step.astype(np.int64)))
+    return g, int(graph.step.max()) // g + 1
+
+
+def _value_dtype(graph):
+    """Return int32 when every objective value of a path (plus one move) fits, else int64."""
+    n_free = int(graph.free.sum())
+    top = max(int(graph.step.max()), int(graph.cost.max()) if graph.cost.size else 0)
+    return np.int32 if top * (n_free + 2) < np.iinfo(np.int32).max else np.int64
+
+
+def _numba_bi(graph, watch, num, den):
+    vt = _value_dtype(graph)
+    it = index_dtype(graph)
+    cost = graph.cost[0].astype(vt)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    opp = _opposite(graph).astype(np.uint8)
+    g, nslot = _slots(graph)
+    top = np.iinfo(vt).max
+    g2min = np.where(graph.receives, top, -1).astype(vt)
+    goals = graph.goals.astype(np.int64)
+    els, el_head = _element_pool(graph, 2, goals, np.vstack([np.zeros(len(goals)), cost[goals]]),
+                                 vt)
+    # The pending entries: inline in a (cell, slot) table, and per slot the cells listed.
+    tv = np.empty((graph.size, nslot, 4), dtype=vt)
+    tv[:, :, 0] = top
+    tmv = np.zeros((graph.size, nslot), dtype=np.uint8)
+    emin2 = np.full(graph.size, top, dtype=vt)
+    s_cells = np.empty((nslot, max(1024, 8 * len(goals))), dtype=it)
+    s_f1 = np.full(nslot, -1, dtype=np.int64)
+    s_n = np.zeros(nslot, dtype=np.int64)
+    _nk.bi_seed(goals, cost, offset, step, opp, g, g2min, top, tv, tmv, s_f1, s_n, s_cells)
+    st = np.array([len(goals), 0, 0], dtype=np.int64)
+    watch.check(int(st[_nk.N_EL]))
+    while True:
+        pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
+        code = _nk.bi_run(st, num, den, g2min, cost, offset, step, opp, g, top, tv, tmv, s_f1,
+                          s_n, s_cells,
+                          *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')), el_head,
+                          els['el_older'], emin2, pause)
+        if code == _nk.GROW:
+            need = int(st[_nk.NEED_E])
+            if need > s_cells.shape[1]:
+                bigger = np.empty((nslot, max(2 * s_cells.shape[1], need)), dtype=it)
+                bigger[:, :s_cells.shape[1]] = s_cells
+                s_cells = bigger
+            els.grow(int(st[_nk.NEED_EL]))
+            continue
+        watch.check(int(st[_nk.N_EL]))
+        if code == _nk.DONE:
+            break
+    del tv, tmv, s_cells, g2min
+    return _numba_finish(graph, els, int(st[_nk.N_EL]))
+
+
+def _numba_multi(graph, watch, num, den):
+    ncost = graph.cost.shape[0]
+    cost = graph.cost.astype(np.int64)
+    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    opp = _opposite(graph).astype(np.uint8)
+    g, nslot = _slots(graph)
+    goals = graph.goals.astype(np.int64)
+    gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
+    els, el_head = _element_pool(graph, 1 + ncost, goals, gvec)
+    cap = max(1024, 8 * len(goals))
+    ent_a = np.empty((nslot, cap, ncost), dtype=np.int64)
+    ent_r = np.empty((nslot, cap, 1 + ncost), dtype=np.int64)
+    ent_i = np.empty((nslot, cap, 4), dtype=np.int64)
+    s_f1 = np.full(nslot, -1, dtype=np.int64)
+    s_n = np.zeros(nslot, dtype=np.int64)
+    tbl = np.full((graph.size, nslot), -1, dtype=np.int64)
+    n_free = int(graph.free.sum())
+    fr_pool = np.empty((max(1 << 16, 8 * n_free), ncost), dtype=np.int64)
+    fr_start = np.zeros(graph.size, dtype=np.int64)
+    fr_size = np.zeros(graph.size, dtype=np.int64)
+    fr_cap = np.zeros(graph.size, dtype=np.int64)
+    fr_used = np.zeros(1, dtype=np.int64)
+    ef_pool = np.empty_like(fr_pool)
+    ef_start = np.zeros(graph.size, dtype=np.int64)
+    ef_size = np.zeros(graph.size, dtype=np.int64)
+    ef_cap = np.zeros(graph.size, dtype=np.int64)
+    ef_used = np.zeros(1, dtype=np.int64)
+    scratch = np.zeros(graph.size, dtype=np.int64)
+    receives = graph.receives
+    _nk.multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a, ent_r,
+                   ent_i)
+    st = np.array([len(goals), 0, 0], dtype=np.int64)
+    watch.check(int(st[_nk.N_EL]))
+    while True:
+        pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
+        code = _nk.multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1,
+                             s_n, ent_a, ent_r, ent_i, fr_pool, fr_start, fr_size, fr_cap,
+                             fr_used, ef_pool, ef_start, ef_size, ef_cap, ef_used, scratch,
+                             *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')),
+                             el_head, els['el_older'], pause)
+        if code == _nk.GROW:
+            need = int(st[_nk.NEED_E])
+            if need > ent_a.shape[1]:
+                new_cap = max(2 * ent_a.shape[1], need)
+                grown = []
+                for old in (ent_a, ent_r, ent_i):
+                    new = np.empty((nslot, new_cap, old.shape[2]), dtype=np.int64)
+                    new[:, :old.shape[1]] = old
+                    grown.append(new)
+                ent_a, ent_r, ent_i = grown
+            els.grow(int(st[_nk.NEED_EL]))
+            continue
+        if code == _nk.GROW_FRONT:
+            pools = []
+            for pool, used, need in ((fr_pool, fr_used, _nk.NEED_E),
+                                     (ef_pool, ef_used, _nk.NEED_EL)):
+                if int(st[need]) > len(pool):
+                    bigger = np.empty((max(2 * len(pool), int(st[need])), ncost),
+                                      dtype=np.int64)
+                    bigger[:int(used[0])] = pool[:int(used[0])]
+                    pool = bigger
+                pools.append(pool)
+            fr_pool, ef_pool = pools
+            continue
+        watch.check(int(st[_nk.N_EL]))
+        if code == _nk.DONE:
+            break
+    del tbl, ent_a, ent_r, ent_i, fr_pool, ef_pool
+    return _numba_finish(graph, els, int(st[_nk.N_EL]))
+
+
+def _numba_finish(graph, els, n):
+    vec = els['el_vec']
+    top = int(vec[:, :n].max()) if n else 0
+    dtype = storage_dtype(top)
+    offsets, columns, visible, moves = _nk.finish(
+        n, els['el_cell'], vec, els['el_par'], els['el_mv'], graph.flat_of_padded,
+        graph.height * graph.width, np.zeros(0, dtype=dtype))
+    return ApproxStore(offsets, columns, visible, moves, n)
+
+
+# ---------------------------------------------------------------------------- finish
+
+def _finish(graph, els):
+    """Select the visible elements, add their support, return the :class:`ApproxStore`."""
+    n = els.n
+    flat = graph.flat_of_padded[els.cell[:n]].astype(np.int64)
+    vec = els.vec[:, :n]
+    nobj = vec.shape[0]
+    order = np.lexsort([vec[k] for k in range(nobj - 1, -1, -1)] + [flat])
+    visible = np.zeros(n, dtype=bool)
+    visible[order[nondominated_sorted_groups(flat[order], vec[:, order].T)]] = True
+    stored = _support(els.parent[:n], visible)
+    keep = order[stored[order]]
+    counts = np.bincount(flat[keep], minlength=graph.height * graph.width)
+    offsets = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    cols = vec[:, keep]
+    columns = cols.astype(storage_dtype(int(cols.max()) if cols.size else 0))
+    return ApproxStore(offsets, columns, visible[keep],
+                       els.move[keep].astype(np.uint8), n)
+
+
+def _support(parent, visible):
+    """Return the elements on the path of a visible one (parents precede children)."""
+    stored = visible.copy()
+    front = np.flatnonzero(visible)
+    while len(front):
+        p = parent[front]
+        p = p[p >= 0]
+        p = p[~stored[p]]
+        p = np.unique(p)
+        stored[p] = True
+        front = p
+    return stored
+
+
+# ---------------------------------------------------------------------------- queries
+
+def front_ids(store, flat_starts):
+    """
+    Return ``(front, ids, row)`` for some start cells: the front and its elements.
+
+    ``front`` (m, 1 + K) int64 rows ascending; ``ids`` the visible elements
+    of the start cells that are on the front (grouped by row); ``row`` the
+    front row of each.
+    """
+    from ..pareto import lex_order, nondominated_mask
+    off = store.offsets
+    parts = [np.arange(off[s], off[s + 1]) for s in flat_starts]
+    ids = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+    ids = ids[store.visible[ids]]
+    vals = store.columns[:, ids].T.astype(np.int64)
+    if len(flat_starts) > 1:
+        keep = nondominated_mask(vals)
+        ids, vals = ids[keep], vals[keep]
+        order = lex_order(vals)
+        ids, vals = ids[order], vals[order]
+    new_row = np.ones(len(ids), dtype=bool)
+    new_row[1:] = (vals[1:] != vals[:-1]).any(axis=1)
+    return vals[new_row], ids, np.cumsum(new_row) - 1
+
+
+def find_vectors(offsets, columns, cells, target):
+    """
+    Return the index of vector ``target[:, i]`` among the elements of flat cell ``cells[i]``.
+
+    -1 where it is absent; a binary search in the lexicographically sorted
+    elements of each cell, all searches at once.
+    """
+    last = columns.shape[1] - 1
+    lo = offsets[cells].copy()
+    end = offsets[cells + 1]
+    hi = end.copy()
+    while True:
+        active = lo < hi
+        if not active.any():
+            break
+        mid = (lo + hi) >> 1
+        less = lex_less(columns[:, np.minimum(mid, last)], target)
+        lo = np.where(active & less, mid + 1, lo)
+        hi = np.where(active & ~less, mid, hi)
+    at = np.minimum(lo, last)
+    match = (lo < end) & (columns[:, at] == target).all(axis=0)
+    return np.where(match, lo, -1)
+
+
+def walk_routes(store, graph, ids, kernel='numpy'):
+    """Return the route of each stored element ``ids``: (L, 2) int64 ``(row, col)`` arrays."""
+    ids = np.asarray(ids, dtype=np.int64)
+    off, cols = store.offsets, store.columns
+    if kernel == 'numba' and _nk is not None:
+        # Without the compiled kernels the numpy walk answers (the same routes).
+        cells = graph.to_padded(np.searchsorted(off, ids, side='right') - 1)
+        path, ends = _nk.walk(off, cols, store.moves, graph.cost, graph.offset, graph.step,
+                              graph.flat_of_padded, ids, cells, GOAL_MOVE)
+        if len(ends) and ends[0] < 0:
+            raise RuntimeError('approximate database: a route element is missing')
+        flat = graph.flat_of_padded[path].astype(np.int64)
+        rc = np.stack(np.divmod(flat, graph.width), axis=1)
+        return np.split(rc, ends[:-1])
+    flat_of = np.searchsorted(off, ids, side='right') - 1
+    cur = ids.copy()
+    cells = graph.to_padded(flat_of)
+    steps = [cells.copy()]
+    active = store.moves[cur] != GOAL_MOVE
+    while active.any():
+        a = np.flatnonzero(active)
+        mv = store.moves[cur[a]].astype(np.int64)
+        here = cells[a]
+        nxt = here + graph.offset[mv]
+        vals = cols[:, cur[a]].astype(np.int64)
+        f1 = vals[0] - graph.step[mv]
+        rest = vals[1:] - graph.cost[:, here]
+        found = find_vectors(off, cols, graph.to_flat(nxt), np.vstack([f1[None], rest]))
+        if (found < 0).any():
+            raise RuntimeError('approximate database: a route element is missing')
+        cur[a] = found
+        cells[a] = nxt
+        step_cells = np.full(len(ids), -1, dtype=np.int64)
+        step_cells[a] = nxt
+        steps.append(step_cells)
+        active[a] = store.moves[found] != GOAL_MOVE
+    path = np.stack(steps)
+    routes = []
+    for i in range(len(ids)):
+        col = path[:, i]
+        col = col[col >= 0]
+        flat = graph.to_flat(col)
+        routes.append(np.stack(np.divmod(flat, graph.width), axis=1))
+    return routes
+
+
+def warmup():
+    """
+    Compile the approximate build and walk kernels on a tiny grid; return the seconds taken.
+
+    0.0 without numba.  With numba's on-disk cache this is fast after the first run.
+    """
+    import time
+    from ..graph import GridGraph
+    from ..grid import validate_problem
+    from .common import Watch
+    if _nk is None:
+        return 0.0
+    t0 = time.perf_counter()
+    free = np.ones((4, 5), dtype=bool)
+    layer = np.arange(20).reshape(4, 5) % 3
+    for costs in (layer, np.stack([layer, np.arange(20).reshape(4, 5) % 2])):
+        for big in (1, 2 ** 33):
+            graph = GridGraph(validate_problem(free, costs * big, [(0, 4)]))
+            store = build(graph, Watch(10 ** 6), 0.1, 'numba')
+            walk_routes(store, graph, np.flatnonzero(store.visible)[:3], 'numba')
+    return time.perf_counter() - t0
