@@ -208,10 +208,14 @@ def _with_epsilon_hint(exc, epsilon, graph, watch, engine):
                       label_bytes=watch.label_bytes, fixed_bytes=watch.fixed_bytes)
         try:
             return int(approx.build(graph, probe, eps, engine.name).visible.sum())
-        except DatabaseTooLarge:
+        except (DatabaseTooLarge, MemoryError):
             return None
 
-    return DatabaseTooLarge(str(exc) + approx.suggest_epsilon(fits, epsilon), labels=exc.labels,
+    try:
+        hint = approx.suggest_epsilon(fits, epsilon)
+    except Exception:  # the hint is a courtesy: a probe that fails never hides the refusal
+        hint = ''
+    return DatabaseTooLarge(str(exc) + hint, labels=exc.labels,
                             max_labels=exc.max_labels, max_bytes=exc.max_bytes,
                             estimated_bytes=exc.estimated_bytes)
 

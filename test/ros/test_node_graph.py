@@ -324,7 +324,8 @@ def test_the_lifecycle_from_a_client(domain, tmp_path):
     proc = PlannerProcess(domain, tmp_path, parameters=dict(BASE, autostart=False)).start()
     try:
         with GraphClient(domain) as c:
-            assert c.lifecycle_state(process=proc) == 'unconfigured'
+            # The first call also waits for the node to start (seconds on a loaded machine).
+            assert c.lifecycle_state(timeout=120, process=proc) == 'unconfigured'
             c.publish_grid('map', w.map_msg())
             c.publish_grid('cost_map', w.cost_msg())
             assert c.change_state('configure', process=proc)
