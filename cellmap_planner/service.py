@@ -841,16 +841,34 @@ class PlanningService:
             building._cancel = True     # a map or goal change supersedes its build
         if self._pending is not None and self._pending.composition.world != world:
             self._pending = None
-        if self._latest is not None:
-            key = self._latest.key
-            known = [h.composition.key for h in (self._served, self._building, self._pending)
-                     if h is not None and not (h is self._building and h._cancel)]
-            failed = self._failed is not None and self._failed[0] == key
-            if key not in known and not failed:
-                self._generation += 1
-                self._pending = Job(self, self._latest, self._generation)
+        self._queue_latest()
         self._dispatch()
         self._cond.notify_all()
+
+    def _queue_latest(self):
+        """
+        Make the pending job the one of the latest inputs, unless one has them.
+
+        A pending job of other inputs of the same map and goal is dropped (a
+        cost grid came back to the content of the database that answers, say),
+        and so is a build of other inputs when the served database already has
+        the latest: its database could only replace a newer one.
+        """
+        if self._latest is None:
+            return
+        key = self._latest.key
+        if self._pending is not None and self._pending.composition.key != key:
+            self._pending = None
+        building = self._building
+        if building is not None and not building._cancel and self._served is not None \
+                and self._served.composition.key == key and building.composition.key != key:
+            building._cancel = True
+        known = [h.composition.key for h in (self._served, self._building, self._pending)
+                 if h is not None and not (h is self._building and h._cancel)]
+        failed = self._failed is not None and self._failed[0] == key
+        if key not in known and not failed:
+            self._generation += 1
+            self._pending = Job(self, self._latest, self._generation)
 
     # -- requests --------------------------------------------------------------------
 
@@ -1070,7 +1088,7 @@ class PlanningService:
                 extra = ' (keeping the previous database)' if keeps else ''
                 self._notify(Event('build', f'build: {type(error).__name__}: {error}{extra}',
                                    'error', error))
-            elif current and not self._stopped:
+            elif current and not self._stopped and not self._has_latest(self._served):
                 self._served = Served(db, job.composition, job.generation, source, seconds)
                 self._counters['builds' if source == 'build' else 'cache_hits'] += 1
                 if self._failed is not None and self._failed[0] == job.composition.key:
@@ -1083,8 +1101,14 @@ class PlanningService:
                                    f'{job.generation}'))
             else:
                 self._counters['superseded_builds'] += 1
+            self._queue_latest()
             self._dispatch()
             self._cond.notify_all()
+
+    def _has_latest(self, served):
+        """Return True when ``served`` was built from the latest inputs."""
+        return (served is not None and self._latest is not None
+                and served.composition.key == self._latest.key)
 
     def newest_for(self, job):
         """Return True when ``job``'s database answers now and no newer build waits."""

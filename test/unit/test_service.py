@@ -201,6 +201,35 @@ def test_a_grid_back_to_the_served_content_reuses_the_database():
     assert service.status().state == 'ready'
 
 
+
+
+@pytest.mark.parametrize('taken', [False, True])
+def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken):
+    # Found by the stateful machine: costs A (built), B (queued), A again.  The
+    # database of A answers; B's build is dropped (queued) or cancelled (running)
+    # and, if it still completes, never replaces the database of the latest inputs.
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP, stamp=1))
+    service.set_cost('cost_map', grid(COST, stamp=2))
+    service.set_goal(Goal.cells([(0, 3)]))
+    assert build_all(service) == 1
+    service.set_cost('cost_map', grid(COST + 1, stamp=3))
+    running = service.take_job(timeout=0) if taken else None
+    service.set_cost('cost_map', grid(COST, stamp=4))
+    if taken:
+        assert running.cancelled()
+        comp = running.composition      # it finished before it saw the cancel
+        service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
+                                                   kernel='numpy'))
+    assert build_all(service) == 0
+    status = service.status()
+    assert status.state == 'ready'
+    assert status.answers_from == status.inputs == \
+        'map 1.000000000 cost_map 4.000000000 goal 0.000000000'
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    [out] = rec.outcomes
+    assert out.result.front.tolist() == expected_front(MAP, COST, [(0, 3)], (2, 0)).front.tolist()
 # --------------------------------------------------------------------------- supersede
 
 def test_cost_only_updates_never_cancel_the_running_build():
