@@ -40,11 +40,13 @@ from ..conventions import (OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, occupancy_to_free
 from ..errors import (FrameMismatch, GoalOccupied, GridTooLarge, InvalidGoal, InvalidGrid,
                       InvalidParameter, NAV2_TF_ERROR, NotReady, RequestDropped, ROLE_ERRORS)
 from ..geometry import (GridGeometry, normalize_yaw, quaternion_of_yaw, yaw_of_quaternion)
+from ..service import exact_decimal
 
 __all__ = [
     'DEFAULT_MAX_CELLS', 'FRONT_ROWS_LABEL', 'FrameMismatch', 'Grid', 'GridGeometry',
     'GridTooLarge', 'MarkerPart', 'NotReady', 'RequestDropped', 'TF_ERROR',
-    'clear_markers', 'cost_layer', 'coverage_to_grid', 'database_tag', 'decode_front',
+    'clear_markers', 'cost_layer', 'count_text', 'coverage_to_grid', 'database_tag',
+    'decode_front',
     'decode_grid', 'diagnostic_array', 'encode_grid', 'front_columns', 'front_to_array',
     'goal_cells', 'grid_from_array', 'marker_parts', 'marker_scales', 'occupancy_to_free',
     'parse_database_tag', 'path_to_cells', 'pose_to_cell', 'quaternion_to_yaw',
@@ -426,11 +428,15 @@ def front_to_array(front, counts, straight, resolution, num_costs=None):
     ``path_count``.  ``layout.dim[0]`` is labelled ``routes``,
     ``layout.dim[1]`` with the column names joined by commas.  Counts above
     2**53 are rounded by float64 (the text markers carry them exactly).
-    ``num_costs`` gives K for an empty front of unknown width.
+    ``counts`` None (an approximate database counts no paths) fills
+    ``path_count`` with NaN.  ``num_costs`` gives K for an empty front of
+    unknown width.
     """
     front = np.asarray(front, dtype=np.int64)
     if front.ndim != 2:
         raise InvalidParameter(f'front: expected an array (m, 1 + K), got shape {front.shape}')
+    if counts is None:
+        counts = [math.nan] * len(front)
     if len(front) != len(counts):
         raise InvalidParameter(f'counts: {len(counts)} counts for a front of {len(front)} rows')
     k = front.shape[1] - 1 if front.shape[1] > 0 else (num_costs or 0)
@@ -566,8 +572,23 @@ def marker_parts(routes, front, counts, geometry, straight):
         vec = [int(v) for v in front[i]]
         length = vec[0] / float(straight) * geometry.resolution
         costs = ', '.join(str(v) for v in vec[1:])
+        paths = '' if counts is None else f', {count_text(counts[i])} paths'
         yield MarkerPart(i, xs, ys, (c.r, c.g, c.b, c.a),
-                         f'#{i}: {length:.2f} m, cost {costs}, {int(counts[i])} paths')
+                         f'#{i}: {length:.2f} m, cost {costs}{paths}')
+
+
+def count_text(count, digits=60):
+    """
+    Return a path count as a marker shows it: exact up to ``digits`` digits, else ``1.234e108``.
+
+    The exact value of every count is in the ``pareto_front`` answer; a label
+    of thousands of digits would only hide the picture (and ``str()`` refuses
+    ints of more than 4300 digits).
+    """
+    text = exact_decimal(count)
+    if len(text) <= digits:
+        return text
+    return f'{text[0]}.{text[1:4]}e{len(text) - 1}'
 
 
 def marker_scales(geometry):

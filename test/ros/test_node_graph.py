@@ -10,6 +10,8 @@ The planner node in a robot's graph (issue 11), each case on a node process of i
   answered, each answer from a consistent set it names (re-walked against a
   library database of exactly the cost grid whose stamp the answer carries);
 * a Nav2 costmap as cost input (``cost_format: nav2_costmap``);
+* ``epsilon`` > 0: answers from an approximate database (bound checked
+  against the exact fronts, routes re-walked, no path counts);
 * the lifecycle from a client (case 6): ``get_state``/``change_state``; an
   inactive node answers nothing and keeps its database;
 * stops (case 3): SIGINT during the cold numba compile, SIGINT and SIGTERM
@@ -20,8 +22,8 @@ The planner node in a robot's graph (issue 11), each case on a node process of i
   answers; a map image without Pillow fails in one line naming the package;
 * exact counts beyond float64 (case 7): an open strip whose counts have 332
   digits: the float column saturates to inf, the exact counts come as text;
-  counts of 4450 digits: the marker labels fail (reported), the other fields
-  of the answer are published;
+  counts of 4450 digits: exact as text, in scientific notation on the
+  marker labels;
 * a failed start-up check of the hand-written CDR: answers as message objects.
 """
 
@@ -32,6 +34,7 @@ import time
 
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.ros.convert import path_to_cells
+from cellmap_planner.service import exact_decimal
 import numpy as np
 import pytest
 from reference import walk_route
@@ -123,6 +126,36 @@ def test_a_map_before_its_cost_grid(domain, tmp_path):
             c.publish_grid('cost_map', b.cost_msg())
             c.wait_ready(b.fingerprint([goal]), mark, process=proc)
             check_answer(b, [goal], (0, 0), c.wait_answer(stamp, None, process=proc))
+    finally:
+        stopped(proc)
+
+
+def test_an_approximate_database_from_the_epsilon_parameter(domain, tmp_path):
+    """With epsilon 0.05: real routes within (1 + epsilon) of every exact one, no path counts."""
+    w = random_world(8, 26, 30, 0.5, (0.0, 0.0))
+    goal = (25, 29)
+    free, cost = w.free(), w.cost
+    exact = build_database(free, cost, [goal])
+    proc = PlannerProcess(domain, tmp_path, parameters=dict(BASE, epsilon=0.05)).start()
+    try:
+        with GraphClient(domain) as c:
+            c.wait_for_planner(proc)
+            mark = c.status_mark()
+            c.publish_grid('map', w.map_msg())
+            c.publish_grid('cost_map', w.cost_msg())
+            wait_map(c, proc, w, mark)
+            c.publish_goal(*w.centre(goal))
+            c.wait_ready(database_fingerprint(free, cost, [goal], epsilon=0.05), mark,
+                         process=proc)
+            for start in reachable(w, goal, exact)[::97][:3]:
+                answer = c.request(*w.centre(start), process=proc)
+                assert answer.exact_counts is None
+                assert np.isnan(answer.table[:, -1]).all()
+                walked = np.array([walk_route(free, cost, [goal], path_to_cells(p, w.geometry),
+                                              start=start) for p in answer.paths])
+                assert (walked[:, 1:] == answer.table[:, 1:-1]).all()
+                for v in exact.front(start):
+                    assert (walked * 100 <= np.asarray(v) * 105).all(axis=1).any(), (start, v)
     finally:
         stopped(proc)
 
@@ -537,8 +570,8 @@ def test_exact_counts_beyond_float_range(domain, tmp_path):
             assert len(str(db.path_counts((h // 2, 0))[0])) > 308
             assert 2 ** 53 < db.path_counts((h // 2, w - 101))[0] < 2 ** 1024
 
-            # Counts beyond str()'s 4300 digits: the markers cannot say them (their labels
-            # fail, reported), the rest of the answer is published, the counts exactly.
+            # Counts beyond str()'s 4300 digits: exact in the front answer, in scientific
+            # notation in the marker labels (they used to fail on them).
             long = World(np.zeros((12, 9500), dtype=np.int8),
                          np.zeros((12, 9500), dtype=np.int64), 0.05, (0.0, 0.0))
             far = (6, 9499)
@@ -556,13 +589,15 @@ def test_exact_counts_beyond_float_range(domain, tmp_path):
             assert counts[0].bit_length() > 14000            # about 4450 digits
             assert answer.exact_counts == counts
             assert answer.table[:, -1].tolist() == [float('inf')]
-            assert len(answer.markers.markers) == 1 and answer.tag is not None
+            text = exact_decimal(counts[0])
+            labels = [m.text for m in answer.markers.markers if m.type == m.TEXT_VIEW_FACING]
+            assert len(labels) == 1
+            assert labels[0].endswith(f', {text[0]}.{text[1:4]}e{len(text) - 1} paths'), labels
+            assert answer.tag is not None
             c.spin_until(lambda: [p for p in c.paths if stamp_of(p) == answer.stamp],
                          process=proc)
             path = next(p for p in c.paths if stamp_of(p) == answer.stamp)
             assert walk_route(lfree, lcost, [far], path_to_cells(path, long.geometry), 1, 1,
                               start=start) == tuple(int(v) for v in ldb.front(start)[0])
-            c.wait_for_error('ValueError', mark, process=proc)
     finally:
         stopped(proc)
-    assert 'the other fields of the answer were published' in proc.log()

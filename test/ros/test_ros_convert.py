@@ -359,6 +359,9 @@ def test_front_array_with_two_cost_layers_and_empty():
     assert columns == ['length_m', 'cost_1', 'path_count'] and table.shape == (0, 3)
     with pytest.raises(InvalidParameter, match='counts'):
         front_to_array(np.array([[10, 1]]), [], 10, 1.0)
+    # An approximate database counts no paths: NaN.
+    columns, table = decode_front(front_to_array(np.array([[10, 1], [12, 0]]), None, 10, 1.0))
+    assert table[:, 1].tolist() == [1.0, 0.0] and np.isnan(table[:, 2]).all()
 
 
 def test_markers_clear_then_one_line_and_one_label_per_route():
@@ -379,6 +382,17 @@ def test_markers_clear_then_one_line_and_one_label_per_route():
     assert '1.40 m' in texts[0].text
     assert all(m.header.frame_id == 'map' for m in out.markers)
     assert len(clear_markers('map').markers) == 1
+    # Beyond 60 digits (and beyond str()'s 4300) in scientific notation; an approximate
+    # database (counts None) names no count.
+    big = route_markers(routes, front, [10 ** 60, 123456 * 10 ** 5000, 5], g, straight=10)
+    texts = [m.text for m in big.markers if m.type == Marker.TEXT_VIEW_FACING]
+    assert texts[0].endswith(', 1.000e60 paths') and texts[1].endswith(', 1.234e5005 paths')
+    one = route_markers(routes[:1], front[:1], [10 ** 59], g, straight=10)
+    one_text = [m.text for m in one.markers if m.type == Marker.TEXT_VIEW_FACING][0]
+    assert texts[2].endswith(', 5 paths') and one_text.endswith(f', {10 ** 59} paths')
+    approx = route_markers(routes, front, None, g, straight=10)
+    texts = [m.text for m in approx.markers if m.type == Marker.TEXT_VIEW_FACING]
+    assert texts[1] == '#1: 2.00 m, cost 4' and not any('paths' in t for t in texts)
 
 
 def test_coverage_grid():
