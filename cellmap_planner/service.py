@@ -1229,12 +1229,15 @@ class DatabaseBuilder:
     ``kernel`` (``'numba'`` or ``'numpy'``) may change between builds (the
     warm-up switches it to numba once the kernels are compiled).  ``cache``
     is a :class:`~cellmap_planner.db_cache.DatabaseCache` or None;
-    ``threads`` the threads a build may use.
+    ``threads`` the threads a build may use; ``epsilon`` > 0 builds
+    approximate databases (see :func:`~cellmap_planner.database.build_database`).
     """
 
     def __init__(self, service, straight=10, diagonal=14, method='label_setting',
-                 max_labels=20_000_000, kernel='numpy', cache=None, threads=1, max_bytes=None):
+                 max_labels=20_000_000, kernel='numpy', cache=None, threads=1, max_bytes=None,
+                 epsilon=0.0):
         self.service = service
+        self.epsilon = epsilon
         self.straight, self.diagonal = straight, diagonal
         self.method = method
         self.max_labels = max_labels
@@ -1258,13 +1261,13 @@ class DatabaseBuilder:
                             diagonal=self.diagonal, method=self.method,
                             max_labels=self.max_labels, max_bytes=self.max_bytes,
                             cancel=job.cancelled, progress=job.progress, kernel=self.kernel,
-                            threads=self.threads)
+                            threads=self.threads, epsilon=self.epsilon)
         db.fingerprint      # computed (and kept) here, in the worker
         return BuildResult(db, 'build', time.perf_counter() - t0)
 
     def _lookup(self, comp, goals):
         fingerprint = database_fingerprint(comp.free, comp.costs, goals, self.straight,
-                                           self.diagonal)
+                                           self.diagonal, self.epsilon)
         self.cache.kernel = self.kernel
         try:
             found = self.cache.load(fingerprint, max_labels=self.max_labels)

@@ -51,6 +51,11 @@ cellmap_planner:
     # 8 a cell): a build that would pass it is refused before the database is allocated and
     # the node keeps its previous one; 0 = no budget.
     max_database_mb: 2048.0
+    # Approximation: 0 = exact (every Pareto-optimal route, exact path counts). > 0: for every
+    # cell and every exact Pareto-optimal route a real route at most (1 + epsilon) times it in
+    # length and every cost, far fewer labels, no path counts. Try 0.05 when the exact
+    # database is refused for size or builds too slowly.
+    epsilon: 0.0
     max_cells: 16777216
     # Requests waiting for a database of the current map and goal (the oldest is dropped
     # when full).

@@ -49,14 +49,17 @@ What an answer carries (documented for clients):
   float64, ``inf`` beyond its range; two more dimensions of size 1 follow:
   ``dim[2].label`` is ``'inputs '`` + the answer's tag (below) and
   ``dim[3].label`` is ``'path_count_exact '`` + the exact number of optimal
-  paths of each route as decimal digits, comma separated;
+  paths of each route as decimal digits, comma separated (an approximate
+  database, ``epsilon`` > 0, counts no paths: ``path_count`` is NaN and this
+  dimension is left out);
 * the tag ``database <fingerprint> generation <n> map <stamp> <layer>
   <stamp>... goal <stamp>`` names the database and the stamps (``sec.nanosec``)
   of the map, cost and goal messages it was computed from; it is the text
   of the DELETEALL marker that opens every ``pareto_markers`` answer
   (:func:`~cellmap_planner.ros.convert.parse_database_tag`,
   :func:`~cellmap_planner.service.parse_inputs`) and the ``answers_from``
-  value on ``diagnostics``; each route's label marker holds its exact count;
+  value on ``diagnostics``; each route's label marker holds its exact count
+  (``1.234e108`` beyond 60 digits);
 * an empty answer (a failure) is a ``pareto_front`` with no rows, no
   ``pareto_paths``, a ``pareto_markers`` holding only the DELETEALL marker
   and an all-zero ``pareto_set``; the failure is one log line and a WARN or
@@ -362,7 +365,7 @@ class PlannerNode(LifecycleNode):
         self._warmup = KernelWarmup(config.num_costs)
         self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
                                         p.max_labels, 'numpy', cache, p.build_threads,
-                                        p.max_database_bytes)
+                                        p.max_database_bytes, p.epsilon)
         self._worker = BuildWorker(self._service, self._builder, self._warmup,
                                    on_kernel=self._on_kernel)
 
@@ -663,11 +666,18 @@ class PlannerNode(LifecycleNode):
         return fields
 
     def _front_message(self, front, counts, resolution, tag):
-        """Return the ``pareto_front`` array: floats (inf beyond range) and exact counts."""
-        msg = front_to_array(front, [saturating_float(c) for c in counts], self._p.straight,
+        """
+        Return the ``pareto_front`` array: floats (inf beyond range) and exact counts.
+
+        An approximate database (``counts`` None) gives NaN counts and no exact ones.
+        """
+        msg = front_to_array(front, None if counts is None else
+                             [saturating_float(c) for c in counts], self._p.straight,
                              resolution, num_costs=self._service.config.num_costs)
         msg.layout.dim.append(MultiArrayDimension(
             label=f'{FRONT_INPUTS_LABEL} {tag}'.rstrip(), size=1, stride=1))
+        if counts is None:
+            return msg
         msg.layout.dim.append(MultiArrayDimension(
             label=f"{FRONT_EXACT_COUNTS_LABEL} {','.join(exact_decimal(c) for c in counts)}"
             .rstrip(), size=1, stride=1))

@@ -16,6 +16,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 
 from .convert import cost_layer, DEFAULT_MAX_CELLS, occupancy_to_free
 from ..database import available_cores
+from ..engine.approx import validate_epsilon
 from ..errors import InvalidParameter
 from ..selection import SELECTIONS, validate_selection
 from ..service import COST_FORMATS
@@ -104,6 +105,12 @@ PARAMETERS = (
         'it is refused with DatabaseTooLarge before the database is allocated, and the node '
         'keeps its previous one; 0 = no budget (max_labels still applies).',
         float_range=(0.0, 1e9))),
+    ('epsilon', 0.0, _descriptor(
+        'Approximation of the database: 0 = exact (every Pareto-optimal route, exact path '
+        'counts); > 0 = for every cell and every exact Pareto-optimal route a real route no '
+        'worse than (1 + epsilon) times it in length and every cost, far fewer labels, no '
+        'path counts (path_count NaN).  Try 0.05 when the exact database is too large or '
+        'too slow; needs method label_setting.', float_range=(0.0, 10.0))),
     ('max_cells', DEFAULT_MAX_CELLS, _descriptor(
         'Grids with more cells are refused before anything is allocated.',
         int_range=(1, 2 ** 62))),
@@ -152,6 +159,7 @@ class PlannerParams:
     build_threads: int          # resolved: >= 1
     max_labels: int
     max_database_bytes: object  # None: no budget
+    epsilon: float              # 0: exact
     max_cells: int
     max_queued_requests: int
     request_timeout: float
@@ -250,6 +258,11 @@ def read(p):
     if p['database_cache_dir'] and cache_bytes < 1:
         raise InvalidParameter('database_cache_max_mb: expected a positive size [MiB], got '
                                f"{p['database_cache_max_mb']!r}")
+    epsilon = validate_epsilon(p['epsilon'])
+    method = _one_of(p, 'method', METHODS)
+    if epsilon > 0 and method != 'label_setting':
+        raise InvalidParameter(f'epsilon: an approximate database (epsilon {epsilon:g}) needs '
+                               f'method label_setting, got {method!r}')
     # Checked here so that a bad value stops the node at start-up, not at the first map.
     occupancy_to_free(np.zeros((1, 1), dtype=np.int8), p['occupied_threshold'])
     cost_layer(np.zeros((1, 1), dtype=np.int8), p['allow_unknown'], p['unknown_cost'])
@@ -269,11 +282,12 @@ def read(p):
         selection=selection_from(p['selection'], p['selection_weights'], 2 + len(topics)),
         straight=p['straight'],
         diagonal=p['diagonal'],
-        method=_one_of(p, 'method', METHODS),
+        method=method,
         build_threads=p['build_threads'] or max(1, available_cores() - 1),
         max_labels=p['max_labels'],
         max_database_bytes=(max(1, int(p['max_database_mb'] * 2 ** 20))
                             if p['max_database_mb'] > 0 else None),
+        epsilon=epsilon,
         max_cells=p['max_cells'],
         max_queued_requests=p['max_queued_requests'],
         request_timeout=float(p['request_timeout']),
