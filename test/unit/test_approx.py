@@ -11,6 +11,7 @@ grids, smooth terrain and small Nav2-like inflation costmaps made here.
 """
 
 from fractions import Fraction
+import os
 
 from cellmap_planner import (build_database, CorruptDatabase, DatabaseTooLarge,
                              InvalidParameter, ParetoDatabase, StaleDatabase)
@@ -27,6 +28,9 @@ needs_numba = pytest.mark.skipif(not compiled.AVAILABLE,
                                  reason=f'numba unavailable: {compiled.IMPORT_ERROR}')
 KERNELS = [pytest.param('numba', marks=needs_numba), 'numpy']
 EPSILONS = (0.001, 0.01, 0.05, 0.2)
+#: The long profile (``CELLMAP_FUZZ=long``, as the fuzz tests) checks more maps of the
+#: slow kinds (three objectives; both kernels); the suite's default keeps it within time.
+LONG = os.environ.get('CELLMAP_FUZZ', 'ci') == 'long'
 
 
 # ---------------------------------------------------------------------------- maps
@@ -186,7 +190,7 @@ def test_guarantee_on_every_cell_two_objectives(kernel, epsilon):
 @pytest.mark.parametrize('epsilon', EPSILONS)
 @pytest.mark.parametrize('kernel', KERNELS)
 def test_guarantee_on_every_cell_three_objectives(kernel, epsilon):
-    for name, free, costs, goals in instances(23, 9, layers=2):
+    for name, free, costs, goals in instances(23, 9 if LONG else 4, layers=2):
         exact = build_database(free, costs, goals, kernel=kernel)
         db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
         assert db.num_objectives == 3
@@ -200,7 +204,8 @@ def test_guarantee_on_every_cell_three_objectives(kernel, epsilon):
 @needs_numba
 @pytest.mark.parametrize('layers', [1, 2, 3])
 def test_numba_and_numpy_build_identical_databases(layers):
-    for _, free, costs, goals in instances(31 + layers, 12 if layers < 3 else 4, layers):
+    count = (12 if layers < 3 else 4) if LONG else (6 if layers == 1 else 3 if layers == 2 else 2)
+    for _, free, costs, goals in instances(31 + layers, count, layers):
         for epsilon in EPSILONS:
             a = build_database(free, costs, goals, kernel='numpy', epsilon=epsilon)
             b = build_database(free, costs, goals, kernel='numba', epsilon=epsilon)
