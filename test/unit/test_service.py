@@ -201,8 +201,6 @@ def test_a_grid_back_to_the_served_content_reuses_the_database():
     assert service.status().state == 'ready'
 
 
-
-
 @pytest.mark.parametrize('taken', [False, True])
 def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken):
     # Found by the stateful machine: costs A (built), B (queued), A again.  The
@@ -230,6 +228,8 @@ def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken
     serve_all(service)
     [out] = rec.outcomes
     assert out.result.front.tolist() == expected_front(MAP, COST, [(0, 3)], (2, 0)).front.tolist()
+
+
 # --------------------------------------------------------------------------- supersede
 
 def test_cost_only_updates_never_cancel_the_running_build():
