@@ -31,6 +31,7 @@ SECTION_TITLES = {
     'scaling': '## Scaling',
     'real_maps': '## Real maps',
     'robot_maps': '## Robot maps',
+    'approx': '## Approximate databases',
 }
 
 

@@ -30,6 +30,10 @@ disagreed):
 ``robot_maps`` (:mod:`.robot_maps`)
     Nav2-like warehouse and office costmaps and the MovingAI maps inflated:
     labels, build, peak memory, query parts, each map in a fresh process.
+``approx`` (:mod:`.approx`)
+    epsilon-approximate databases against the exact one: labels, build,
+    peak memory, query and front size against epsilon, and a picture of an
+    exact front with the approximate ones over it.
 
 What the sections share lives in :mod:`.common` (presets, result types,
 machine facts, timing, formats, figures), the maps in :mod:`.instances`,
@@ -45,6 +49,7 @@ rebuilt from the seed and cells the report prints.
 matplotlib is imported only to draw figures; ROS is never imported.
 """
 
+from .approx import section_approx
 from .common import (break_even, Config, Figure, fit_power, machine, Report, Section, SECTIONS,
                      Table)
 from .goal_areas import section_goal_areas
@@ -60,6 +65,6 @@ from .suite import run
 __all__ = [
     'Config', 'Figure', 'Instance', 'Report', 'SECTIONS', 'Section', 'Table', 'break_even',
     'fit_power', 'machine', 'paper_instance', 'reachable_depth', 'run', 'scaling_instance',
-    'section_goal_areas', 'section_many_starts', 'section_paper', 'section_real_maps',
+    'section_approx', 'section_goal_areas', 'section_many_starts', 'section_paper', 'section_real_maps',
     'section_robot_maps', 'section_scaling', 'section_scenes',
 ]

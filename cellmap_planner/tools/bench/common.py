@@ -35,7 +35,7 @@ __all__ = [
 
 #: Section names, in the order they run and appear in the report.
 SECTIONS = ('paper', 'many_starts', 'goal_areas', 'scenes', 'scaling', 'real_maps',
-            'robot_maps')
+            'robot_maps', 'approx')
 
 #: The heuristic of every NAMOA* run of the suite.
 NAMOA_HEURISTIC = 'dijkstra'
@@ -92,6 +92,14 @@ class Config:
         Sides N of the warehouse and office costmaps of the robot-maps section.
     robot_check_max : int
         Robot maps of at most this side are cross-checked (NAMOA*, numpy counts).
+    approx_sizes : tuple of int
+        Sides N of the warehouse costmaps of the approximate-database section.
+    approx_epsilons : tuple of float
+        Epsilons measured there (0: the exact database).
+    approx_exact_max : int
+        The exact warehouse database is built up to this side.
+    approx_smooth : int
+        Side of the all-free map with two smooth layers (0: no three-objective runs).
 
     """
 
@@ -116,6 +124,10 @@ class Config:
     real_pairs: int = 5
     robot_sizes: tuple = (400, 1000, 2000)
     robot_check_max: int = 400
+    approx_sizes: tuple = (400, 1000, 2000)
+    approx_epsilons: tuple = (0.0, 0.001, 0.01, 0.05, 0.1)
+    approx_exact_max: int = 1000
+    approx_smooth: int = 60
 
     @classmethod
     def full(cls, seed=0):
@@ -130,7 +142,9 @@ class Config:
                    many_namoa=10, goal_world='small', goal_sides=(1, 3), goal_starts=2,
                    goal_repeat=1, goal_iterative=True, scene_iterative=False,
                    scaling_sizes=(16, 24, 32), scaling_repeat=1, scaling_namoa_max=32,
-                   scaling_fit_min=0, real_pairs=1, robot_sizes=(48,), robot_check_max=64)
+                   scaling_fit_min=0, real_pairs=1, robot_sizes=(48,), robot_check_max=64,
+                   approx_sizes=(64,), approx_epsilons=(0.0, 0.01, 0.05), approx_exact_max=64,
+                   approx_smooth=0)
 
 
 # --------------------------------------------------------------------------- results

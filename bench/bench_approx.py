@@ -1,0 +1,71 @@
+"""
+Approximate databases against the exact one (issue 13's targets), one fresh process per row.
+
+Instances ``KIND:N`` (default ``warehouse:1000 smooth2:60 demo2:117``):
+``warehouse`` is ``warehouse_map((N, N), seed)`` (two objectives), ``smooth2``
+N x N all free with two smooth layers, ``demo2`` the demo world with a second
+smooth layer (three objectives); see
+``cellmap_planner.tools.bench.approx.approx_instance``.  Per (instance,
+epsilon): labels (visible, support), wall and CPU seconds of the build (numba,
+one thread), peak resident memory of the build, one full query from the
+instance's start and its front size, and the ratios to the exact build.
+
+Run:  .venv/bin/python bench/bench_approx.py [--instances warehouse:1000 demo2:117]
+      [--epsilons 0 0.001 0.01 0.05 0.1] [--seed 0]
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def measure(kind, n, seed, epsilon):
+    """Run one (instance, epsilon) in a fresh process; return its figures (a dict)."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([REPO] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    code = ('from cellmap_planner.tools.bench.approx import approx_child; '
+            f'approx_child({kind!r}, {n}, {seed}, {epsilon!r})')
+    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                          text=True, check=False)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
+    if proc.returncode != 0 or not lines:
+        return {'error': (proc.stderr.strip().splitlines() or ['?'])[-1][-200:]}
+    return json.loads(lines[-1])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--instances', nargs='+',
+                        default=['warehouse:1000', 'smooth2:60', 'demo2:117'])
+    parser.add_argument('--epsilons', nargs='+', type=float,
+                        default=[0.0, 0.001, 0.01, 0.05, 0.1])
+    parser.add_argument('--seed', type=int, default=0)
+    args = parser.parse_args(argv)
+    print('| instance | epsilon | labels | support | labels / exact | build [s] | CPU [s] | '
+          'build / exact | peak RSS +MB | query [ms] | front |')
+    print('|' + '---|' * 11)
+    for spec in args.instances:
+        kind, n = spec.split(':')
+        exact = None
+        for eps in args.epsilons:
+            r = measure(kind, int(n), args.seed, eps)
+            if 'error' in r:
+                print(f'| {spec} | {eps:g} | failed: {r["error"]} |' + ' |' * 8, flush=True)
+                continue
+            if eps == 0:
+                exact = r
+            lab = f'{r["labels"] / exact["labels"]:.3f}' if exact and eps else '-'
+            tim = f'{r["build"] / exact["build"]:.3f}' if exact and eps else '-'
+            print(f'| {spec} | {eps:g} | {r["labels"]} | {r["support"]} | {lab} | '
+                  f'{r["build"]:.2f} | {r["cpu"]:.2f} | {tim} | {r["peak_kb"] / 1024:.0f} | '
+                  f'{r["query"] * 1e3:.3g} | {r["front"]} |', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

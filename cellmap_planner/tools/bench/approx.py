@@ -1,0 +1,214 @@
+"""
+Section ``approx``: epsilon-approximate databases against the exact one (issue 13).
+
+Instances: Nav2-like warehouse costmaps (``warehouse_map``, two objectives)
+at ``cfg.approx_sizes``, and three objectives: N x N all free with two
+smooth layers (``smooth_terrain((N, N), seed=1)`` and ``seed=2``) and the
+117 x 117 demo world with a second layer ``smooth_terrain((117, 117),
+seed=1)``.  Every (instance, epsilon) runs in a fresh Python process
+(:func:`approx_child`): it compiles the kernels, makes the map, resets the
+peak resident size, builds the database (numba, ``epsilon``), times one
+full query from the instance's start and writes the start's front.  Where
+the exact database was built too, every approximate front from the start
+is checked against it: each exact vector within ``(1 + epsilon)`` of a
+stored one (exact rationals).
+"""
+
+from fractions import Fraction
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from .common import chart, Checker, fmt_ratio, fmt_sec, save_chart, Section, Table
+from ...database import build_database
+from ...engine import approx, compiled
+from ...io.demo_world import load_demo_world, smooth_terrain
+from ...io.robot_maps import warehouse_map
+
+__all__ = ['approx_child', 'approx_instance', 'section_approx']
+
+# Limits of the builds: a memory budget rather than the default max_labels.
+_MAX_LABELS = 2 ** 40
+_MAX_BYTES = 6 * 2 ** 30
+
+
+def approx_instance(kind, n, seed):
+    """Return ``(name, free, costs, goal, start)``: ``'warehouse'``, ``'smooth2'`` or ``'demo2'``."""
+    if kind == 'warehouse':
+        m = warehouse_map((n, n), seed=seed)
+        return m.name, m.free, m.cost, m.goal, m.start
+    if kind == 'smooth2':
+        costs = np.stack([smooth_terrain((n, n), seed=k) for k in (1, 2)])
+        return (f'{n} x {n} free, two smooth layers', np.ones((n, n), bool), costs,
+                (n // 2, n - 3), (n // 2, 2))
+    world = load_demo_world()
+    costs = np.stack([world.cost, smooth_terrain(world.free.shape, seed=1) * world.free])
+    return ('demo world 117 x 117, two layers', world.free, costs, tuple(world.goal_cell),
+            tuple(world.start_cell))
+
+
+def _status_kb(key):
+    try:
+        with open('/proc/self/status', encoding='ascii') as stream:
+            for line in stream:
+                if line.startswith(key + ':'):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def approx_child(kind, n, seed, epsilon, front_path=None):
+    """Measure one (instance, epsilon) (see the module docstring); print the result as JSON."""
+    compiled.warmup()
+    approx.warmup()
+    name, free, costs, goal, start = approx_instance(kind, n, seed)
+    try:
+        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
+            stream.write('5')
+    except OSError:
+        pass
+    before = _status_kb('VmRSS')
+    t0, c0 = time.perf_counter(), time.process_time()
+    db = build_database(free, costs, [goal], max_labels=_MAX_LABELS, max_bytes=_MAX_BYTES,
+                        epsilon=epsilon, threads=1)
+    build, cpu = time.perf_counter() - t0, time.process_time() - c0
+    peak = (_status_kb('VmHWM') or 0) - (before or 0)
+    db.query(start)
+    t0 = time.perf_counter()
+    q = db.query(start)
+    query = time.perf_counter() - t0
+    if front_path is not None:
+        np.save(front_path, q.front)
+    out = {'name': name, 'free': int(free.sum()), 'labels': db.num_labels,
+           'support': db.num_support, 'nbytes': db.nbytes, 'build': build, 'cpu': cpu,
+           'peak_kb': peak, 'query': query, 'front': len(q.front), 'start': list(start)}
+    print(json.dumps(out), flush=True)
+
+
+def _run_child(kind, n, seed, epsilon, front_path):
+    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))))
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    code = ('from cellmap_planner.tools.bench.approx import approx_child; '
+            f'approx_child({kind!r}, {int(n)}, {int(seed)}, {float(epsilon)!r}, '
+            f'{front_path!r})')
+    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                          text=True, check=False)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
+    if proc.returncode != 0 or not lines:
+        last = (proc.stderr.strip().splitlines() or [''])[-1]
+        return {'error': f'exit {proc.returncode}: {last[-300:]}'}
+    return json.loads(lines[-1])
+
+
+def _covers(exact, front, epsilon):
+    """Return True when every exact vector is within (1 + epsilon) of a vector of ``front``."""
+    bound = 1 + Fraction(epsilon)
+    rows = front.tolist()
+    return all(any(all(int(u) <= bound * int(x) for u, x in zip(row, v)) for row in rows)
+               for v in exact.tolist())
+
+
+def section_approx(cfg, ctx):
+    """Measure approximate databases against the exact one (labels, time, memory, fronts)."""
+    check = Checker()
+    jobs = [('warehouse', n) for n in cfg.approx_sizes]
+    jobs += [('smooth2', cfg.approx_smooth), ('demo2', 117)] if cfg.approx_smooth else []
+    rows, failed, summary = [], [], []
+    fronts = {}
+    for kind, n in jobs:
+        exact = None
+        for eps in (float(e) for e in cfg.approx_epsilons):
+            # Beyond the exact build's size the smallest epsilons are about as large.
+            if kind == 'warehouse' and n > cfg.approx_exact_max and eps < 0.01:
+                continue
+            path = ctx.figure(f'approx-front-{kind}-{n}-{eps:g}.npy')
+            r = _run_child(kind, n, cfg.seed, eps, path)
+            label = f'{kind} {n} x {n}' if kind == 'warehouse' else kind
+            if 'error' in r:
+                failed.append(f'{label} epsilon {eps:g}: {r["error"]}')
+                rows.append((label, f'{eps:g}') + ('-',) * 10)
+                ctx.log(f'[approx] {label} epsilon {eps:g}: failed ({r["error"][:80]})')
+                continue
+            front = np.load(path)
+            os.unlink(path)
+            fronts[(kind, n, eps)] = front
+            if eps == 0:
+                exact = r
+            elif (kind, n, 0.0) in fronts:
+                check.equal(_covers(fronts[(kind, n, 0.0)], front, eps), True,
+                            f'approximate front not within (1 + {eps:g}) of the exact one on '
+                            f'approx_instance({kind!r}, {n}, {cfg.seed}) from {r["start"]}')
+            ratio_l = r['labels'] / exact['labels'] if exact and eps else None
+            ratio_t = r['build'] / exact['build'] if exact and eps else None
+            rows.append((r['name'], f'{eps:g}', str(r['labels']), str(r['support']),
+                         fmt_ratio(ratio_l), fmt_sec(r['build']), fmt_sec(r['cpu']),
+                         fmt_ratio(ratio_t), f'{r["peak_kb"] / 1024:.0f}',
+                         f'{r["nbytes"] / 2 ** 20:.0f}', f'{r["query"] * 1e3:.3g}',
+                         str(r['front'])))
+            ctx.log(f'[approx] {label} epsilon {eps:g}: {r["labels"]} labels, build '
+                    f'{r["build"]:.2f} s, peak +{r["peak_kb"] / 1024:.0f} MB')
+            summary.append((f'approx: {label}, epsilon {eps:g}: labels, build, peak RSS, query',
+                            f'{r["labels"]} labels, {r["build"]:.2f} s, '
+                            f'+{r["peak_kb"] / 1024:.0f} MB, {r["query"] * 1e3:.3g} ms'))
+    table = Table(('instance', 'epsilon', 'labels', 'support', 'labels / exact', 'build [s]',
+                   'build CPU [s]', 'build / exact', 'peak RSS +MB', 'database MB',
+                   'query [ms]', 'front size'), tuple(rows),
+                  'One thread, numba; the query: front, routes and coverage from the start.')
+    figures = []
+    pick = [k for k in fronts if k[2] == 0 and k[0] == 'warehouse']
+    if pick:
+        kind, n, _ = max(pick, key=lambda k: k[1])
+        figures.append(_front_figure(ctx, fronts, kind, n, cfg.approx_epsilons))
+    text = (
+        'Approximate databases (`build_database(..., epsilon=e)`) against the exact one: for '
+        'every free cell and every exact Pareto vector v the database holds a real route with '
+        'a vector u <= (1 + e) v.  Instances (seed '
+        f'{cfg.seed}, `approx_instance(kind, n, seed)` rebuilds any row): Nav2-like warehouse '
+        f'costmaps {", ".join(f"{n} x {n}" for n in cfg.approx_sizes)} (two objectives; the '
+        f'exact build, and epsilon below 0.01, up to {cfg.approx_exact_max} a side)'
+        + (f', {cfg.approx_smooth} x {cfg.approx_smooth} all free with two smooth layers and '
+           'the demo world with a second smooth layer (three objectives)'
+           if cfg.approx_smooth else '')
+        + '.  Each row is a fresh process; the peak is the resident size reached during the '
+        'build (`VmHWM` reset just before) minus the size before it.  "labels" are the '
+        'visible vectors (what `labels(cell)` and the fronts answer), "support" the extra '
+        'stored vectors on their routes.  Every approximate front from the start was checked '
+        f'against the exact one: {check.checks} comparisons, {len(check.problems)} mismatches '
+        '(the per-cell guarantee is checked by the unit tests).'
+        + (f'\n\nFailed: {"; ".join(failed)}.' if failed else ''))
+    return Section('approx', 'Approximate databases (epsilon)', text, (table,),
+                   tuple(figures), check.checks, len(check.problems), tuple(check.problems),
+                   tuple(summary))
+
+
+def _front_figure(ctx, fronts, kind, n, epsilons):
+    """Draw the exact front from the start with the approximate ones over it."""
+    from .common import Figure
+    fig, (ax,) = chart(ctx)
+    exact = fronts[(kind, n, 0.0)]
+    metres = 0.05 / 10     # f1 of a straight step is 10, a cell 0.05 m
+    ax.step(exact[:, 0] * metres, exact[:, 1], where='post', color='#999999', lw=2.5,
+            label=f'exact ({len(exact)} vectors)')
+    ax.plot(exact[:, 0] * metres, exact[:, 1], '.', color='#999999')
+    colours = ('#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd')
+    for colour, eps in zip(colours, [float(e) for e in epsilons if e > 0]):
+        front = fronts.get((kind, n, eps))
+        if front is None:
+            continue
+        ax.plot(front[:, 0] * metres, front[:, 1], 'o', ms=4, mfc='none', color=colour,
+                label=f'epsilon {eps:g} ({len(front)} vectors)')
+    ax.set_xlabel('length [m] (0.05 m cells)')
+    ax.set_ylabel('inflation cost (sum)')
+    ax.set_title(f'Front from the start, warehouse {n} x {n}')
+    ax.legend(fontsize=8)
+    path = save_chart(ctx, fig, f'approx-front-{kind}-{n}.png')
+    return Figure(path, f'Exact front (grey) and approximate fronts from the start of the '
+                        f'{n} x {n} warehouse.')
