@@ -65,6 +65,6 @@ from .suite import run
 __all__ = [
     'Config', 'Figure', 'Instance', 'Report', 'SECTIONS', 'Section', 'Table', 'break_even',
     'fit_power', 'machine', 'paper_instance', 'reachable_depth', 'run', 'scaling_instance',
-    'section_approx', 'section_goal_areas', 'section_many_starts', 'section_paper', 'section_real_maps',
-    'section_robot_maps', 'section_scaling', 'section_scenes',
+    'section_approx', 'section_goal_areas', 'section_many_starts', 'section_paper',
+    'section_real_maps', 'section_robot_maps', 'section_scaling', 'section_scenes',
 ]

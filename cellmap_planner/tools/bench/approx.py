@@ -37,7 +37,7 @@ _MAX_BYTES = 6 * 2 ** 30
 
 
 def approx_instance(kind, n, seed):
-    """Return ``(name, free, costs, goal, start)``: ``'warehouse'``, ``'smooth2'`` or ``'demo2'``."""
+    """Return ``(name, free, costs, goal, start)`` of one instance (see the module docstring)."""
     if kind == 'warehouse':
         m = warehouse_map((n, n), seed=seed)
         return m.name, m.free, m.cost, m.goal, m.start
