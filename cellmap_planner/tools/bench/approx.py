@@ -34,6 +34,8 @@ __all__ = ['approx_child', 'approx_instance', 'section_approx']
 # Limits of the builds: a memory budget rather than the default max_labels.
 _MAX_LABELS = 2 ** 40
 _MAX_BYTES = 6 * 2 ** 30
+# Seconds one (instance, epsilon) may take.
+_TIMEOUT = 300
 
 
 def approx_instance(kind, n, seed):
@@ -99,8 +101,11 @@ def _run_child(kind, n, seed, epsilon, front_path):
     code = ('from cellmap_planner.tools.bench.approx import approx_child; '
             f'approx_child({kind!r}, {int(n)}, {int(seed)}, {float(epsilon)!r}, '
             f'{front_path!r})')
-    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
-                          text=True, check=False)
+    try:
+        proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                              text=True, check=False, timeout=_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        return {'error': f'stopped after {_TIMEOUT} s'}
     lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
     if proc.returncode != 0 or not lines:
         last = (proc.stderr.strip().splitlines() or [''])[-1]
@@ -110,10 +115,21 @@ def _run_child(kind, n, seed, epsilon, front_path):
 
 def _covers(exact, front, epsilon):
     """Return True when every exact vector is within (1 + epsilon) of a vector of ``front``."""
+    if len(exact) == 0:
+        return len(front) == 0
+    # A sufficient test in int64 (num / den <= epsilon), the exact one where it fails.
+    den = 1 << 30
+    num = int(Fraction(epsilon) * den)
+    exact, front = exact.astype(np.int64), front.astype(np.int64)
+    covered = np.zeros(len(exact), dtype=bool)
+    for lo in range(0, len(exact), 256):
+        part = exact[lo:lo + 256]
+        covered[lo:lo + 256] = (front[None, :, :] * den <= part[:, None, :] * (den + num)).all(
+            axis=2).any(axis=1)
     bound = 1 + Fraction(epsilon)
     rows = front.tolist()
     return all(any(all(int(u) <= bound * int(x) for u, x in zip(row, v)) for row in rows)
-               for v in exact.tolist())
+               for v in exact[~covered].tolist())
 
 
 def section_approx(cfg, ctx):
