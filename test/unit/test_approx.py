@@ -402,3 +402,36 @@ def test_cli_plan_with_epsilon(tmp_path, capsys):
         assert (front <= (1 + Fraction(0.05)) * np.array(v, dtype=object)).all(axis=1).any()
     assert cli.main(['plan', '--epsilon', '-1', '--out', str(tmp_path), '--no-plots']) == 2
     assert 'epsilon' in capsys.readouterr().err
+
+
+def brute_least_cover(front, epsilon):
+    """Return the size of a least subset of ``front`` covering it within (1 + epsilon)."""
+    from itertools import combinations
+    bound = 1 + Fraction(epsilon)
+    rows = [tuple(int(x) for x in r) for r in front]
+    for size in range(1, len(rows) + 1):
+        for pick in combinations(rows, size):
+            if all(any(all(u[i] <= bound * v[i] for i in range(len(v))) for u in pick)
+                   for v in rows):
+                return size
+    return 0
+
+
+def test_least_labels_is_the_least_cover_and_bounds_every_build():
+    from cellmap_planner.tools.bench.approx import least_labels
+    checked = 0
+    for _, free, costs, goals in instances(41, 9):
+        exact = build_database(free, costs, goals, kernel='numpy')
+        for epsilon in EPSILONS:
+            least = least_labels(exact.offsets, exact.columns, epsilon)
+            db = build_database(free, costs, goals, kernel='numpy', epsilon=epsilon)
+            assert least <= db.num_labels <= exact.num_labels
+            small = [v for _, v in cell_sets(exact) if 0 < len(v) <= 7]
+            flat = [c for c, v in cell_sets(exact) if 0 < len(v) <= 7]
+            for c, v in list(zip(flat, small))[:40]:
+                one = least_labels(exact.offsets[c:c + 2] - exact.offsets[c],
+                                   exact.columns[:, exact.offsets[c]:exact.offsets[c + 1]],
+                                   epsilon)
+                assert one == brute_least_cover(v, epsilon), (c, v.tolist(), epsilon)
+                checked += 1
+    assert checked > 500

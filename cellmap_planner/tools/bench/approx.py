@@ -29,7 +29,7 @@ from ...engine import approx, compiled
 from ...io.demo_world import load_demo_world, smooth_terrain
 from ...io.robot_maps import warehouse_map
 
-__all__ = ['approx_child', 'approx_instance', 'section_approx']
+__all__ = ['approx_child', 'approx_instance', 'least_labels', 'section_approx']
 
 # Limits of the builds: a memory budget rather than the default max_labels.
 _MAX_LABELS = 2 ** 40
@@ -53,6 +53,49 @@ def approx_instance(kind, n, seed):
             tuple(world.start_cell))
 
 
+def least_labels(offsets, columns, epsilon):
+    """
+    Return the fewest vectors any two-objective database meeting (G) for ``epsilon`` holds.
+
+    (G) asks each cell for a set of real-path vectors covering its exact front
+    ``v_1 .. v_m`` (f1 ascending, f2 descending): some ``u <= (1 + epsilon)
+    v_k``.  Replacing ``u`` by an exact vector that weakly dominates it keeps
+    the cover, so a least cover can be taken from the front itself, and the
+    vectors one front vector covers are consecutive: the least cover is that
+    of intervals, found greedily (from the first uncovered ``v_i``, take the
+    last ``v_j`` with ``f1_j <= (1 + e) f1_i``; it covers up to the last
+    ``v_q`` with ``(1 + e) f2_q >= f2_j``).  The sum over the cells of the exact
+    database ``(offsets, columns)`` is a lower bound for every approximate
+    build; ``e`` is ``epsilon`` rounded up to a multiple of 2**-30 (so the
+    bound stays valid), the arithmetic exact in int64.
+    """
+    offsets = np.asarray(offsets, dtype=np.int64)
+    f1 = np.asarray(columns[0], dtype=np.int64)
+    f2 = np.asarray(columns[1], dtype=np.int64)
+    if len(f1) == 0:
+        return 0
+    den = 1 << 30
+    num = int(np.ceil(float(epsilon) * den))
+    sizes = np.diff(offsets)
+    cell = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
+    k1 = int(f1.max()) * (den + num) // den + 2
+    k2 = int(f2.max()) + 1
+    key1 = cell * k1 + f1
+    j = np.searchsorted(key1, cell * k1 + f1 * (den + num) // den, side='right') - 1
+    need = -(-(f2[j] * den) // (den + num))     # f2_q >= ceil(f2_j / (1 + e))
+    key2 = cell * k2 - f2
+    nxt = np.searchsorted(key2, cell * k2 - need, side='right')
+    cur = offsets[:-1][sizes > 0]
+    end = offsets[1:][sizes > 0]
+    total = 0
+    while len(cur):
+        total += len(cur)
+        cur = nxt[cur]
+        keep = cur < end
+        cur, end = cur[keep], end[keep]
+    return int(total)
+
+
 def _status_kb(key):
     try:
         with open('/proc/self/status', encoding='ascii') as stream:
@@ -64,8 +107,13 @@ def _status_kb(key):
     return None
 
 
-def approx_child(kind, n, seed, epsilon, front_path=None):
-    """Measure one (instance, epsilon) (see the module docstring); print the result as JSON."""
+def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
+    """
+    Measure one (instance, epsilon) (see the module docstring); print the result as JSON.
+
+    An exact two-objective build also gives :func:`least_labels` for each of
+    ``cover_epsilons``.
+    """
     compiled.warmup()
     approx.warmup()
     name, free, costs, goal, start = approx_instance(kind, n, seed)
@@ -89,10 +137,13 @@ def approx_child(kind, n, seed, epsilon, front_path=None):
     out = {'name': name, 'free': int(free.sum()), 'labels': db.num_labels,
            'support': db.num_support, 'nbytes': db.nbytes, 'build': build, 'cpu': cpu,
            'peak_kb': peak, 'query': query, 'front': len(q.front), 'start': list(start)}
+    if epsilon == 0 and db.num_objectives == 2:
+        out['least'] = {repr(float(e)): least_labels(db.offsets, db.columns, e)
+                        for e in cover_epsilons}
     print(json.dumps(out), flush=True)
 
 
-def _run_child(kind, n, seed, epsilon, front_path):
+def _run_child(kind, n, seed, epsilon, front_path, cover_epsilons=()):
     package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
         os.path.abspath(__file__)))))
     env = dict(os.environ)
@@ -100,7 +151,7 @@ def _run_child(kind, n, seed, epsilon, front_path):
         p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
     code = ('from cellmap_planner.tools.bench.approx import approx_child; '
             f'approx_child({kind!r}, {int(n)}, {int(seed)}, {float(epsilon)!r}, '
-            f'{front_path!r})')
+            f'{front_path!r}, {tuple(float(e) for e in cover_epsilons)!r})')
     try:
         proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
                               text=True, check=False, timeout=_TIMEOUT)
@@ -146,11 +197,12 @@ def section_approx(cfg, ctx):
             if kind == 'warehouse' and n > cfg.approx_exact_max and eps < 0.01:
                 continue
             path = ctx.figure(f'approx-front-{kind}-{n}-{eps:g}.npy')
-            r = _run_child(kind, n, cfg.seed, eps, path)
+            r = _run_child(kind, n, cfg.seed, eps, path,
+                           [float(e) for e in cfg.approx_epsilons if e > 0])
             label = f'{kind} {n} x {n}' if kind == 'warehouse' else kind
             if 'error' in r:
                 failed.append(f'{label} epsilon {eps:g}: {r["error"]}')
-                rows.append((label, f'{eps:g}') + ('-',) * 10)
+                rows.append((label, f'{eps:g}') + ('-',) * 11)
                 ctx.log(f'[approx] {label} epsilon {eps:g}: failed ({r["error"][:80]})')
                 continue
             front = np.load(path)
@@ -163,9 +215,12 @@ def section_approx(cfg, ctx):
                             f'approximate front not within (1 + {eps:g}) of the exact one on '
                             f'approx_instance({kind!r}, {n}, {cfg.seed}) from {r["start"]}')
             ratio_l = r['labels'] / exact['labels'] if exact and eps else None
+            least = (exact or {}).get('least', {}).get(repr(eps)) if eps else None
+            ratio_least = least / exact['labels'] if least is not None else None
             ratio_t = r['build'] / exact['build'] if exact and eps else None
             rows.append((r['name'], f'{eps:g}', str(r['labels']), str(r['support']),
-                         fmt_ratio(ratio_l), fmt_sec(r['build']), fmt_sec(r['cpu']),
+                         fmt_ratio(ratio_l), fmt_ratio(ratio_least), fmt_sec(r['build']),
+                         fmt_sec(r['cpu']),
                          fmt_ratio(ratio_t), f'{r["peak_kb"] / 1024:.0f}',
                          f'{r["nbytes"] / 2 ** 20:.0f}', f'{r["query"] * 1e3:.3g}',
                          str(r['front'])))
@@ -174,7 +229,8 @@ def section_approx(cfg, ctx):
             summary.append((f'approx: {label}, epsilon {eps:g}: labels, build, peak RSS, query',
                             f'{r["labels"]} labels, {r["build"]:.2f} s, '
                             f'+{r["peak_kb"] / 1024:.0f} MB, {r["query"] * 1e3:.3g} ms'))
-    table = Table(('instance', 'epsilon', 'labels', 'support', 'labels / exact', 'build [s]',
+    table = Table(('instance', 'epsilon', 'labels', 'support', 'labels / exact',
+                   'least possible / exact', 'build [s]',
                    'build CPU [s]', 'build / exact', 'peak RSS +MB', 'database MB',
                    'query [ms]', 'front size'), tuple(rows),
                   'One thread, numba; the query: front, routes and coverage from the start.')
@@ -196,7 +252,10 @@ def section_approx(cfg, ctx):
         + '.  Each row is a fresh process; the peak is the resident size reached during the '
         'build (`VmHWM` reset just before) minus the size before it.  "labels" are the '
         'visible vectors (what `labels(cell)` and the fronts answer), "support" the extra '
-        'stored vectors on their routes.  Every approximate front from the start was checked '
+        'stored vectors on their routes.  "least possible / exact" (two objectives) is '
+        'the fewest labels any database meeting the guarantee can hold, over the exact '
+        'labels: per cell the least cover of the exact front (`least_labels`, a lower bound '
+        'for every algorithm).  Every approximate front from the start was checked '
         f'against the exact one: {check.checks} comparisons, {len(check.problems)} mismatches '
         '(the per-cell guarantee is checked by the unit tests).'
         + (f'\n\nFailed: {"; ".join(failed)}.' if failed else ''))
