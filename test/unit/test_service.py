@@ -329,6 +329,24 @@ def test_an_answer_computed_while_the_map_changes_waits_for_the_next_database():
 
 # --------------------------------------------------------------------------- requests
 
+def test_a_routes_only_request_gets_the_front_and_its_routes():
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP))
+    service.set_cost('cost_map', grid(COST))
+    service.set_goal(Goal.cells([(0, 3)]))
+    build_all(service)
+    service.submit(Request((2, 0)))
+    service.submit(Request((2, 0), source='get_plan', routes_only=True))
+    serve_all(service)
+    full, short = (o.result for o in rec.outcomes)
+    assert short.counts is None and short.coverage is None and full.counts is not None
+    assert short.start.tolist() == full.start.tolist() == [[2, 0]]
+    assert short.front.tolist() == full.front.tolist()
+    assert [r.tolist() for r in short.routes] == [r.tolist() for r in full.routes]
+    for route, row in zip(short.routes, short.front):
+        assert walk_route(free_rule(MAP), COST, [(0, 3)], route, start=(2, 0)) == tuple(row)
+
+
 def test_requests_fail_with_typed_errors():
     service, rec, _ = make_service()
     service.set_map(grid(MAP))
