@@ -129,9 +129,9 @@ from ..service import (BuildWorker, DatabaseBuilder, exact_decimal, exact_int, G
                        GridRules, inputs_text, KernelWarmup, nav2_costmap_layer,
                        PlanningService, Request, saturating_float, ServiceConfig, Stamp)
 
-__all__ = ['CallbackPool', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL', 'MAP_QOS',
-           'NODE_NAME', 'PARAMETERS', 'PlannerNode', 'front_exact_counts', 'front_inputs',
-           'main']
+__all__ = ['CallbackPool', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL',
+           'HEAP_MMAP_THRESHOLD', 'MAP_QOS', 'NODE_NAME', 'PARAMETERS', 'PlannerNode',
+           'fix_mmap_threshold', 'front_exact_counts', 'front_inputs', 'main']
 
 NODE_NAME = 'cellmap_planner'
 #: Re-exported from :mod:`cellmap_planner.ros.params` (the old home).
@@ -580,7 +580,9 @@ class PlannerNode(LifecycleNode):
         def start(geometry, free):
             return pose_to_cell(pose, frame_id, geometry, 'start', source, free)
         call = _Call(header.stamp, service)
-        return Request(start, source, _stamp(header.stamp), timeout, call), call
+        # get_plan returns one route of the front: no counts nor coverage to compute.
+        return Request(start, source, _stamp(header.stamp), timeout, call,
+                       routes_only=service), call
 
     def _on_path_request(self, msg):
         self._submit(msg.pose, msg.header, 'path_request')
@@ -612,9 +614,11 @@ class PlannerNode(LifecycleNode):
             # The service fails the request at its timeout; this bound is a last resort.
             if not call.done.wait(self._p.get_plan_timeout + 5.0):
                 service.withdraw(req, PlannerTimedOut('get_plan: no answer in time'))
-            outcome = call.outcome
-            if outcome is not None and outcome.ok:
-                response.plan = outcome.payload
+            outcome, call.outcome = call.outcome, None
+            if outcome is not None:
+                outcome.request.outcome = None      # see _deliver
+                if outcome.ok:
+                    response.plan = outcome.payload
         except PlannerError as exc:
             self._fail('get_plan', exc, level='warn')
         except Exception as exc:  # never let a bug kill the service
@@ -697,7 +701,22 @@ class PlannerNode(LifecycleNode):
             return route_markers(*args, database=tag)
 
     def _deliver(self, outcome):
-        """Publish an outcome (the service calls this with its lock held)."""
+        """
+        Publish an outcome (the service calls this with its lock held).
+
+        The request and its outcome point to each other (``req.outcome``): the
+        node breaks that cycle once the answer is out, so that the answer's
+        arrays and the database it holds are freed at once, not at the next
+        full garbage collection (measured: 0.7 to 2 GB resident on a 1000 x
+        1000 costmap republished every second, answered twice a second).
+        """
+        try:
+            self._publish_outcome(outcome)
+        finally:
+            if not outcome.request.payload.service:
+                outcome.request.outcome = None
+
+    def _publish_outcome(self, outcome):
         req = outcome.request
         call = req.payload
         if call.service:
@@ -1001,10 +1020,40 @@ def front_exact_counts(msg):
     return None
 
 
+#: glibc's ``mallopt`` parameter of the mmap threshold (``M_MMAP_THRESHOLD``).
+_M_MMAP_THRESHOLD = -3
+#: Allocations from this size on get pages of their own, returned when freed [bytes].
+HEAP_MMAP_THRESHOLD = 128 * 1024
+
+
+def fix_mmap_threshold(threshold=HEAP_MMAP_THRESHOLD):
+    """
+    Keep glibc's mmap threshold fixed; return True when set (glibc), False elsewhere.
+
+    glibc raises the threshold up to 32 MiB each time a large block is freed,
+    and from then on arrays of a database (built in one thread, freed when
+    the next one serves) come from the heap arenas of several threads, which
+    seldom shrink: measured on a 1000 x 1000 Nav2-like costmap republished
+    every second and answered twice a second (``bench_node.py costmap``, 70
+    s), the node held 650 MB without a fixed threshold and 360 MB with it
+    (as ``MALLOC_MMAP_THRESHOLD_`` would).  A fixed threshold keeps every
+    large array in pages of its own.
+    """
+    if not sys.platform.startswith('linux'):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        return bool(libc.mallopt(_M_MMAP_THRESHOLD, int(threshold)))
+    except (OSError, AttributeError):     # not glibc (musl has no mallopt)
+        return False
+
+
 def main(args=None):
     """Run the node until Ctrl-C, SIGTERM or shutdown; return the exit code."""
     # A crash in native code (DDS, numpy) then leaves a Python traceback in the log.
     faulthandler.enable()
+    fix_mmap_threshold()
     rclpy.init(args=args)
     node = executor = None
     code = 0

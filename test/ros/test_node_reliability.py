@@ -30,7 +30,10 @@ the figures.  Every node runs on loopback DDS in a ROS domain of this module.
 
 import math
 import os
+import platform
 import shutil
+import subprocess
+import sys
 
 from cellmap_planner import ParetoDatabase
 from cellmap_planner.db_cache import cache_file_name, estimate_file_bytes
@@ -455,3 +458,15 @@ def _flip(path):
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0x5A
     path.write_bytes(bytes(data))
+
+
+def test_the_mmap_threshold_is_fixed_on_glibc():
+    """The node keeps large arrays in pages of their own (its RSS follows its databases)."""
+    from cellmap_planner.ros.node import fix_mmap_threshold, HEAP_MMAP_THRESHOLD
+    glibc = platform.system() == 'Linux' and platform.libc_ver()[0] == 'glibc'
+    code = ('import sys; from cellmap_planner.ros.node import fix_mmap_threshold as f; '
+            'import numpy as np; ok = f(); a = np.ones(20 * 2 ** 20 // 8); del a; '
+            'sys.exit(0 if ok else 3)')
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert run.returncode == (0 if glibc else 3), run.stderr
+    assert fix_mmap_threshold(HEAP_MMAP_THRESHOLD) is glibc
