@@ -22,6 +22,12 @@ domain of its own and prints its figures:
   cost-only update never cancels one), how old the cost grid of an answer
   was; a sample of the answers is checked against the library database of
   the very cost grid each names (its inputs tag);
+* ``costmap``: the robot's world: a 1000 x 1000 Nav2-like warehouse
+  (0.05 m cells) as ``map``, its global costmap (100 lethal, 99 inscribed,
+  0..98 inflation; ``cost_format: nav2_costmap``) republished every second
+  with a moving pallet, whole-answer ``path_request`` and ``get_plan`` calls
+  meanwhile: first database, builds, latencies, a sample of the answers
+  checked against the library database of the costmap each names;
 * ``load``: two client nodes (two processes) send requests at a fixed total
   rate for a fixed time against the ready demo database: every request
   answered?  latency p50/p99/max, and RSS and threads of the node over time.
@@ -57,7 +63,7 @@ from ros_harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa
                          PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
                          run_storm, terrain_world, World)
 
-PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'load')
+PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'costmap', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
 # Waits of this benchmark [s]: a cold numba compile on a loaded machine takes a while.
 LONG = 300.0
@@ -375,6 +381,186 @@ def bench_live(args, domain, work):
     return lat
 
 
+def nav2_costmap_values(obstacles, resolution):
+    """Return a Nav2 costmap as OccupancyGrid values: 100 lethal, 99 inscribed, 0..98."""
+    from cellmap_planner.io.robot_maps import inflation_cost
+    cost = inflation_cost(obstacles, resolution)
+    return np.where(obstacles, 100, np.where(cost >= 100, 99, cost)).astype(np.int8)
+
+
+def planner_view(costmap):
+    """Return ``(free, cost)`` the node plans on from a Nav2 costmap (nav2_costmap_layer)."""
+    blocked = costmap >= 99
+    return ~blocked, np.where(blocked, 0, costmap).astype(np.int64)
+
+
+def bench_costmap(args, domain, work):
+    """Serve a Nav2-like warehouse (0.05 m cells) whose global costmap is republished."""
+    from cellmap_planner import build_database, database_fingerprint
+    from cellmap_planner.io.robot_maps import warehouse_map
+    from cellmap_planner.ros.node import front_exact_counts, front_inputs
+    from cellmap_planner.service import parse_inputs
+    from std_msgs.msg import Float64MultiArray
+
+    n = args.costmap_size
+    print(f'\n== costmap: a {n} x {n} Nav2-like warehouse (0.05 m cells), its global costmap '
+          f'(cost_format nav2_costmap) republished every {args.live_period:g} s with a moving '
+          f'pallet, {args.costmap_rate:g} path_request/s and get_plan calls for '
+          f'{args.live_seconds:g} s')
+    rng = np.random.default_rng(args.seed + 50)
+    m = warehouse_map((n, n), seed=args.seed)
+    res = m.resolution
+    obstacles = ~m.free
+    # The moving pallet (0.8 m square) visits a few open places: one costmap each.
+    t0 = time.perf_counter()
+    open_cells = np.argwhere(m.cost == 0)
+    box = int(round(0.8 / res))
+    variants = []
+    for _ in range(args.costmap_variants):
+        r, c = (int(v) for v in open_cells[rng.integers(len(open_cells))])
+        moved = obstacles.copy()
+        moved[r:r + box, c:c + box] = True
+        values = nav2_costmap_values(moved, res)
+        values[m.goal] = min(int(values[m.goal]), 98)   # the goal stays reachable
+        variants.append(values)
+    print(f'  {len(variants)} costmaps made in {time.perf_counter() - t0:.1f} s')
+    static = World(np.where(obstacles, 100, 0).astype(np.int8), np.zeros((n, n), np.int64),
+                   res, (0.0, 0.0))
+    geometry = static.geometry
+    free0, cost0 = planner_view(variants[0])
+    goal = m.goal
+    if not free0[goal]:
+        raise RuntimeError(f'costmap: the goal {goal} is not free in the first costmap')
+    t0 = time.perf_counter()
+    db0 = build_database(free0, cost0, [goal], max_labels=2 ** 40)
+    print(f'  library build of the first costmap: {time.perf_counter() - t0:.2f} s, '
+          f'{db0.num_labels} labels')
+    cells = np.argwhere(free0)
+    far = [tuple(int(v) for v in cells[i]) for i in rng.choice(len(cells), 400, replace=False)]
+    starts = [cell for cell in far if len(db0.front(cell))][:40]
+    proc = PlannerProcess(domain, work / 'costmap', parameters=dict(
+        BASE, cost_format='nav2_costmap', max_queued_requests=1000,
+        request_timeout=120.0, get_plan_timeout=120.0)).start()
+    sent, received, fronts = {}, {}, []
+    plans = []                          # (latency [s], start, number of poses)
+    answers = RawAnswers(geometry)
+    published = {}                      # cost_map stamp (sec) -> variant index
+    try:
+        with GraphClient(domain, raw_answers=True) as c:
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
+                                       QoSProfile(depth=1000,
+                                                  reliability=ReliabilityPolicy.RELIABLE))
+            c.wait_for_planner(proc, timeout=LONG)
+            _, warm = c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
+                                        or 'unavailable' in v.get('kernel', ''), 0, LONG,
+                                        'the numba kernels', proc)
+            mark = c.status_mark()
+            t_first = time.monotonic()
+            c.publish_grid('map', static.map_msg())
+            msg = World(static.occupancy, variants[0], res, (0.0, 0.0)).cost_msg()
+            msg.header.stamp.sec = 10_000
+            published[10_000] = 0
+            c.publish_grid('cost_map', msg)
+            c.publish_goal(*static.centre(goal))
+            _, values = c.wait_ready(database_fingerprint(free0, cost0, [goal]), mark, LONG,
+                                     proc)
+            first_ready = time.monotonic() - t_first
+            rss_ready = proc.resources()
+            t0 = time.monotonic()
+            next_cost, next_request = t0 + args.live_period, t0
+            next_sample, samples = t0 + 10.0, []
+            k = 0
+
+            def collect():
+                c.drain()
+                answers.take(c)
+                now = time.monotonic()
+                for stamp in sent:
+                    if stamp not in received and answers.complete(stamp):
+                        received[stamp] = now
+
+            while time.monotonic() - t0 < args.live_seconds:
+                now = time.monotonic()
+                if now >= next_cost:
+                    k += 1
+                    msg = World(static.occupancy, variants[k % len(variants)], res,
+                                (0.0, 0.0)).cost_msg()
+                    msg.header.stamp.sec = 10_000 + k
+                    published[10_000 + k] = k % len(variants)
+                    c.publish_grid('cost_map', msg)
+                    next_cost += args.live_period
+                if now >= next_request:
+                    start = starts[len(sent) % len(starts)]
+                    stamp, _ = c.send_request(*static.centre(start))
+                    sent[stamp] = (start, time.monotonic())
+                    next_request += 1.0 / args.costmap_rate
+                    if now >= next_sample:
+                        samples.append((now - t0, len(sent), proc.resources().rss))
+                        next_sample += 10.0
+                    if len(sent) % 4 == 0:      # and a get_plan (Nav2's way: one route)
+                        other = starts[(len(sent) // 4) % len(starts)]
+                        t1 = time.monotonic()
+                        res_plan = c.call_get_plan(static.centre(other), static.centre(goal),
+                                                   timeout=LONG, process=proc)
+                        plans.append((time.monotonic() - t1, other, len(res_plan.plan.poses)))
+                c.executor.spin_once(timeout_sec=0.002)
+                collect()
+            t_end = time.monotonic()
+            deadline = t_end + LONG
+            while len(received) < len(sent) and time.monotonic() < deadline:
+                c.executor.spin_once(timeout_sec=0.01)
+                collect()
+            c.spin_for(0.5)
+            values = c.last_values()
+            builds = [float(kv.value) for st in c.statuses for kv in st.values
+                      if kv.key == 'build_seconds' and kv.value]
+            rss = proc.resources()
+    finally:
+        code = proc.stop()
+    order = list(answers.routes)
+    lat = [(received[s] - sent[s][1]) * 1e3 for s in sent if s in received]
+    library = {}
+    checked = 0
+    step = max(1, len(order) // max(1, args.live_check))
+    for stamp, front in list(zip(order, fronts))[::step]:
+        start = sent[stamp][0]
+        sec = parse_inputs(front_inputs(front))['cost_map'].sec
+        v = published[sec]
+        if v not in library:
+            free, cost = planner_view(variants[v])
+            library[v] = (free, cost, build_database(free, cost, [goal], max_labels=2 ** 40))
+        free, cost, ref = library[v]
+        walked = [walk_route(free, cost, [goal], answers.cells(p), start=start)
+                  for p in answers.paths[stamp]]
+        if walked != [tuple(int(x) for x in row) for row in ref.front(start)] \
+                or front_exact_counts(front) != ref.path_counts(start):
+            raise RuntimeError(f'costmap: the answer to {stamp} from {start} differs from the '
+                               f'library database of costmap {sec}')
+        checked += 1
+    sizes = [answers.routes[s] for s in order]
+    print(f'  first database: {values.get("labels", "?")} labels, ready '
+          f'{first_ready:.2f} s after the map, costmap and goal were published '
+          f'({warm["kernel"]})')
+    print(f'  costmaps published: {k}; builds {values["builds"]}, cancelled '
+          f'{values["cancelled_builds"]}, build time p50 {percentile(builds, 50):.2f} s, max '
+          f'{max(builds, default=float("nan")):.2f} s')
+    print(f'  path_request: {len(sent)} sent, {len(received)} answered (whole answers: '
+          f'{percentile(sizes, 50):.0f} routes p50, {max(sizes, default=0)} max), '
+          f'{checked} checked against the library database of the costmap they name')
+    print(f'  path_request latency [ms]: p50 {percentile(lat, 50):.1f}, p99 '
+          f'{percentile(lat, 99):.1f}, max {max(lat, default=float("nan")):.1f}')
+    pl = [p[0] * 1e3 for p in plans]
+    print(f'  get_plan: {len(plans)} calls, {sum(1 for p in plans if p[2])} with a path; '
+          f'latency [ms] p50 {percentile(pl, 50):.1f}, p99 {percentile(pl, 99):.1f}, max '
+          f'{max(pl, default=float("nan")):.1f}')
+    print(f'  node with its first database: {rss_ready}; at the end: {rss}')
+    print('  node RSS [MiB] over time (s, requests sent): ' + ', '.join(
+        f'{t:.0f} s ({n}): {r / 2 ** 20:.0f}' for t, n, r in samples))
+    print(f'  crashes: {0 if code == 0 else 1}')
+    return lat
+
+
 def build_database_of(world, cost, goal):
     """Return ``(free, cost, library database)`` of ``world`` with another cost grid."""
     grid = World(world.occupancy, cost, world.resolution, world.origin)
@@ -661,6 +847,12 @@ def main(argv=None):
     ap.add_argument('--live-seconds', type=float, default=30.0, help='live: duration [s]')
     ap.add_argument('--live-check', type=int, default=20,
                     help='live: answers checked against the library')
+    ap.add_argument('--costmap-size', type=int, default=1000,
+                    help='costmap: warehouse side [cells of 0.05 m]')
+    ap.add_argument('--costmap-rate', type=float, default=2.0,
+                    help='costmap: path_request/s (whole answers: every route)')
+    ap.add_argument('--costmap-variants', type=int, default=6,
+                    help='costmap: costmaps (pallet places) published in turn')
     ap.add_argument('--kind', default='get_plan', choices=['get_plan', 'path_request'])
     ap.add_argument('--rate', type=float, default=50.0, help='load requests/s, both clients')
     ap.add_argument('--duration', type=float, default=60.0, help='load duration [s]')
