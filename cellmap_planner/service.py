@@ -59,7 +59,8 @@ __all__ = [
     'GridInput', 'GridRules', 'Goal', 'KernelWarmup', 'NAV2_COSTMAP_INSCRIBED',
     'NAV2_COSTMAP_LETHAL', 'Outcome', 'PlanningService', 'Provenance', 'Request',
     'RouteQuery', 'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
-    'exact_int', 'inputs_text', 'nav2_costmap_layer', 'parse_inputs', 'precompile', 'saturating_float',
+    'exact_int', 'inputs_text', 'nav2_costmap_layer', 'parse_inputs', 'precompile',
+    'saturating_float',
 ]
 
 #: Values of Nav2's costmap as an OccupancyGrid (``nav2_costmap_2d``'s translation table):
