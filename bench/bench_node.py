@@ -259,8 +259,98 @@ def bench_storm(args, domain, work):
 
 # --------------------------------------------------------------------------- live cost grid
 
+class LiveRun:
+    """
+    Requests sent while cost grids are republished, and when their whole answers came.
+
+    ``run`` publishes cost grid ``k`` (``publish_cost(k)``, k = 1, 2, ...) every
+    ``period`` seconds and sends a request every ``1 / rate`` seconds
+    (``send(i)`` returns its ``(stamp, start)``; ``extra(i)`` runs after it,
+    e.g. a get_plan call), then waits for the missing answers.  Answers arrive
+    as bytes (:class:`RawAnswers`): the client measures the node, not rclpy.
+    """
+
+    def __init__(self, client, answers):
+        self.c = client
+        self.answers = answers
+        self.sent = {}              # request stamp -> (start, time sent)
+        self.received = {}          # request stamp -> time its answer was complete
+        self.published = 0          # cost grids published
+        self.t0 = self.t_end = None
+
+    def collect(self):
+        self.c.drain()
+        self.answers.take(self.c)
+        now = time.monotonic()
+        for stamp in self.sent:
+            if stamp not in self.received and self.answers.complete(stamp):
+                self.received[stamp] = now
+
+    def run(self, seconds, period, rate, publish_cost, send, extra=None):
+        c = self.c
+        self.t0 = time.monotonic()
+        next_cost = next_request = self.t0
+        while time.monotonic() - self.t0 < seconds:
+            now = time.monotonic()
+            if now >= next_cost:
+                self.published += 1
+                publish_cost(self.published)
+                next_cost += period
+            if now >= next_request:
+                i = len(self.sent)
+                stamp, start = send(i)
+                self.sent[stamp] = (start, time.monotonic())
+                next_request += 1.0 / rate
+                if extra is not None:
+                    extra(i)
+            c.executor.spin_once(timeout_sec=0.002)
+            self.collect()
+        self.t_end = time.monotonic()
+        deadline = self.t_end + LONG
+        while len(self.received) < len(self.sent) and time.monotonic() < deadline:
+            c.executor.spin_once(timeout_sec=0.01)
+            self.collect()
+        c.spin_for(0.5)
+
+    def latencies_ms(self):
+        return [(self.received[s] - self.sent[s][1]) * 1e3 for s in self.sent
+                if s in self.received]
+
+    def check(self, fronts, goal, library, every):
+        """
+        Re-walk a sample of answers against the library database of the cost grid they name.
+
+        ``library(sec)`` returns ``(free, cost, database)`` of the cost grid
+        stamped ``sec``; each answer goes out (front, paths, markers) under the
+        service's lock: the i-th front belongs to the i-th markers array.
+        """
+        from cellmap_planner.ros.node import front_exact_counts, front_inputs
+        from cellmap_planner.service import parse_inputs
+        order = list(self.answers.routes)
+        checked = 0
+        step = max(1, len(order) // max(1, every))
+        for stamp, front in list(zip(order, fronts))[::step]:
+            start = self.sent[stamp][0]
+            sec = parse_inputs(front_inputs(front))['cost_map'].sec
+            free, cost, ref = library(sec)
+            walked = [walk_route(free, cost, [goal], self.answers.cells(p), start=start)
+                      for p in self.answers.paths[stamp]]
+            if walked != [tuple(int(v) for v in row) for row in ref.front(start)] \
+                    or front_exact_counts(front) != ref.path_counts(start):
+                raise RuntimeError(f'the answer to {stamp} from {start} differs from the '
+                                   f'library database of cost grid {sec}')
+            checked += 1
+        return checked
+
+
+def statuses_of(client, key):
+    """Return the float values of ``key`` in every diagnostics status received."""
+    return [float(kv.value) for st in client.statuses for kv in st.values
+            if kv.key == key and kv.value]
+
+
 def bench_live(args, domain, work):
-    from cellmap_planner.ros.node import front_exact_counts, front_inputs
+    from cellmap_planner.ros.node import front_inputs
     from cellmap_planner.service import parse_inputs
     from std_msgs.msg import Float64MultiArray
 
@@ -273,12 +363,10 @@ def bench_live(args, domain, work):
     proc = PlannerProcess(domain, work / 'live', parameters=dict(
         BASE, max_queued_requests=1000)).start()
     costs = {0: world.cost}             # cost_map stamp (sec) -> cost grid
-    sent = {}                           # request stamp -> (start, time sent)
-    fronts, received = [], {}           # fronts in arrival order; stamp -> time complete
-    answers = RawAnswers(world.geometry)
+    fronts = []                         # in arrival order
     try:
-        # Answers arrive as bytes (paths, markers): the client measures the node, not rclpy.
         with GraphClient(domain, raw_answers=True) as c:
+            live = LiveRun(c, RawAnswers(world.geometry))
             from rclpy.qos import QoSProfile, ReliabilityPolicy
             c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
                                        QoSProfile(depth=1000,
@@ -294,55 +382,30 @@ def bench_live(args, domain, work):
             near = [cell for cell in world.free_cells() if cell != goal
                     and 40 <= abs(cell[1] - goal[1]) <= 120 and len(db.front(cell))]
             starts = [near[i] for i in rng.choice(len(near), min(50, len(near)), replace=False)]
-            t0 = time.monotonic()
-            next_cost = next_request = t0
-            k = 0
 
-            def collect():
-                c.drain()
-                answers.take(c)
-                now = time.monotonic()
-                for stamp in sent:
-                    if stamp not in received and answers.complete(stamp):
-                        received[stamp] = now
+            def publish_cost(k):
+                # Inflation around a moving obstacle: a patch of the grid costs more.
+                cost = world.cost.copy()
+                r, col = (int(v) for v in rng.integers(0, n - 30, 2))
+                cost[r:r + 30, col:col + 30] = np.minimum(cost[r:r + 30, col:col + 30] + 40,
+                                                          100)
+                msg = World(world.occupancy, cost, world.resolution, world.origin).cost_msg()
+                msg.header.stamp.sec = 10_000 + k
+                costs[10_000 + k] = cost
+                c.publish_grid('cost_map', msg)
 
-            while time.monotonic() - t0 < args.live_seconds:
-                now = time.monotonic()
-                if now >= next_cost:
-                    # Inflation around a moving obstacle: a patch of the grid costs more.
-                    k += 1
-                    cost = world.cost.copy()
-                    r, col = (int(v) for v in rng.integers(0, n - 30, 2))
-                    cost[r:r + 30, col:col + 30] = np.minimum(cost[r:r + 30, col:col + 30] + 40,
-                                                              100)
-                    msg = World(world.occupancy, cost, world.resolution, world.origin).cost_msg()
-                    msg.header.stamp.sec = 10_000 + k
-                    costs[10_000 + k] = cost
-                    c.publish_grid('cost_map', msg)
-                    next_cost += args.live_period
-                if now >= next_request:
-                    start = starts[len(sent) % len(starts)]
-                    stamp, _ = c.send_request(*world.centre(start))
-                    sent[stamp] = (start, time.monotonic())
-                    next_request += 1.0 / args.live_rate
-                c.executor.spin_once(timeout_sec=0.002)
-                collect()
-            t_end = time.monotonic()
-            deadline = t_end + LONG
-            while len(received) < len(sent) and time.monotonic() < deadline:
-                c.executor.spin_once(timeout_sec=0.01)
-                collect()
-            c.spin_for(0.5)
+            def send(i):
+                start = starts[i % len(starts)]
+                return c.send_request(*world.centre(start))[0], start
+
+            live.run(args.live_seconds, args.live_period, args.live_rate, publish_cost, send)
             values = c.last_values()
-            builds = [float(kv.value) for st in c.statuses for kv in st.values
-                      if kv.key == 'build_seconds' and kv.value]
+            builds = statuses_of(c, 'build_seconds')
     finally:
         code = proc.stop()
-    # Each answer goes out (front, paths, markers) under the service's lock: the i-th front
-    # belongs to the i-th markers array (indexed in arrival order).
-    order = list(answers.routes)
-    lat = [(received[s] - sent[s][1]) * 1e3 for s in sent if s in received]
-    in_time = [s for s in sent if received.get(s, float('inf')) <= t_end]
+    sent, received, k, t0 = live.sent, live.received, live.published, live.t0
+    lat = live.latencies_ms()
+    in_time = [s for s in sent if received.get(s, float('inf')) <= live.t_end]
     used = [parse_inputs(front_inputs(f)).get('cost_map') for f in fronts]
 
     def published_at(t):
@@ -350,23 +413,14 @@ def bench_live(args, domain, work):
         return min(k, int((t - t0) / args.live_period) + 1)
 
     behind = [max(0, published_at(received[s]) - max(0, u.sec - 10_000))
-              for s, u in zip(order, used) if u is not None and s in received]
+              for s, u in zip(live.answers.routes, used) if u is not None and s in received]
     library = {}
-    checked = 0
-    step = max(1, len(order) // max(1, args.live_check))
-    for stamp, front in list(zip(order, fronts))[::step]:
-        start = sent[stamp][0]
-        sec = parse_inputs(front_inputs(front))['cost_map'].sec
+
+    def library_of(sec):
         if sec not in library:
             library[sec] = build_database_of(world, costs[sec], goal)
-        free, cost, ref = library[sec]
-        walked = [walk_route(free, cost, [goal], answers.cells(p), start=start)
-                  for p in answers.paths[stamp]]
-        if walked != [tuple(int(v) for v in row) for row in ref.front(start)] \
-                or front_exact_counts(front) != ref.path_counts(start):
-            raise RuntimeError(f'live: the answer to {stamp} from {start} differs from the '
-                               f'library database of cost grid {sec}')
-        checked += 1
+        return library[sec]
+    checked = live.check(fronts, goal, library_of, args.live_check)
     print(f'  cost grids published: {k}; first build {first_build:.2f} s ({warm["kernel"]}), '
           f'builds {values["builds"]}, cancelled {values["cancelled_builds"]}, build time '
           f'p50 {percentile(builds, 50):.2f} s, max {max(builds, default=float("nan")):.2f} s')
@@ -379,6 +433,12 @@ def bench_live(args, domain, work):
           f'{max(behind, default=0)} updates behind the latest published when it arrived')
     print(f'  crashes: {0 if code == 0 else 1}')
     return lat
+
+
+def build_database_of(world, cost, goal):
+    """Return ``(free, cost, library database)`` of ``world`` with another cost grid."""
+    grid = World(world.occupancy, cost, world.resolution, world.origin)
+    return grid.free(), grid.cost, grid.database([goal])
 
 
 def nav2_costmap_values(obstacles, resolution):
@@ -398,8 +458,6 @@ def bench_costmap(args, domain, work):
     """Serve a Nav2-like warehouse (0.05 m cells) whose global costmap is republished."""
     from cellmap_planner import build_database, database_fingerprint
     from cellmap_planner.io.robot_maps import warehouse_map
-    from cellmap_planner.ros.node import front_exact_counts, front_inputs
-    from cellmap_planner.service import parse_inputs
     from std_msgs.msg import Float64MultiArray
 
     n = args.costmap_size
@@ -426,7 +484,6 @@ def bench_costmap(args, domain, work):
     print(f'  {len(variants)} costmaps made in {time.perf_counter() - t0:.1f} s')
     static = World(np.where(obstacles, 100, 0).astype(np.int8), np.zeros((n, n), np.int64),
                    res, (0.0, 0.0))
-    geometry = static.geometry
     free0, cost0 = planner_view(variants[0])
     goal = m.goal
     if not free0[goal]:
@@ -441,12 +498,19 @@ def bench_costmap(args, domain, work):
     proc = PlannerProcess(domain, work / 'costmap', parameters=dict(
         BASE, cost_format='nav2_costmap', max_queued_requests=1000,
         request_timeout=120.0, get_plan_timeout=120.0)).start()
-    sent, received, fronts = {}, {}, []
+    fronts = []
     plans = []                          # (latency [s], start, number of poses)
-    answers = RawAnswers(geometry)
     published = {}                      # cost_map stamp (sec) -> variant index
+    samples = []                        # (seconds, requests sent, node RSS)
+
+    def costmap_msg(k):
+        msg = World(static.occupancy, variants[k % len(variants)], res, (0.0, 0.0)).cost_msg()
+        msg.header.stamp.sec = 10_000 + k
+        published[10_000 + k] = k % len(variants)
+        return msg
     try:
         with GraphClient(domain, raw_answers=True) as c:
+            live = LiveRun(c, RawAnswers(static.geometry))
             from rclpy.qos import QoSProfile, ReliabilityPolicy
             c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
                                        QoSProfile(depth=1000,
@@ -458,95 +522,53 @@ def bench_costmap(args, domain, work):
             mark = c.status_mark()
             t_first = time.monotonic()
             c.publish_grid('map', static.map_msg())
-            msg = World(static.occupancy, variants[0], res, (0.0, 0.0)).cost_msg()
-            msg.header.stamp.sec = 10_000
-            published[10_000] = 0
-            c.publish_grid('cost_map', msg)
+            c.publish_grid('cost_map', costmap_msg(0))
             c.publish_goal(*static.centre(goal))
             _, values = c.wait_ready(database_fingerprint(free0, cost0, [goal]), mark, LONG,
                                      proc)
             first_ready = time.monotonic() - t_first
             rss_ready = proc.resources()
-            t0 = time.monotonic()
-            next_cost, next_request = t0 + args.live_period, t0
-            next_sample, samples = t0 + 10.0, []
-            k = 0
 
-            def collect():
-                c.drain()
-                answers.take(c)
-                now = time.monotonic()
-                for stamp in sent:
-                    if stamp not in received and answers.complete(stamp):
-                        received[stamp] = now
+            def send(i):
+                start = starts[i % len(starts)]
+                return c.send_request(*static.centre(start))[0], start
 
-            while time.monotonic() - t0 < args.live_seconds:
-                now = time.monotonic()
-                if now >= next_cost:
-                    k += 1
-                    msg = World(static.occupancy, variants[k % len(variants)], res,
-                                (0.0, 0.0)).cost_msg()
-                    msg.header.stamp.sec = 10_000 + k
-                    published[10_000 + k] = k % len(variants)
-                    c.publish_grid('cost_map', msg)
-                    next_cost += args.live_period
-                if now >= next_request:
-                    start = starts[len(sent) % len(starts)]
-                    stamp, _ = c.send_request(*static.centre(start))
-                    sent[stamp] = (start, time.monotonic())
-                    next_request += 1.0 / args.costmap_rate
-                    if now >= next_sample:
-                        samples.append((now - t0, len(sent), proc.resources().rss))
-                        next_sample += 10.0
-                    if len(sent) % 4 == 0:      # and a get_plan (Nav2's way: one route)
-                        other = starts[(len(sent) // 4) % len(starts)]
-                        t1 = time.monotonic()
-                        res_plan = c.call_get_plan(static.centre(other), static.centre(goal),
-                                                   timeout=LONG, process=proc)
-                        plans.append((time.monotonic() - t1, other, len(res_plan.plan.poses)))
-                c.executor.spin_once(timeout_sec=0.002)
-                collect()
-            t_end = time.monotonic()
-            deadline = t_end + LONG
-            while len(received) < len(sent) and time.monotonic() < deadline:
-                c.executor.spin_once(timeout_sec=0.01)
-                collect()
-            c.spin_for(0.5)
+            def extra(i):
+                if not samples or time.monotonic() - live.t0 >= 10.0 * (len(samples) + 1):
+                    samples.append((time.monotonic() - live.t0, i + 1, proc.resources().rss))
+                if i % 4 == 3:      # and a get_plan now and then (Nav2's way: one route)
+                    other = starts[(i // 4) % len(starts)]
+                    t1 = time.monotonic()
+                    answer = c.call_get_plan(static.centre(other), static.centre(goal),
+                                             timeout=LONG, process=proc)
+                    plans.append((time.monotonic() - t1, other, len(answer.plan.poses)))
+
+            live.run(args.live_seconds, args.live_period, args.costmap_rate,
+                     lambda k: c.publish_grid('cost_map', costmap_msg(k)), send, extra)
             values = c.last_values()
-            builds = [float(kv.value) for st in c.statuses for kv in st.values
-                      if kv.key == 'build_seconds' and kv.value]
+            builds = statuses_of(c, 'build_seconds')
             rss = proc.resources()
     finally:
         code = proc.stop()
-    order = list(answers.routes)
-    lat = [(received[s] - sent[s][1]) * 1e3 for s in sent if s in received]
     library = {}
-    checked = 0
-    step = max(1, len(order) // max(1, args.live_check))
-    for stamp, front in list(zip(order, fronts))[::step]:
-        start = sent[stamp][0]
-        sec = parse_inputs(front_inputs(front))['cost_map'].sec
+
+    def library_of(sec):
         v = published[sec]
         if v not in library:
             free, cost = planner_view(variants[v])
             library[v] = (free, cost, build_database(free, cost, [goal], max_labels=2 ** 40))
-        free, cost, ref = library[v]
-        walked = [walk_route(free, cost, [goal], answers.cells(p), start=start)
-                  for p in answers.paths[stamp]]
-        if walked != [tuple(int(x) for x in row) for row in ref.front(start)] \
-                or front_exact_counts(front) != ref.path_counts(start):
-            raise RuntimeError(f'costmap: the answer to {stamp} from {start} differs from the '
-                               f'library database of costmap {sec}')
-        checked += 1
-    sizes = [answers.routes[s] for s in order]
+        return library[v]
+    checked = live.check(fronts, goal, library_of, args.live_check)
+    lat = live.latencies_ms()
+    sizes = list(live.answers.routes.values())
     print(f'  first database: {values.get("labels", "?")} labels, ready '
           f'{first_ready:.2f} s after the map, costmap and goal were published '
           f'({warm["kernel"]})')
-    print(f'  costmaps published: {k}; builds {values["builds"]}, cancelled '
+    print(f'  costmaps published: {live.published}; builds {values["builds"]}, cancelled '
           f'{values["cancelled_builds"]}, build time p50 {percentile(builds, 50):.2f} s, max '
           f'{max(builds, default=float("nan")):.2f} s')
-    print(f'  path_request: {len(sent)} sent, {len(received)} answered (whole answers: '
-          f'{percentile(sizes, 50):.0f} routes p50, {max(sizes, default=0)} max), '
+    print(f'  path_request: {len(live.sent)} sent, {len(live.received)} answered (whole '
+          f'answers: {percentile(sizes, 50):.0f} routes p50, {max(sizes, default=0)} max), '
           f'{checked} checked against the library database of the costmap they name')
     print(f'  path_request latency [ms]: p50 {percentile(lat, 50):.1f}, p99 '
           f'{percentile(lat, 99):.1f}, max {max(lat, default=float("nan")):.1f}')
@@ -556,15 +578,9 @@ def bench_costmap(args, domain, work):
           f'{max(pl, default=float("nan")):.1f}')
     print(f'  node with its first database: {rss_ready}; at the end: {rss}')
     print('  node RSS [MiB] over time (s, requests sent): ' + ', '.join(
-        f'{t:.0f} s ({n}): {r / 2 ** 20:.0f}' for t, n, r in samples))
+        f'{t:.0f} s ({k}): {r / 2 ** 20:.0f}' for t, k, r in samples))
     print(f'  crashes: {0 if code == 0 else 1}')
     return lat
-
-
-def build_database_of(world, cost, goal):
-    """Return ``(free, cost, library database)`` of ``world`` with another cost grid."""
-    grid = World(world.occupancy, cost, world.resolution, world.origin)
-    return grid.free(), grid.cost, grid.database([goal])
 
 
 # --------------------------------------------------------------------------- load
