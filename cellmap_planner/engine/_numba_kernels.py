@@ -463,57 +463,6 @@ def _merge_runs(w_vec, runs, r, shift, rbuf):
     return side, m
 
 
-@numba.njit(cache=True, nogil=True)
-def _layer_order(q_cell, q_vec, slot_q, slot_i):
-    """
-    Return the order of a layer's slots by (cell, cost components), lexicographic.
-
-    Equal keys are equal candidates, so their order does not matter.  When the
-    cell and the components' ranges in the layer fit one int64 key, one sort
-    does it; otherwise one stable sort per component, then by cell.
-    """
-    m = slot_q.shape[0]
-    ncost = q_vec.shape[2]
-    if m == 0:
-        return np.arange(0)
-    keys = np.empty(m, dtype=np.int64)
-    lo = np.empty(ncost, dtype=np.int64)
-    hi = np.empty(ncost, dtype=np.int64)
-    for k in range(ncost):
-        lo[k] = q_vec[slot_q[0], slot_i[0], k]
-        hi[k] = lo[k]
-    top = 0
-    for i in range(m):
-        q, s = slot_q[i], slot_i[i]
-        if q_cell[q, s] > top:
-            top = q_cell[q, s]
-        for k in range(ncost):
-            v = q_vec[q, s, k]
-            if v < lo[k]:
-                lo[k] = v
-            elif v > hi[k]:
-                hi[k] = v
-    span = float(top) + 1.0
-    for k in range(ncost):
-        span *= float(hi[k] - lo[k] + 1)
-    if span < 4.0e18:
-        for i in range(m):
-            q, s = slot_q[i], slot_i[i]
-            key = np.int64(q_cell[q, s])
-            for k in range(ncost):
-                key = key * (hi[k] - lo[k] + 1) + (q_vec[q, s, k] - lo[k])
-            keys[i] = key
-        return np.argsort(keys)
-    order = np.arange(m)
-    for k in range(ncost - 1, -1, -1):
-        for i in range(m):
-            keys[i] = q_vec[slot_q[order[i]], slot_i[order[i]], k]
-        order = order[np.argsort(keys, kind='mergesort')]
-    for i in range(m):
-        keys[i] = q_cell[slot_q[order[i]], slot_i[order[i]]]
-    return order[np.argsort(keys, kind='mergesort')]
-
-
 @numba.njit(cache=True, nogil=True, inline='always')
 def _dominated(pool, start, size, vec):
     """Return True when a vector of the block is weakly below ``vec`` in every component."""

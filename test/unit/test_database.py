@@ -578,26 +578,6 @@ def test_compiled_build_across_many_output_chunks(monkeypatch):
         assert_same_database(a, b)
 
 
-@needs_numba
-@pytest.mark.parametrize('spread', [100, 2 ** 40])
-def test_compiled_layer_order_is_lexicographic_by_cell_then_costs(spread):
-    # Three objectives settle a layer in (cell, costs) order.  Small ranges pack into one
-    # sort key; ranges that cannot (cells x ranges beyond int64) take one sort per column.
-    from cellmap_planner.engine import _numba_kernels as kernels
-    rng = np.random.default_rng(spread % 97)
-    q_cell = rng.integers(0, 50, size=(2, 64))
-    q_vec = rng.integers(0, spread, size=(2, 64, 2))
-    q_vec[:, :8] = q_vec[:, 8:16]   # repeated vectors and
-    q_cell[:, :8] = q_cell[:, 8:16]  # repeated candidates
-    slot_q = np.repeat([0, 1], 40)
-    slot_i = np.concatenate([rng.permutation(64)[:40], rng.permutation(64)[:40]])
-    order = kernels._layer_order(q_cell, q_vec, slot_q, slot_i)
-    got = [(q_cell[q, i], *q_vec[q, i]) for q, i in zip(slot_q[order], slot_i[order])]
-    want = sorted((q_cell[q, i], *q_vec[q, i]) for q, i in zip(slot_q, slot_i))
-    assert sorted(order.tolist()) == list(range(80))
-    assert got == want
-
-
 @pytest.mark.parametrize('top', [2 ** 31 - 1, 2 ** 31])
 def test_every_engine_stores_the_same_dtype_at_the_int32_boundary(top):
     # A label value of exactly 2**31 - 1 fits int32, one more does not (found by fuzzing:
