@@ -441,15 +441,8 @@ def build_database_of(world, cost, goal):
     return grid.free(), grid.cost, grid.database([goal])
 
 
-def nav2_costmap_values(obstacles, resolution):
-    """Return a Nav2 costmap as OccupancyGrid values: 100 lethal, 99 inscribed, 0..98."""
-    from cellmap_planner.io.robot_maps import inflation_cost
-    cost = inflation_cost(obstacles, resolution)
-    return np.where(obstacles, 100, np.where(cost >= 100, 99, cost)).astype(np.int8)
-
-
 def planner_view(costmap):
-    """Return ``(free, cost)`` the node plans on from a Nav2 costmap (nav2_costmap_layer)."""
+    """Return ``(free, cost)`` the node must plan on: 99 and 100 obstacles, 0..98 the cost."""
     blocked = costmap >= 99
     return ~blocked, np.where(blocked, 0, costmap).astype(np.int64)
 
@@ -457,7 +450,7 @@ def planner_view(costmap):
 def bench_costmap(args, domain, work):
     """Serve a Nav2-like warehouse (0.05 m cells) whose global costmap is republished."""
     from cellmap_planner import build_database, database_fingerprint
-    from cellmap_planner.io.robot_maps import warehouse_map
+    from cellmap_planner.io.robot_maps import nav2_costmap_grid, warehouse_map
     from std_msgs.msg import Float64MultiArray
 
     n = args.costmap_size
@@ -478,7 +471,7 @@ def bench_costmap(args, domain, work):
         r, c = (int(v) for v in open_cells[rng.integers(len(open_cells))])
         moved = obstacles.copy()
         moved[r:r + box, c:c + box] = True
-        values = nav2_costmap_values(moved, res)
+        values = nav2_costmap_grid(moved, res)
         values[m.goal] = min(int(values[m.goal]), 98)   # the goal stays reachable
         variants.append(values)
     print(f'  {len(variants)} costmaps made in {time.perf_counter() - t0:.1f} s')

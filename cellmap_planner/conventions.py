@@ -27,8 +27,9 @@ from .errors import InvalidParameter
 
 __all__ = [
     'DEFAULT_DIAGONAL', 'DEFAULT_OCCUPIED_THRESHOLD', 'DEFAULT_STRAIGHT', 'DIAGONAL_MOVES',
-    'MOTIONS', 'NAV2_FREE_SPACE', 'NAV2_INSCRIBED_INFLATED_OBSTACLE', 'NAV2_LETHAL_OBSTACLE',
-    'NAV2_NO_INFORMATION', 'OCCUPANCY_FREE', 'OCCUPANCY_OCCUPIED', 'OCCUPANCY_UNKNOWN',
+    'MOTIONS', 'NAV2_COSTMAP_INSCRIBED', 'NAV2_COSTMAP_LETHAL', 'NAV2_FREE_SPACE',
+    'NAV2_INSCRIBED_INFLATED_OBSTACLE', 'NAV2_LETHAL_OBSTACLE', 'NAV2_NO_INFORMATION',
+    'OCCUPANCY_FREE', 'OCCUPANCY_OCCUPIED', 'OCCUPANCY_UNKNOWN',
     'cell_to_world', 'flat_index', 'label_dtype', 'motion_steps',
     'occupancy_to_free', 'step_length', 'unflat_index', 'world_to_cell',
 ]
@@ -55,6 +56,10 @@ NAV2_FREE_SPACE = 0
 NAV2_INSCRIBED_INFLATED_OBSTACLE = 253
 NAV2_LETHAL_OBSTACLE = 254
 NAV2_NO_INFORMATION = 255
+#: The same costmap published as an OccupancyGrid (``nav2_costmap_2d``'s translation
+#: table): 100 lethal, 99 inscribed, 1..98 inflation, 0 free, -1 unknown.
+NAV2_COSTMAP_LETHAL = 100
+NAV2_COSTMAP_INSCRIBED = 99
 
 
 def occupancy_to_free(data, occupied_threshold=DEFAULT_OCCUPIED_THRESHOLD,

@@ -48,6 +48,7 @@ import traceback
 
 import numpy as np
 
+from .conventions import NAV2_COSTMAP_INSCRIBED, NAV2_COSTMAP_LETHAL
 from .database import build_database, database_fingerprint
 from .errors import (BuildCancelled, DatabaseTooLarge, GridTooLarge, InvalidGoal, InvalidGrid,
                      InvalidParameter, NotReady, NoValidPath, PlannerError, PlannerTimedOut,
@@ -63,10 +64,6 @@ __all__ = [
     'saturating_float',
 ]
 
-#: Values of Nav2's costmap as an OccupancyGrid (``nav2_costmap_2d``'s translation table):
-#: 100 lethal, 99 inscribed, 1..98 inflation, 0 free, -1 unknown.
-NAV2_COSTMAP_LETHAL = 100
-NAV2_COSTMAP_INSCRIBED = 99
 #: Cost grid formats: ``occupancy`` = terrain cost 0..100 per cell; ``nav2_costmap`` = a Nav2
 #: costmap (lethal and inscribed cells are obstacles, 0..98 the terrain cost).
 COST_FORMATS = ('occupancy', 'nav2_costmap')

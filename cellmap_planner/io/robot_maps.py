@@ -14,6 +14,8 @@ makes such maps for benchmarks and tests, deterministically from a seed:
   ``floor(99 * exp(-3 (d - 0.25)))`` beyond (Nav2 truncates too), 0 past
   the inflation radius (Nav2's default 0.55 m; a parameter, ``None`` for
   none).  Lethal cells are obstacles (not free);
+- :func:`nav2_costmap_grid`: what Nav2 publishes of such a costmap as an
+  OccupancyGrid (100 lethal, 99 inscribed, 0..98 inflation);
 - :func:`distance_to_obstacles`: that distance, exact up to a cut-off.
 
 Rows are map rows (row 0 at the lowest y, as everywhere in the package).
@@ -24,10 +26,11 @@ import math
 
 import numpy as np
 
+from ..conventions import NAV2_COSTMAP_INSCRIBED, NAV2_COSTMAP_LETHAL
 from ..errors import InvalidParameter
 
-__all__ = ['RobotMap', 'distance_to_obstacles', 'inflation_cost', 'office_map',
-           'warehouse_map']
+__all__ = ['RobotMap', 'distance_to_obstacles', 'inflation_cost', 'nav2_costmap_grid',
+           'office_map', 'warehouse_map']
 
 #: Cell side of a Nav2 map [m].
 NAV2_RESOLUTION = 0.05
@@ -122,6 +125,21 @@ def inflation_cost(obstacles, resolution=NAV2_RESOLUTION, *, inscribed_radius=IN
     cost = cost.astype(np.int64)
     cost[obstacles] = 0
     return cost
+
+
+def nav2_costmap_grid(obstacles, resolution=NAV2_RESOLUTION, **inflation):
+    """
+    Return the OccupancyGrid values Nav2 publishes of the costmap of ``obstacles`` (int8).
+
+    Obstacles are lethal (100), cells within the inscribed radius inscribed
+    (99), the others their :func:`inflation_cost` (0..98; ``inflation`` are
+    its keyword arguments).  The node's ``cost_format: nav2_costmap`` reads
+    it back as obstacles and terrain cost.
+    """
+    obstacles = np.asarray(obstacles, dtype=bool)
+    cost = inflation_cost(obstacles, resolution, **inflation)
+    return np.where(obstacles, NAV2_COSTMAP_LETHAL,
+                    np.where(cost >= 100, NAV2_COSTMAP_INSCRIBED, cost)).astype(np.int8)
 
 
 def warehouse_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, rack_depth=1.0,

@@ -3,8 +3,9 @@
 import math
 
 from cellmap_planner.errors import InvalidParameter
-from cellmap_planner.io.robot_maps import (distance_to_obstacles, inflation_cost, RobotMap,
-                                           warehouse_map)
+from cellmap_planner.io.robot_maps import (distance_to_obstacles, inflation_cost,
+                                           nav2_costmap_grid, RobotMap, warehouse_map)
+from cellmap_planner.service import nav2_costmap_layer
 import numpy as np
 import pytest
 
@@ -58,6 +59,25 @@ def test_inflation_cost_follows_the_nav2_rule():
         inflation_cost(obstacles, 0.0)
     with pytest.raises(InvalidParameter):
         inflation_cost(obstacles, res, inflation_radius=0.1)
+
+
+def test_nav2_costmap_grid_is_what_nav2_publishes():
+    obstacles = np.zeros((30, 40), bool)
+    obstacles[10:13, 5:20] = True
+    obstacles[25, 33] = True
+    d = brute_distance(obstacles) * 0.05
+    grid = nav2_costmap_grid(obstacles, 0.05)
+    assert grid.dtype == np.int8
+    assert (grid[obstacles] == 100).all()
+    inscribed = ~obstacles & (d <= 0.25)
+    assert (grid[inscribed] == 99).all()
+    rest = ~obstacles & ~inscribed
+    assert np.array_equal(grid[rest], inflation_cost(obstacles, 0.05)[rest])
+    assert grid[rest].max() <= 98 and grid[rest].min() == 0
+    # What the node reads back: obstacles and inscribed cells blocked, the rest its cost.
+    costs, blocked = nav2_costmap_layer(grid)
+    assert np.array_equal(blocked, obstacles | inscribed)
+    assert np.array_equal(costs[rest], grid[rest])
 
 
 def test_warehouse_is_deterministic_and_nav2_like():
