@@ -15,27 +15,15 @@ Run:  .venv/bin/python bench/bench_approx.py [--instances warehouse:1000 demo2:1
 """
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from cellmap_planner.tools.bench.common import run_package_child
 
 
 def measure(kind, n, seed, epsilon):
     """Run one (instance, epsilon) in a fresh process; return its figures (a dict)."""
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([REPO] + [
-        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    code = ('from cellmap_planner.tools.bench.approx import approx_child; '
-            f'approx_child({kind!r}, {n}, {seed}, {epsilon!r})')
-    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
-                          text=True, check=False)
-    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
-    if proc.returncode != 0 or not lines:
-        return {'error': (proc.stderr.strip().splitlines() or ['?'])[-1][-200:]}
-    return json.loads(lines[-1])
+    return run_package_child('cellmap_planner.tools.bench.approx', 'approx_child',
+                             (kind, int(n), int(seed), float(epsilon)))
 
 
 def main(argv=None):

@@ -17,13 +17,12 @@ stored one (exact rationals).
 from fractions import Fraction
 import json
 import os
-import subprocess
-import sys
 import time
 
 import numpy as np
 
-from .common import chart, Checker, fmt_ratio, fmt_sec, save_chart, Section, Table
+from .common import (chart, Checker, fmt_ratio, fmt_sec, reset_peak, run_package_child,
+                     save_chart, Section, status_kb, Table)
 from ...database import build_database
 from ...engine import approx, compiled
 from ...io.demo_world import load_demo_world, smooth_terrain
@@ -96,17 +95,6 @@ def least_labels(offsets, columns, epsilon):
     return int(total)
 
 
-def _status_kb(key):
-    try:
-        with open('/proc/self/status', encoding='ascii') as stream:
-            for line in stream:
-                if line.startswith(key + ':'):
-                    return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
 def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
     """
     Measure one (instance, epsilon) (see the module docstring); print the result as JSON.
@@ -117,17 +105,13 @@ def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
     compiled.warmup()
     approx.warmup()
     name, free, costs, goal, start = approx_instance(kind, n, seed)
-    try:
-        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
-            stream.write('5')
-    except OSError:
-        pass
-    before = _status_kb('VmRSS')
+    reset_peak()
+    before = status_kb('VmRSS')
     t0, c0 = time.perf_counter(), time.process_time()
     db = build_database(free, costs, [goal], max_labels=_MAX_LABELS, max_bytes=_MAX_BYTES,
                         epsilon=epsilon, threads=1)
     build, cpu = time.perf_counter() - t0, time.process_time() - c0
-    peak = (_status_kb('VmHWM') or 0) - (before or 0)
+    peak = (status_kb('VmHWM') or 0) - (before or 0)
     db.query(start)
     t0 = time.perf_counter()
     q = db.query(start)
@@ -144,24 +128,9 @@ def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
 
 
 def _run_child(kind, n, seed, epsilon, front_path, cover_epsilons=()):
-    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))))
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
-        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    code = ('from cellmap_planner.tools.bench.approx import approx_child; '
-            f'approx_child({kind!r}, {int(n)}, {int(seed)}, {float(epsilon)!r}, '
-            f'{front_path!r}, {tuple(float(e) for e in cover_epsilons)!r})')
-    try:
-        proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
-                              text=True, check=False, timeout=_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        return {'error': f'stopped after {_TIMEOUT} s'}
-    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
-    if proc.returncode != 0 or not lines:
-        last = (proc.stderr.strip().splitlines() or [''])[-1]
-        return {'error': f'exit {proc.returncode}: {last[-300:]}'}
-    return json.loads(lines[-1])
+    return run_package_child('cellmap_planner.tools.bench.approx', 'approx_child',
+                             (kind, int(n), int(seed), float(epsilon), front_path,
+                              tuple(float(e) for e in cover_epsilons)), timeout=_TIMEOUT)
 
 
 def _covers(exact, front, epsilon):

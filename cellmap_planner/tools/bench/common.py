@@ -10,15 +10,21 @@ What every section of the benchmark suite shares: presets, results, timing, form
 * the machine's description (:func:`machine`, :func:`load_average`), CPU
   timing (:func:`cpu_seconds`, :func:`cpu_median`) and the two fits of the
   report (:func:`fit_power`, :func:`break_even`);
+* measurements in fresh processes: :func:`run_package_child` runs a
+  function of this copy of the package in a new Python, whose peak memory
+  :func:`reset_peak` and :func:`status_kb` measure;
 * the number formats of the tables and the figure helpers (matplotlib and
   Pillow are imported only when a figure is drawn).
 """
 
 from dataclasses import dataclass
+import json
 import math
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -30,7 +36,8 @@ __all__ = [
     'Checker', 'Config', 'Context', 'Figure', 'NAMOA_HEURISTIC', 'Report', 'SECTIONS',
     'Section', 'Table', 'break_even', 'chart', 'cpu_median', 'cpu_seconds', 'fit_power',
     'fmt_cell', 'fmt_count', 'fmt_ms', 'fmt_ratio', 'fmt_sec', 'front_png', 'load_average',
-    'machine', 'median', 'routes_png', 'save_chart', 'stamp_png',
+    'machine', 'median', 'reset_peak', 'routes_png', 'run_package_child', 'save_chart',
+    'stamp_png', 'status_kb',
 ]
 
 #: Section names, in the order they run and appear in the report.
@@ -309,6 +316,57 @@ def load_average():
             return ' '.join(stream.read().split()[:3])
     except OSError:
         return 'unknown'
+
+
+def status_kb(key):
+    """Return a ``/proc/self/status`` size field (``VmRSS``, ``VmHWM``) [kB], or None."""
+    try:
+        with open('/proc/self/status', encoding='ascii') as stream:
+            for line in stream:
+                if line.startswith(key + ':'):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def reset_peak():
+    """Reset the peak resident size (``VmHWM``) of this process; return True if it was."""
+    try:
+        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
+            stream.write('5')
+        return True
+    except OSError:
+        return False
+
+
+def run_package_child(module, function, args, timeout=None):
+    """
+    Run ``function(*args)`` of ``module`` in a fresh Python of this copy of the package.
+
+    The child prints its result as a JSON line (the last one starting with
+    ``{`` counts).  Returns that dict, or ``{'error': text, 'stderr': tail}``
+    when the child fails, prints no result or runs past ``timeout`` seconds.
+    ``args`` are literals (their ``repr`` is the child's code).
+    """
+    # The folder holding this copy of the package comes first, installed or not.
+    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))))
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    code = f'from {module} import {function}; {function}(*{tuple(args)!r})'
+    try:
+        proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                              text=True, check=False, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {'error': f'stopped after {timeout} s', 'stderr': ''}
+    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
+    if proc.returncode != 0 or not lines:
+        last = (proc.stderr.strip().splitlines() or [''])[-1]
+        return {'error': f'exit {proc.returncode}: {last[-300:]}',
+                'stderr': proc.stderr.strip()[-2000:]}
+    return json.loads(lines[-1])
 
 
 def cpu_seconds(fn):

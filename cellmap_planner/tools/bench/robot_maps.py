@@ -13,14 +13,13 @@ checked against NAMOA* and the path counts against the numpy query engine
 import glob
 import json
 import os
-import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
 
-from .common import Checker, fmt_cell, fmt_ms, fmt_sec, NAMOA_HEURISTIC, Section, Table
+from .common import (Checker, fmt_cell, fmt_ms, fmt_sec, NAMOA_HEURISTIC, reset_peak,
+                     run_package_child, Section, status_kb, Table)
 from .instances import movingai_dir, pick_pair
 from ...database import build_database, ParetoDatabase
 from ...engine import compiled
@@ -55,32 +54,16 @@ _MAX_LABELS = 2 ** 40
 _MAX_BYTES = 6 * 2 ** 30
 
 
-def _status_kb(key):
-    try:
-        with open('/proc/self/status', encoding='ascii') as stream:
-            for line in stream:
-                if line.startswith(key + ':'):
-                    return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
 def robot_child(kind, n, seed, check):
     """Measure one instance (see the module docstring) and print the result as JSON."""
     compiled.warmup()
     name, free, cost, goal, start = robot_instance(kind, n, seed)
-    try:
-        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
-            stream.write('5')
-        reset = True
-    except OSError:
-        reset = False
-    before = _status_kb('VmRSS')
+    reset = reset_peak()
+    before = status_kb('VmRSS')
     t0 = time.perf_counter()
     db = build_database(free, cost, [goal], max_labels=_MAX_LABELS, max_bytes=_MAX_BYTES)
     build = time.perf_counter() - t0
-    peak = (_status_kb('VmHWM') or 0) - (before or 0)
+    peak = (status_kb('VmHWM') or 0) - (before or 0)
     parts = {}
     db.query(start)      # the graph the queries share is set up once
     for part in ('front', 'path_counts', 'routes', 'coverage', 'query'):
@@ -106,20 +89,8 @@ def robot_child(kind, n, seed, check):
 
 
 def _run_child(kind, n, seed, check):
-    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))))
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
-        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    code = ('from cellmap_planner.tools.bench.robot_maps import robot_child; '
-            f'robot_child({kind!r}, {int(n)}, {int(seed)}, {bool(check)})')
-    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
-                          text=True, check=False)
-    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
-    if proc.returncode != 0 or not lines:
-        last = (proc.stderr.strip().splitlines() or [''])[-1]
-        return {'error': f'exit {proc.returncode}: {last[-300:]}'}
-    return json.loads(lines[-1])
+    return run_package_child('cellmap_planner.tools.bench.robot_maps', 'robot_child',
+                             (kind, int(n), int(seed), bool(check)))
 
 
 def section_robot_maps(cfg, ctx):

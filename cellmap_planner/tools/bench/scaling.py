@@ -7,34 +7,20 @@ that runs :func:`scaling_child` and reads its one JSON line.
 """
 
 import json
-import os
 import statistics
-import subprocess
-import sys
 import time
 
 import numpy as np
 
 from .common import (chart, Checker, cpu_seconds, Figure, fit_power, fmt_cell, fmt_ms, fmt_sec,
-                     NAMOA_HEURISTIC, save_chart, Section, Table)
+                     NAMOA_HEURISTIC, reset_peak, run_package_child, save_chart, Section,
+                     status_kb, Table)
 from .instances import scaling_instance
 from ...database import build_database
 from ...engine import compiled
 from ...namoa import namoa_star
 
 __all__ = ['run_child', 'scaling_child', 'section_scaling']
-
-
-def _status_kb(key):
-    """Return a ``/proc/self/status`` size field [kB], or None where there is none."""
-    try:
-        with open('/proc/self/status', encoding='ascii') as stream:
-            for line in stream:
-                if line.startswith(key + ':'):
-                    return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
 
 
 def scaling_child(n, seed, repeat, namoa):
@@ -46,18 +32,13 @@ def scaling_child(n, seed, repeat, namoa):
     free, cost, goal, start = inst.free, inst.cost, [inst.goal], inst.start
     gc.collect()
     # Reset the peak resident size (VmHWM) so that the peak after the build is the build's.
-    try:
-        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
-            stream.write('5')
-        reset = True
-    except OSError:
-        reset = False
-    hwm_before = _status_kb('VmHWM')
-    before = _status_kb('VmRSS')
+    reset = reset_peak()
+    hwm_before = status_kb('VmHWM')
+    before = status_kb('VmRSS')
     t0 = time.perf_counter()
     t_build, db = cpu_seconds(lambda: build_database(free, cost, goal))
     wall = time.perf_counter() - t0
-    after = _status_kb('VmHWM')
+    after = status_kb('VmHWM')
     if not reset:
         # Without the reset only the increase of the high-water mark is known.
         before = hwm_before
@@ -88,21 +69,12 @@ def scaling_child(n, seed, repeat, namoa):
 
 def run_child(n, seed, repeat, namoa):
     """Run :func:`scaling_child` in a fresh Python of this package; return its result dict."""
-    # The folder holding this copy of the package comes first, installed or not.
-    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))))
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
-        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    code = ('from cellmap_planner.tools.bench.scaling import scaling_child; '
-            f'scaling_child({int(n)}, {int(seed)}, {int(repeat)}, {bool(namoa)})')
-    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
-                          text=True, check=False)
-    lines = [line for line in proc.stdout.splitlines() if line.startswith('{')]
-    if proc.returncode != 0 or not lines:
-        raise RuntimeError(f'scaling measurement of N={n} failed (exit {proc.returncode}): '
-                           f'{proc.stderr.strip()[-2000:]}')
-    return json.loads(lines[-1])
+    r = run_package_child('cellmap_planner.tools.bench.scaling', 'scaling_child',
+                          (int(n), int(seed), int(repeat), bool(namoa)))
+    if 'error' in r:
+        raise RuntimeError(f'scaling measurement of N={n} failed ({r["error"]}): '
+                           f'{r["stderr"]}')
+    return r
 
 
 def section_scaling(cfg, ctx):
