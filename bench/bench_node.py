@@ -312,6 +312,24 @@ class LiveRun:
             self.collect()
         c.spin_for(0.5)
 
+    def start(self, proc, fronts):
+        """
+        Take every ``pareto_front`` into ``fronts``; wait for the node and its numba kernels.
+
+        Returns the diagnostics values that name the kernel.
+        """
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64MultiArray
+        c = self.c
+        c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
+                                   QoSProfile(depth=1000,
+                                              reliability=ReliabilityPolicy.RELIABLE))
+        c.wait_for_planner(proc, timeout=LONG)
+        # The default fast path: wait for the compiled kernels (a child compiles them).
+        return c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
+                                 or 'unavailable' in v.get('kernel', ''), 0, LONG,
+                                 'the numba kernels', proc)[1]
+
     def latencies_ms(self):
         return [(self.received[s] - self.sent[s][1]) * 1e3 for s in self.sent
                 if s in self.received]
@@ -352,7 +370,6 @@ def statuses_of(client, key):
 def bench_live(args, domain, work):
     from cellmap_planner.ros.node import front_inputs
     from cellmap_planner.service import parse_inputs
-    from std_msgs.msg import Float64MultiArray
 
     n = args.live_size
     print(f'\n== live: a cost grid changing every {args.live_period:g} s on a {n} x {n} map, '
@@ -367,15 +384,7 @@ def bench_live(args, domain, work):
     try:
         with GraphClient(domain, raw_answers=True) as c:
             live = LiveRun(c, RawAnswers(world.geometry))
-            from rclpy.qos import QoSProfile, ReliabilityPolicy
-            c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
-                                       QoSProfile(depth=1000,
-                                                  reliability=ReliabilityPolicy.RELIABLE))
-            c.wait_for_planner(proc, timeout=LONG)
-            # The default fast path: wait for the compiled kernels (a child compiles them).
-            _, warm = c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
-                                        or 'unavailable' in v.get('kernel', ''), 0, LONG,
-                                        'the numba kernels', proc)
+            warm = live.start(proc, fronts)
             values = publish_world(c, proc, world, goal)
             first_build = float(values['build_seconds'])
             db = world.database([goal])
@@ -451,7 +460,6 @@ def bench_costmap(args, domain, work):
     """Serve a Nav2-like warehouse (0.05 m cells) whose global costmap is republished."""
     from cellmap_planner import build_database, database_fingerprint
     from cellmap_planner.io.robot_maps import nav2_costmap_grid, warehouse_map
-    from std_msgs.msg import Float64MultiArray
 
     n = args.costmap_size
     print(f'\n== costmap: a {n} x {n} Nav2-like warehouse (0.05 m cells), its global costmap '
@@ -504,14 +512,7 @@ def bench_costmap(args, domain, work):
     try:
         with GraphClient(domain, raw_answers=True) as c:
             live = LiveRun(c, RawAnswers(static.geometry))
-            from rclpy.qos import QoSProfile, ReliabilityPolicy
-            c.node.create_subscription(Float64MultiArray, 'pareto_front', fronts.append,
-                                       QoSProfile(depth=1000,
-                                                  reliability=ReliabilityPolicy.RELIABLE))
-            c.wait_for_planner(proc, timeout=LONG)
-            _, warm = c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
-                                        or 'unavailable' in v.get('kernel', ''), 0, LONG,
-                                        'the numba kernels', proc)
+            warm = live.start(proc, fronts)
             mark = c.status_mark()
             t_first = time.monotonic()
             c.publish_grid('map', static.map_msg())
