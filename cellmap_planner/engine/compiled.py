@@ -396,6 +396,26 @@ def _run_threads(kernel, threads, args_of, bar):
         raise errors[0]
 
 
+#: Bytes of a cache line (64 on x86-64 and most ARM cores).
+_CACHE_LINE = 64
+
+
+def _line_aligned_zeros(shape, dtype=np.int64):
+    """
+    Return a zeroed array whose data starts on a cache line.
+
+    The build's per-thread and per-stripe rows (``status``, ``bstate``: eight
+    int64, one line each) are written by different threads at every label; a
+    row that straddles two lines shares one with the next thread's row (false
+    sharing), which cost some processes the whole gain of a second thread.
+    """
+    dtype = np.dtype(dtype)
+    size = int(np.prod(shape)) * dtype.itemsize
+    raw = np.zeros(size + _CACHE_LINE, dtype=np.uint8)
+    skip = (-raw.ctypes.data) % _CACHE_LINE
+    return raw[skip:skip + size].view(dtype).reshape(shape)
+
+
 def _build_bi(graph, watch, threads=1):
     """
     Build a two-objective database with ``bi_layers`` on ``threads`` threads.
@@ -427,9 +447,9 @@ def _build_bi(graph, watch, threads=1):
     wt = np.promote_types(ct, vt)
     arena = _Arena(_arena_chunks(watch, nrecv, ns), wt)
     s.update({
-        'ctrl': np.zeros(16, dtype=np.int64),
-        'bar': np.zeros(24, dtype=np.int64),
-        'status': np.zeros((nthr, 8), dtype=np.int64),
+        'ctrl': _line_aligned_zeros(16),
+        'bar': _line_aligned_zeros(24),
+        'status': _line_aligned_zeros((nthr, 8)),
         'layer_f1': np.zeros(_LAYERS, dtype=np.int64),
         'layer_n': np.zeros(_LAYERS, dtype=np.int64),
         'ring_cell': np.empty((nthr, 3, _RING_ENTRIES), dtype=ct),
@@ -438,8 +458,8 @@ def _build_bi(graph, watch, threads=1):
         'ring_end': np.zeros((nthr, 3, _LAYERS), dtype=np.int64),
         'touched': np.empty((nthr, max(1, int(ncells.sum(axis=1).max()))), dtype=ct),
         'chunk_next': np.empty(arena.chunks, dtype=np.int64),
-        'bstate': np.zeros((ns, 8), dtype=np.int64),
-        'alloc': np.zeros(8, dtype=np.int64),
+        'bstate': _line_aligned_zeros((ns, 8)),
+        'alloc': _line_aligned_zeros(8),
     })
     ctrl = s['ctrl']
     s['bstate'][:, [_k.B_FIRST, _k.B_LAST, _k.B_LAYER]] = -1
