@@ -521,6 +521,7 @@ def bench_costmap(args, domain, work):
             _, values = c.wait_ready(database_fingerprint(free0, cost0, [goal]), mark, LONG,
                                      proc)
             first_ready = time.monotonic() - t_first
+            first_labels = values.get('labels', '?')
             rss_ready = proc.resources()
 
             def send(i):
@@ -555,7 +556,7 @@ def bench_costmap(args, domain, work):
     checked = live.check(fronts, goal, library_of, args.live_check)
     lat = live.latencies_ms()
     sizes = list(live.answers.routes.values())
-    print(f'  first database: {values.get("labels", "?")} labels, ready '
+    print(f'  first database: {first_labels} labels, ready '
           f'{first_ready:.2f} s after the map, costmap and goal were published '
           f'({warm["kernel"]})')
     print(f'  costmaps published: {live.published}; builds {values["builds"]}, cancelled '

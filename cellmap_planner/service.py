@@ -867,19 +867,17 @@ class PlanningService:
         Make the pending job the one of the latest inputs, unless one has them.
 
         A pending job of other inputs of the same map and goal is dropped (a
-        cost grid came back to the content of the database that answers, say),
-        and so is a build of other inputs when the served database already has
-        the latest: its database could only replace a newer one.
+        cost grid came back to the content of the database that answers, say).
+        A running build of other costs goes on (a cost-only update never
+        cancels one, or a costmap that keeps changing would starve the builds);
+        :meth:`finish_job` serves its database only if the served one does not
+        have the latest inputs by then.
         """
         if self._latest is None:
             return
         key = self._latest.key
         if self._pending is not None and self._pending.composition.key != key:
             self._pending = None
-        building = self._building
-        if building is not None and not building._cancel and self._served is not None \
-                and self._served.composition.key == key and building.composition.key != key:
-            building._cancel = True
         known = [h.composition.key for h in (self._served, self._building, self._pending)
                  if h is not None and not (h is self._building and h._cancel)]
         failed = self._failed is not None and self._failed[0] == key

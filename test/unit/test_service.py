@@ -204,8 +204,9 @@ def test_a_grid_back_to_the_served_content_reuses_the_database():
 @pytest.mark.parametrize('taken', [False, True])
 def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken):
     # Found by the stateful machine: costs A (built), B (queued), A again.  The
-    # database of A answers; B's build is dropped (queued) or cancelled (running)
-    # and, if it still completes, never replaces the database of the latest inputs.
+    # database of A answers; B's build is dropped (queued) or, running, goes on (a
+    # cost-only update never cancels a build) but never replaces the database of the
+    # latest inputs.
     service, rec, _ = make_service()
     service.set_map(grid(MAP, stamp=1))
     service.set_cost('cost_map', grid(COST, stamp=2))
@@ -215,8 +216,8 @@ def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken
     running = service.take_job(timeout=0) if taken else None
     service.set_cost('cost_map', grid(COST, stamp=4))
     if taken:
-        assert running.cancelled()
-        comp = running.composition      # it finished before it saw the cancel
+        assert not running.cancelled()
+        comp = running.composition
         service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
                                                    kernel='numpy'))
     assert build_all(service) == 0
@@ -228,6 +229,31 @@ def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken
     serve_all(service)
     [out] = rec.outcomes
     assert out.result.front.tolist() == expected_front(MAP, COST, [(0, 3)], (2, 0)).front.tolist()
+    if taken:
+        assert status.counters['superseded_builds'] == 1
+
+
+def test_a_running_build_serves_when_its_costs_are_the_latest_again():
+    # A costmap flickering between two contents (a door, a pallet put back): A served,
+    # B building, A again, B again.  B's build was never cancelled and now serves.
+    service, rec, _ = make_service()
+    service.set_map(grid(MAP, stamp=1))
+    service.set_cost('cost_map', grid(COST, stamp=2))
+    service.set_goal(Goal.cells([(0, 3)]))
+    assert build_all(service) == 1
+    service.set_cost('cost_map', grid(COST + 1, stamp=3))
+    running = service.take_job(timeout=0)
+    service.set_cost('cost_map', grid(COST, stamp=4))
+    service.set_cost('cost_map', grid(COST + 1, stamp=5))
+    assert not running.cancelled()
+    comp = running.composition
+    service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
+                                               kernel='numpy'))
+    assert build_all(service) == 0
+    status = service.status()
+    assert status.answers_from == status.inputs == \
+        'map 1.000000000 cost_map 5.000000000 goal 0.000000000'
+    assert status.counters.get('cancelled_builds', 0) == 0
 
 
 # --------------------------------------------------------------------------- supersede
