@@ -35,7 +35,7 @@ from .engine.common import Watch
 from .errors import CountsUnavailable, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
-from .pareto import lex_order, nondominated_mask
+from .pareto import front_rows
 
 __all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'available_cores',
            'build_database', 'database_fingerprint']
@@ -502,15 +502,8 @@ class ParetoDatabase:
         off = self._offsets
         sizes = off[starts + 1] - off[starts]
         ids = np.repeat(off[starts] - np.cumsum(sizes) + sizes, sizes) + np.arange(sizes.sum())
-        vals = self._columns[:, ids].T.astype(np.int64)
-        if len(starts) > 1:
-            keep = nondominated_mask(vals)
-            ids, vals = ids[keep], vals[keep]
-            order = lex_order(vals)
-            ids, vals = ids[order], vals[order]
-        new_row = np.ones(len(ids), dtype=bool)
-        new_row[1:] = (vals[1:] != vals[:-1]).any(axis=1)
-        return _Roots(vals[new_row], ids, np.cumsum(new_row) - 1)
+        return _Roots(*front_rows(ids, self._columns[:, ids].T.astype(np.int64),
+                                  len(starts) > 1))
 
     def _answer(self, starts, counts=False, routes=False, coverage=False):
         """

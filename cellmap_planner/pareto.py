@@ -2,7 +2,7 @@
 
 import numpy as np
 
-__all__ = ['lex_order', 'nondominated_mask', 'nondominated_sorted_groups']
+__all__ = ['front_rows', 'lex_order', 'nondominated_mask', 'nondominated_sorted_groups']
 
 # Rows of pairwise comparisons done at once by the general filter.
 _PAIR_CHUNK = 1 << 22
@@ -77,3 +77,22 @@ def nondominated_mask(vals):
     uniq, inverse = np.unique(vals, axis=0, return_inverse=True)
     keep = nondominated_sorted_groups(np.zeros(len(uniq), dtype=np.int64), uniq)
     return keep[inverse.ravel()]
+
+
+def front_rows(ids, vals, merge):
+    """
+    Return ``(front, ids, row)``: the labels ``ids`` (vectors ``vals``) grouped by front row.
+
+    ``vals`` are the labels of the start cells, each cell's rows already
+    ascending and non-dominated; with ``merge`` (several start cells) the
+    dominated ones are dropped and the rest sorted.  ``front`` holds the
+    distinct vectors ascending, ``row[i]`` the front row of ``ids[i]``.
+    """
+    if merge:
+        keep = nondominated_mask(vals)
+        ids, vals = ids[keep], vals[keep]
+        order = lex_order(vals)
+        ids, vals = ids[order], vals[order]
+    new_row = np.ones(len(ids), dtype=bool)
+    new_row[1:] = (vals[1:] != vals[:-1]).any(axis=1)
+    return vals[new_row], ids, np.cumsum(new_row) - 1

@@ -930,20 +930,12 @@ def front_ids(store, flat_starts):
     of the start cells that are on the front (grouped by row); ``row`` the
     front row of each.
     """
-    from ..pareto import lex_order, nondominated_mask
+    from ..pareto import front_rows
     off = store.offsets
     parts = [np.arange(off[s], off[s + 1]) for s in flat_starts]
     ids = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
     ids = ids[store.visible[ids]]
-    vals = store.columns[:, ids].T.astype(np.int64)
-    if len(flat_starts) > 1:
-        keep = nondominated_mask(vals)
-        ids, vals = ids[keep], vals[keep]
-        order = lex_order(vals)
-        ids, vals = ids[order], vals[order]
-    new_row = np.ones(len(ids), dtype=bool)
-    new_row[1:] = (vals[1:] != vals[:-1]).any(axis=1)
-    return vals[new_row], ids, np.cumsum(new_row) - 1
+    return front_rows(ids, store.columns[:, ids].T.astype(np.int64), len(flat_starts) > 1)
 
 
 def find_vectors(offsets, columns, cells, target):
