@@ -174,17 +174,8 @@ def warehouse_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, rack_
         Cut-off of the inflation cost [m] (see :func:`inflation_cost`).
 
     """
-    h, w = (int(v) for v in shape)
-    if h < 40 or w < 40:
-        raise InvalidParameter(f'warehouse_map: shape {shape!r} is too small (40 x 40 at least)')
-    rng = np.random.default_rng(seed)
-
-    def cells(metres):
-        return max(1, int(round(metres / resolution)))
-
-    obstacles = np.zeros((h, w), dtype=bool)
-    t = cells(wall)
-    obstacles[:t], obstacles[-t:], obstacles[:, :t], obstacles[:, -t:] = True, True, True, True
+    h, w, rng, cells, obstacles, t = _walled_floor('warehouse_map', shape, seed, resolution,
+                                                   wall)
     m = cells(margin) + t
     depth, period = cells(rack_depth), cells(rack_depth) + cells(aisle_width)
     # Rack rows run along the columns, between the loading areas.
@@ -231,17 +222,7 @@ def office_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, room=(4.
     The cost is :func:`inflation_cost`; goal and start are open cells near
     opposite corners (in the corridors or rooms there).
     """
-    h, w = (int(v) for v in shape)
-    if h < 40 or w < 40:
-        raise InvalidParameter(f'office_map: shape {shape!r} is too small (40 x 40 at least)')
-    rng = np.random.default_rng(seed)
-
-    def cells(metres):
-        return max(1, int(round(metres / resolution)))
-
-    obstacles = np.zeros((h, w), dtype=bool)
-    t = cells(wall)
-    obstacles[:t], obstacles[-t:], obstacles[:, :t], obstacles[:, -t:] = True, True, True, True
+    h, w, rng, cells, obstacles, t = _walled_floor('office_map', shape, seed, resolution, wall)
     depth, width, hall, gap = cells(room[0]), cells(room[1]), cells(corridor), cells(door)
     # Down the map: a row of rooms (doors in its bottom wall), a corridor, a row of rooms
     # (doors in its top wall), and again.
@@ -279,6 +260,28 @@ def office_map(shape=(400, 400), *, seed=0, resolution=NAV2_RESOLUTION, room=(4.
     start = _open_cell_near(free, cost, (t, w - 1 - t))
     return RobotMap(free, cost, float(resolution), goal, start,
                     f'office {h} x {w} cells of {resolution:g} m, seed {seed}')
+
+
+def _walled_floor(name, shape, seed, resolution, wall):
+    """
+    Return ``(h, w, rng, cells, obstacles, t)``: an empty floor with its outer walls.
+
+    ``cells(metres)`` converts a length to cells (at least one), ``t`` is the
+    wall thickness in cells, ``rng`` the generator of ``seed`` (nothing drawn
+    yet); ``name`` names the generator in the error of a map under 40 x 40.
+    """
+    h, w = (int(v) for v in shape)
+    if h < 40 or w < 40:
+        raise InvalidParameter(f'{name}: shape {shape!r} is too small (40 x 40 at least)')
+    rng = np.random.default_rng(seed)
+
+    def cells(metres):
+        return max(1, int(round(metres / resolution)))
+
+    obstacles = np.zeros((h, w), dtype=bool)
+    t = cells(wall)
+    obstacles[:t], obstacles[-t:], obstacles[:, :t], obstacles[:, -t:] = True, True, True, True
+    return h, w, rng, cells, obstacles, t
 
 
 def _far_from(obstacles, cells):

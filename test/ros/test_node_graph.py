@@ -140,13 +140,8 @@ def test_an_approximate_database_from_the_epsilon_parameter(domain, tmp_path):
     try:
         with GraphClient(domain) as c:
             c.wait_for_planner(proc)
-            mark = c.status_mark()
-            c.publish_grid('map', w.map_msg())
-            c.publish_grid('cost_map', w.cost_msg())
-            wait_map(c, proc, w, mark)
-            c.publish_goal(*w.centre(goal))
-            c.wait_ready(database_fingerprint(free, cost, [goal], epsilon=0.05), mark,
-                         process=proc)
+            publish_world(c, proc, w, goal, database_fingerprint(free, cost, [goal],
+                                                                 epsilon=0.05))
             for start in reachable(w, goal, exact)[::97][:3]:
                 answer = c.request(*w.centre(start), process=proc)
                 assert answer.exact_counts is None
@@ -548,12 +543,7 @@ def test_exact_counts_beyond_float_range(domain, tmp_path):
     try:
         with GraphClient(domain) as c:
             c.wait_for_planner(proc)
-            mark = c.status_mark()
-            c.publish_grid('map', world.map_msg())
-            c.publish_grid('cost_map', world.cost_msg())
-            wait_map(c, proc, world, mark)
-            c.publish_goal(*world.centre(goal))
-            c.wait_ready(database_fingerprint(free, cost, [goal], 1, 1), mark, process=proc)
+            publish_world(c, proc, world, goal, database_fingerprint(free, cost, [goal], 1, 1))
             for start in [(h // 2, 0), (h // 2, w - 101)]:
                 counts = db.path_counts(start)
                 answer = c.request(*world.centre(start), process=proc)
@@ -577,12 +567,7 @@ def test_exact_counts_beyond_float_range(domain, tmp_path):
             far = (6, 9499)
             lfree, lcost = long.free(), long.cost
             ldb = build_database(lfree, lcost, [far], straight=1, diagonal=1)
-            mark = c.status_mark()
-            c.publish_grid('map', long.map_msg())
-            c.publish_grid('cost_map', long.cost_msg())
-            wait_map(c, proc, long, mark)
-            c.publish_goal(*long.centre(far))
-            c.wait_ready(database_fingerprint(lfree, lcost, [far], 1, 1), mark, process=proc)
+            publish_world(c, proc, long, far, database_fingerprint(lfree, lcost, [far], 1, 1))
             start = (6, 0)
             answer = c.request(*long.centre(start), process=proc)
             counts = ldb.path_counts(start)

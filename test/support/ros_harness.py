@@ -691,8 +691,13 @@ def terrain_world(n, seed, obstacle_p=0.1, resolution=0.1, origin=(0.0, 0.0)):
     return World(occupancy, smooth_terrain((n, n), seed=seed), resolution, origin)
 
 
-def publish_world(client, process, world, goal):
-    """Publish map, cost grid and goal; wait for the ready database; return its status values."""
+def publish_world(client, process, world, goal, fingerprint=None):
+    """
+    Publish map, cost grid and goal; wait for the ready database; return its status values.
+
+    ``fingerprint`` is the database's (other step lengths, epsilon); None: the
+    exact one of ``world`` and ``goal`` with the default steps.
+    """
     mark = client.status_mark()
     client.publish_grid('map', world.map_msg())
     client.publish_grid('cost_map', world.cost_msg())
@@ -700,7 +705,8 @@ def publish_world(client, process, world, goal):
     client.wait_for_status(lambda s, v: v.get('map') == text, mark,
                            what=f'the node to take the map {text}', process=process)
     client.publish_goal(*world.centre(goal), frame_id=world.frame_id)
-    return client.wait_ready(world.fingerprint([goal]), mark, process=process)[1]
+    return client.wait_ready(fingerprint or world.fingerprint([goal]), mark,
+                             process=process)[1]
 
 
 def check_answer(world, goals, start, answer, db=None):
