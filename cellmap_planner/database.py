@@ -59,11 +59,13 @@ class ParetoQuery:
     counts : tuple of int, or None
         ``counts[i]``: the exact number of distinct cell sequences from a
         start cell to the goal set whose objective vector is ``front[i]``;
-        None on an approximate database (``epsilon > 0``).
+        None on an approximate database (``epsilon > 0``) and when the query
+        did not ask for them.
     routes : tuple of ndarray
         ``routes[i]``: one such path, an int64 array (L, 2) of ``(row, col)``.
-    coverage : ndarray of bool, shape (H, W)
-        The cells of every Pareto-optimal path (the paper's Pareto set).
+    coverage : ndarray of bool, shape (H, W), or None
+        The cells of every Pareto-optimal path (the paper's Pareto set); None
+        when the query did not ask for it.
 
     """
 
@@ -448,26 +450,33 @@ class ParetoDatabase:
         roots, answer = self._answer(self._start_cells(start), coverage=True)
         return self._coverage(answer)
 
-    def query(self, start):
-        """Return front, path counts, routes and coverage of ``start`` as a ParetoQuery."""
+    def query(self, start, *, counts=True, coverage=True):
+        """
+        Return front, path counts, routes and coverage of ``start`` as a ParetoQuery.
+
+        ``counts=False`` and ``coverage=False`` leave those out (None): the front
+        and one route per row alone (what ``get_plan`` needs) skip the walk of
+        every optimal path.
+        """
         starts = self._start_cells(start)
+        cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
         if self._store is not None:
             front, routes = self._approx_routes(starts)
-            cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
             result = ParetoQuery(cells, front, None, tuple(routes),
-                                 self._route_coverage(routes))
-            for array in (result.start, result.front, result.coverage) + result.routes:
-                array.setflags(write=False)
-            return result
-        roots, answer = self._answer(starts, counts=True, routes=True, coverage=True)
-        cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
-        if answer is None:
-            counts, routes = (), ()
+                                 self._route_coverage(routes) if coverage else None)
         else:
-            counts, routes = tuple(self._counts(roots, answer)), tuple(answer.routes)
-        result = ParetoQuery(cells, roots.front, counts, routes, self._coverage(answer))
-        for array in (result.start, result.front, result.coverage) + result.routes:
+            roots, answer = self._answer(starts, counts=counts, routes=True, coverage=coverage)
+            if answer is None:
+                got, routes = (() if counts else None), ()
+            else:
+                got = tuple(self._counts(roots, answer)) if counts else None
+                routes = tuple(answer.routes)
+            result = ParetoQuery(cells, roots.front, got, routes,
+                                 self._coverage(answer) if coverage else None)
+        for array in (result.start, result.front) + result.routes:
             array.setflags(write=False)
+        if result.coverage is not None:
+            result.coverage.setflags(write=False)
         return result
 
     def _start_cells(self, start):

@@ -59,7 +59,7 @@ __all__ = [
     'BuildResult', 'BuildWorker', 'COST_FORMATS', 'Composition', 'DatabaseBuilder', 'Event',
     'GridInput', 'GridRules', 'Goal', 'KernelWarmup', 'NAV2_COSTMAP_INSCRIBED',
     'NAV2_COSTMAP_LETHAL', 'Outcome', 'PlanningService', 'Provenance', 'Request',
-    'RouteQuery', 'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
+    'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp', 'exact_decimal',
     'exact_int', 'inputs_text', 'nav2_costmap_layer', 'parse_inputs', 'precompile',
     'saturating_float',
 ]
@@ -211,7 +211,7 @@ class Request:
     keeps its message stamp and the get_plan future there).  A request given
     a goal in :meth:`PlanningService.submit` is answered only from a
     database of that goal.  ``routes_only`` (get_plan: one route of the
-    front) answers with a :class:`RouteQuery`, no counts nor coverage.
+    front) answers with a query without counts and coverage (None).
     """
 
     __slots__ = ('start', 'source', 'stamp', 'timeout', 'payload', 'goal_version', 'deadline',
@@ -234,22 +234,6 @@ class Request:
         if callable(self.start):
             return self.start(geometry, free)
         return self.start
-
-
-@dataclass(frozen=True)
-class RouteQuery:
-    """
-    The answer of a ``routes_only`` request: front and one route per front row.
-
-    What a full query (``ParetoQuery``) holds but the path counts and the
-    coverage (None), which are the expensive part of an answer.
-    """
-
-    start: np.ndarray           # int64 (S, 2), the start cells
-    front: np.ndarray
-    routes: tuple
-    counts: object = None
-    coverage: object = None
 
 
 @dataclass(frozen=True)
@@ -1040,12 +1024,8 @@ class PlanningService:
         comp = served.composition
         try:
             start = req.start_cell(comp.geometry, comp.free)
-            if req.routes_only:
-                db = served.db
-                cells = np.array(start, dtype=np.int64).reshape(-1, 2)
-                result = RouteQuery(cells, db.front(start), tuple(db.routes(start)))
-            else:
-                result = served.db.query(start)
+            full = not req.routes_only
+            result = served.db.query(start, counts=full, coverage=full)
             if len(result.front) == 0:
                 cell = tuple(int(v) for v in result.start[0]) if len(result.start) == 1 \
                     else [tuple(int(v) for v in c) for c in result.start]

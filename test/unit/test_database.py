@@ -585,3 +585,20 @@ def test_every_engine_stores_the_same_dtype_at_the_int32_boundary(top):
     dbs = build_all(np.ones((1, 1), bool), [[top]], [(0, 0)])
     assert dbs[0].columns.dtype == (np.int32 if top < 2 ** 31 else np.int64)
     assert dbs[0].labels((0, 0)).tolist() == [[0, top]]
+
+
+@pytest.mark.parametrize('epsilon', [0.0, 0.05])
+def test_a_query_without_counts_and_coverage_has_the_same_front_and_routes(epsilon):
+    rng = np.random.default_rng(17)
+    free = rng.random((14, 16)) > 0.15
+    free[0, 0] = free[13, 15] = True
+    cost = rng.integers(0, 50, (14, 16))
+    db = build_database(free, cost, [(13, 15)], kernel='numpy', epsilon=epsilon)
+    for start in [(0, 0), [(0, 0), (2, 3)]]:
+        full = db.query(start)
+        short = db.query(start, counts=False, coverage=False)
+        assert short.counts is None and short.coverage is None
+        assert short.front.tolist() == full.front.tolist()
+        assert [r.tolist() for r in short.routes] == [r.tolist() for r in full.routes]
+        assert short.start.tolist() == full.start.tolist()
+        assert (full.counts is None) == (epsilon > 0)
