@@ -170,10 +170,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     for name, fn in (('cancel', cancel), ('progress', progress)):
         if fn is not None and not callable(fn):
             raise InvalidParameter(f'{name}: expected a callable or None, got {fn!r}')
-    epsilon = approx.validate_epsilon(epsilon)
-    if epsilon > 0 and method != 'label_setting':
-        raise InvalidParameter(f'epsilon: an approximate database (epsilon={epsilon!r}) needs '
-                               f'method=label_setting, got {method!r}')
+    epsilon = approx.validate_epsilon(epsilon, method)
     engine = get_engine(kernel)
     t0 = time.perf_counter()
     h, w = problem.shape

@@ -113,11 +113,19 @@ _DEN_BITS = 30
 GOAL_MOVE = 255
 
 
-def validate_epsilon(epsilon):
-    """Return ``epsilon`` as a float, or raise InvalidParameter (finite, not negative)."""
+def validate_epsilon(epsilon, method='label_setting'):
+    """
+    Return ``epsilon`` as a float, or raise InvalidParameter.
+
+    It must be finite and not negative, and above 0 only with the build
+    ``method`` that makes approximate databases (``'label_setting'``).
+    """
     if isinstance(epsilon, (bool, np.bool_)) or not isinstance(epsilon, numbers.Real) \
             or not math.isfinite(float(epsilon)) or float(epsilon) < 0:
         raise InvalidParameter(f'epsilon: expected a finite number >= 0, got {epsilon!r}')
+    if epsilon > 0 and method != 'label_setting':
+        raise InvalidParameter(f'epsilon: an approximate database (epsilon {float(epsilon):g}) '
+                               f'needs method label_setting, got {method!r}')
     return float(epsilon)
 
 

@@ -16,6 +16,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 
 from .convert import cost_layer, DEFAULT_MAX_CELLS, occupancy_to_free
 from ..database import available_cores
+from ..engine import METHODS
 from ..engine.approx import validate_epsilon
 from ..errors import InvalidParameter
 from ..selection import SELECTIONS, validate_selection
@@ -28,8 +29,6 @@ __all__ = ['COST_SOURCES', 'DEMO_MAP', 'METHODS', 'PARAMETERS', 'PlannerParams',
 DEMO_MAP = 'demo'
 #: Where the terrain cost comes from.
 COST_SOURCES = ('cost_map', 'occupancy')
-#: Build methods.
-METHODS = ('label_setting', 'iterative')
 
 
 def _descriptor(description, read_only=True, int_range=None, float_range=None,
@@ -258,11 +257,8 @@ def read(p):
     if p['database_cache_dir'] and cache_bytes < 1:
         raise InvalidParameter('database_cache_max_mb: expected a positive size [MiB], got '
                                f"{p['database_cache_max_mb']!r}")
-    epsilon = validate_epsilon(p['epsilon'])
     method = _one_of(p, 'method', METHODS)
-    if epsilon > 0 and method != 'label_setting':
-        raise InvalidParameter(f'epsilon: an approximate database (epsilon {epsilon:g}) needs '
-                               f'method label_setting, got {method!r}')
+    epsilon = validate_epsilon(p['epsilon'], method)
     # Checked here so that a bad value stops the node at start-up, not at the first map.
     occupancy_to_free(np.zeros((1, 1), dtype=np.int8), p['occupied_threshold'])
     cost_layer(np.zeros((1, 1), dtype=np.int8), p['allow_unknown'], p['unknown_cost'])
