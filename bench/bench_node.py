@@ -515,8 +515,9 @@ def bench_costmap(args, domain, work):
             warm = live.start(proc, fronts)
             mark = c.status_mark()
             t_first = time.monotonic()
-            c.publish_grid('map', static.map_msg())
+            # The costmap before its map (the node keeps it until a map of its geometry).
             c.publish_grid('cost_map', costmap_msg(0))
+            c.publish_grid('map', static.map_msg())
             c.publish_goal(*static.centre(goal))
             _, values = c.wait_ready(database_fingerprint(free0, cost0, [goal]), mark, LONG,
                                      proc)
@@ -544,7 +545,9 @@ def bench_costmap(args, domain, work):
             builds = statuses_of(c, 'build_seconds')
             rss = proc.resources()
     finally:
-        code = proc.stop()
+        t_stop = time.monotonic()
+        code = proc.stop()      # SIGINT while builds and answers run
+        stop_seconds = time.monotonic() - t_stop
     library = {}
 
     def library_of(sec):
@@ -574,6 +577,7 @@ def bench_costmap(args, domain, work):
     print(f'  node with its first database: {rss_ready}; at the end: {rss}')
     print('  node RSS [MiB] over time (s, requests sent): ' + ', '.join(
         f'{t:.0f} s ({k}): {r / 2 ** 20:.0f}' for t, k, r in samples))
+    print(f'  SIGINT during builds and answers: exit {code} after {stop_seconds:.2f} s')
     print(f'  crashes: {0 if code == 0 else 1}')
     return lat
 
