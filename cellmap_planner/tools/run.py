@@ -20,7 +20,8 @@ which, in the current directory (the checkout):
    1..100 with the lock files of :mod:`.loopback`; the lock is held by this
    process and passed on to the command, so it lasts as long as either;
 3. runs the command (``python -m pytest ...`` or ``python -m
-   cellmap_planner.ros.demo ...``) in a session and process group of its own
+   cellmap_planner.ros.demo ...``; pytest on several workers with
+   pytest-xdist, see :func:`worker_args`) in a session and process group of its own
    under an outer timeout (:func:`run_bounded`; ``CELLMAP_TEST_TIMEOUT``,
    default 1200 s, ``0``: pytest in the foreground without a timeout, for
    ``--pdb``; ``CELLMAP_DEMO_TIMEOUT``, default 600 s).  SIGINT, SIGTERM and
@@ -39,6 +40,7 @@ ROS-free: it only prepares environments and processes.
 
 from dataclasses import dataclass
 import glob
+import importlib.util
 import os
 import re
 import shutil
@@ -51,15 +53,23 @@ import time
 
 from .loopback import claim_domain_id, ros_env
 
-__all__ = ['FORWARDED_SIGNALS', 'GRACE', 'MODES', 'Mode', 'Outcome', 'SHM_DIR', 'UsageError',
-           'group_members', 'main', 'messages', 'parse_domain_id', 'parse_timeout', 'run_bounded',
-           'run_foreground', 'script_env', 'shm_cleanup', 'shm_snapshot']
+__all__ = ['FORWARDED_SIGNALS', 'GRACE', 'MAX_WORKERS', 'MODES', 'Mode', 'Outcome', 'SHM_DIR',
+           'UsageError', 'group_members', 'main', 'messages', 'parse_domain_id', 'parse_timeout',
+           'run_bounded', 'run_foreground', 'script_env', 'shm_cleanup', 'shm_snapshot',
+           'worker_args']
 
 #: Signals passed on to the command's process group.
 FORWARDED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 #: Seconds between SIGTERM on timeout and SIGKILL (as ``timeout --kill-after=30``).
 GRACE = 30.0
+
+#: Most pytest-xdist workers of a test run by default (the ROS tests mostly wait on their
+#: node processes and DDS, so one worker a core pays; more would only load the machine).
+MAX_WORKERS = 4
+
+#: pytest arguments that choose the workers themselves or need one process (a debugger).
+_OWN_WORKERS = ('-n', '--numprocesses', '--dist', '--pdb', '--trace')
 
 #: Where Fast DDS keeps its shared-memory files.
 SHM_DIR = '/dev/shm'
@@ -170,6 +180,44 @@ def parse_timeout(name, value, default, allow_zero):
     if not re.fullmatch(pattern, value):
         raise UsageError(f'{name}={value} is not a number of seconds')
     return int(value)
+
+
+def worker_args(args, environ=None, cpus=None, have_xdist=None):
+    """
+    Return the pytest-xdist arguments to put before pytest's ``args``: ``['-n', 'N']`` or ``[]``.
+
+    ``CELLMAP_TEST_WORKERS`` (in ``environ``, default :data:`os.environ`)
+    sets N; ``0`` or ``1`` runs pytest in one process.  By default N is the
+    number of cores (``cpus``, default :func:`os.cpu_count`), at most
+    :data:`MAX_WORKERS`.  Nothing is added when ``args`` choose the workers or
+    need one process (``-n``, ``--numprocesses``, ``--dist``, ``--pdb``,
+    ``--trace``, ``-p no:xdist``), or when pytest-xdist is not installed
+    (``have_xdist``, default: whether ``xdist`` can be found).
+
+    Raises
+    ------
+    UsageError
+        ``CELLMAP_TEST_WORKERS`` is not a whole number >= 0.
+
+    """
+    environ = os.environ if environ is None else environ
+    text = environ.get('CELLMAP_TEST_WORKERS', '').strip()
+    if text:
+        if not re.fullmatch(r'[0-9]+', text):
+            raise UsageError(f'CELLMAP_TEST_WORKERS must be a whole number >= 0, not {text!r}')
+        workers = int(text)
+    else:
+        workers = min(cpus or os.cpu_count() or 1, MAX_WORKERS)
+    if have_xdist is None:
+        have_xdist = importlib.util.find_spec('xdist') is not None
+    plugins = [b for a, b in zip(args, args[1:] + ['']) if a == '-p']
+    plugins += [a[2:] for a in args if a.startswith('-p') and len(a) > 2]
+    own = 'no:xdist' in plugins or any(
+        a == o or a.startswith(o + '=') or (o == '-n' and a.startswith(o))
+        for a in args for o in _OWN_WORKERS)
+    if workers <= 1 or own or not have_xdist:
+        return []
+    return ['-n', str(workers)]
 
 
 def script_env(domain_id, log_dir, prefix, base=None):
@@ -450,6 +498,8 @@ def main(argv=None):
     try:
         timeout = parse_timeout(mode.timeout_var, os.environ.get(mode.timeout_var),
                                 mode.default_timeout, mode.allow_zero)
+        workers = worker_args(args) if mode is MODES['tests'] and timeout != 0 else []
+        args = workers + args
         domain_id = parse_domain_id(os.environ.get('CELLMAP_ROS_DOMAIN_ID'))
         claim = None
         if domain_id is None:
@@ -461,6 +511,8 @@ def main(argv=None):
     except UsageError as exc:
         log(f'error: {exc}')
         return 1
+    if workers:
+        log(f'pytest on {workers[1]} workers (pytest-xdist; CELLMAP_TEST_WORKERS=1: one process)')
     log_dir = tempfile.mkdtemp(prefix='cellmap_planner-ros-log.')
     env = script_env(domain_id, log_dir, sys.prefix)
     keep = () if claim is None else (claim.fileno(),)

@@ -18,7 +18,7 @@ from cellmap_planner.tools import run
 from cellmap_planner.tools.run import (group_members, messages, MODES, Outcome,
                                        parse_domain_id, parse_timeout, run_bounded,
                                        run_foreground, script_env, shm_cleanup, shm_snapshot,
-                                       UsageError)
+                                       UsageError, worker_args)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -80,6 +80,28 @@ def test_parse_timeout():
     for bad in ('x', '-3', '1.5', '', '10s'):
         with pytest.raises(UsageError, match='is not a number of seconds'):
             parse_timeout('T', bad, 1200, True)
+
+
+def test_worker_args_one_worker_a_core_unless_the_arguments_choose():
+    def workers(args=(), env=None, cpus=2, xdist=True):
+        return worker_args(list(args), env or {}, cpus, xdist)
+
+    assert workers() == ['-n', '2']
+    assert workers(cpus=64) == ['-n', str(run.MAX_WORKERS)]
+    assert workers(cpus=1) == []
+    assert workers(['-k', 'database', '-x']) == ['-n', '2']
+    assert workers(['-p', 'no:cacheprovider']) == ['-n', '2']
+    assert workers(env={'CELLMAP_TEST_WORKERS': '3'}) == ['-n', '3']
+    for one in ('0', '1'):
+        assert workers(env={'CELLMAP_TEST_WORKERS': one}) == []
+    assert workers(xdist=False) == []
+    for own in (['-n', '4'], ['-n4'], ['-n=auto'], ['--numprocesses', '3'],
+                ['--numprocesses=3'], ['--dist', 'load'], ['--pdb'], ['--trace'],
+                ['-p', 'no:xdist'], ['-pno:xdist']):
+        assert workers(['-x'] + own) == [], own
+    for bad in ('two', '-1', '1.5'):
+        with pytest.raises(UsageError, match='CELLMAP_TEST_WORKERS must be a whole number'):
+            workers(env={'CELLMAP_TEST_WORKERS': bad})
 
 
 # --------------------------------------------------------------------------- exit codes
@@ -241,11 +263,15 @@ def log_dir_of(err):
     return Path(line.split('ROS logs in ')[1].split(',')[0])
 
 
-def test_main_runs_pytest_and_removes_the_log_dir_after_a_success(runner_env, capfd):
+def test_main_runs_pytest_and_removes_the_log_dir_after_a_success(runner_env, monkeypatch,
+                                                                  capfd):
+    monkeypatch.setenv('CELLMAP_TEST_WORKERS', '2')
     assert run.main(['tests', '--', '--version']) == 0
     out, err = capfd.readouterr()
     assert 'pytest' in out + err
     assert not log_dir_of(err).exists()
+    said = '[run_tests.sh] pytest on 2 workers' in err
+    assert said == (worker_args([], {'CELLMAP_TEST_WORKERS': '2'}) != [])
 
 
 def test_main_keeps_the_log_dir_and_the_status_of_a_failure(runner_env, capfd):
@@ -273,5 +299,9 @@ def test_main_refuses_bad_settings(runner_env, monkeypatch, capsys):
     monkeypatch.setenv('CELLMAP_ROS_DOMAIN_ID', '300')
     assert run.main(['tests']) == 1
     assert 'error: CELLMAP_ROS_DOMAIN_ID=300 is not in 0..232' in capsys.readouterr().err
+    monkeypatch.delenv('CELLMAP_ROS_DOMAIN_ID')
+    monkeypatch.setenv('CELLMAP_TEST_WORKERS', 'many')
+    assert run.main(['tests']) == 1
+    assert 'error: CELLMAP_TEST_WORKERS must be a whole number' in capsys.readouterr().err
     assert run.main(['nonsense']) == 2
     assert 'usage:' in capsys.readouterr().err
