@@ -11,10 +11,10 @@ domain of its own and prints its figures:
   an empty database cache (a build) and again with the file saved by the
   first node (a load), on the demo world and on an N x N smooth terrain;
 * ``fuzz``: malformed messages in bursts, interleaved with good requests
-  (``ros_harness.run_fuzz``): messages sent, failures reported and logged,
+  (``cellmap_planner.ros.harness.run_fuzz``): messages sent, failures reported and logged,
   good requests answered correctly, crashes, threads and RSS before/after;
 * ``storm``: goal changes at random times while requests keep coming
-  (``ros_harness.run_storm``): stale answers, builds and cancelled builds,
+  (``cellmap_planner.ros.harness.run_storm``): stale answers, builds and cancelled builds,
   threads and RSS before/after;
 * ``live``: a cost grid that changes every second on an N x N map (400 by
   default, builds with the numba kernels) while requests keep coming:
@@ -52,16 +52,15 @@ import sys
 import tempfile
 import time
 
-ROOT = Path(__file__).resolve().parents[1]
-# The node harness is still the tests' (test/support/ros_harness.py, also used by test/ros/).
-sys.path.insert(0, str(ROOT / 'test' / 'support'))
-sys.path.insert(1, str(ROOT / 'bench'))
+from cellmap_planner.ros.harness import (claim_domain_id, GraphClient, LibraryDatabases,
+                                         PlannerProcess, process_resources, publish_world,
+                                         ros_env, run_fuzz, run_storm, terrain_world,
+                                         use_walker, World)
+from common import machine, walk_route
+import numpy as np
 
-from common import machine, walk_route  # noqa: E402
-import numpy as np  # noqa: E402
-from ros_harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa: E402
-                         PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
-                         run_storm, terrain_world, World)
+# The harness's answer checks re-walk routes with this benchmark's own walker.
+use_walker(walk_route)
 
 PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'costmap', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
@@ -70,7 +69,7 @@ LONG = 300.0
 
 
 def demo():
-    """Return the demo world as a ``ros_harness.World``, its goal and start cells."""
+    """Return the demo world as a ``harness.World``, its goal and start cells."""
     from cellmap_planner.io.demo_world import load_demo_world
     d = load_demo_world()
     g = d.grid

@@ -1,8 +1,10 @@
 """
 Fixtures shared by the whole suite.
 
-Helpers that are plain modules (``reference``, ``ros_harness``) live in
-``test/support`` (on ``sys.path`` through ``pytest.ini``).  ROS tests claim
+The independent reference (``reference``, a plain module) lives in
+``test/support`` (on ``sys.path`` through ``pytest.ini``); the node harness
+of the ROS tests, shared with ``bench/bench_node.py``, is
+``cellmap_planner.ros.harness``.  ROS tests claim
 their own ROS domain id so that two runs, or two modules, never hear each
 other (``cellmap_planner.tools.loopback``).
 """

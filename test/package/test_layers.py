@@ -154,3 +154,38 @@ def test_imports_are_read_from_late_imports_too(tmp_path):
     modules = {'grid': None, 'database': None, 'engine.kernels': None, 'engine.mod': None}
     found = imports_of('engine.mod', pkg / 'engine' / 'mod.py', modules)
     assert found == {'grid', 'database', 'engine.kernels'}
+
+
+def outside_imports(path):
+    """Return the top-level names ``path`` imports and the strings it puts on ``sys.path``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names, paths = set(), []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split('.')[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split('.')[0])
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+              and node.func.attr in ('insert', 'append')
+              and ast.unparse(node.func.value) == 'sys.path'):
+            paths.append(ast.unparse(node))
+    return names, paths
+
+
+def test_the_benchmarks_import_nothing_from_the_tests():
+    test_modules = {p.stem for p in (ROOT / 'test').rglob('*.py')}
+    for path in sorted((ROOT / 'bench').glob('*.py')):
+        names, paths = outside_imports(path)
+        assert not names & test_modules, f'{path.name} imports {sorted(names & test_modules)}'
+        assert not paths, f'{path.name} changes sys.path: {paths}'
+
+
+def test_outside_imports_sees_test_helpers_and_path_changes(tmp_path):
+    source = ('import sys\n'
+              'sys.path.insert(0, "test/support")\n'
+              'from reference import walk_route\n'
+              'import cellmap_planner.ros.harness\n')
+    (tmp_path / 'b.py').write_text(source)
+    names, paths = outside_imports(tmp_path / 'b.py')
+    assert names == {'sys', 'reference', 'cellmap_planner'}
+    assert paths == ["sys.path.insert(0, 'test/support')"]

@@ -34,12 +34,14 @@ import time
 
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.ros.convert import path_to_cells
+from cellmap_planner.ros.harness import (blocked_imports_dir, check_answer, GraphClient,
+                                         PlannerProcess, publish_world, terrain_world, World)
 from cellmap_planner.service import exact_decimal
 import numpy as np
 import pytest
 from reference import walk_route
-from ros_harness import (blocked_imports_dir, check_answer, GraphClient, PlannerProcess,
-                         publish_world, ROOT, terrain_world, World)
+
+ROOT = Path(__file__).resolve().parents[2]
 
 # Every test here needs ROS and starts a node process.
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -9,7 +9,7 @@ Reliability of the planner node, in the reduced sizes CI runs (issue 6).
   library's database);
 * a goal storm: the goal changes 30 times in 3 s while requests keep coming;
   builds in progress are cancelled, no answer comes from a superseded
-  database (:class:`ros_harness.StaleAnswerCheck`), the last goal wins, the
+  database (:class:`cellmap_planner.ros.harness.StaleAnswerCheck`), the last goal wins, the
   node's thread count is the same after the storm and its RSS about the same;
 * the memory guard: a build over ``max_labels`` stops at ``max_labels + 1``
   labels with DatabaseTooLarge, is reported, and the previous database keeps
@@ -38,18 +38,20 @@ import sys
 from cellmap_planner import ParetoDatabase
 from cellmap_planner.db_cache import cache_file_name, estimate_file_bytes
 from cellmap_planner.errors import GoalOutsideMap, StartOutsideMap
+from cellmap_planner.ros import harness
 from cellmap_planner.ros.convert import (database_tag, goal_cells, GridGeometry,
                                          parse_database_tag, pose_to_cell, route_markers,
                                          route_to_path)
 from cellmap_planner.ros.fast_cdr import serialize_markers, serialize_path
+from cellmap_planner.ros.harness import (Answer, check_answer, GraphClient, LibraryDatabases,
+                                         PlannerProcess, publish_world, run_fuzz, run_storm,
+                                         SentRequest, StaleAnswerCheck, terrain_world, World)
 from geometry_msgs.msg import Pose
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from ros_harness import (Answer, check_answer, GraphClient, LibraryDatabases,
-                         PlannerProcess, publish_world, run_fuzz, run_storm, SentRequest,
-                         StaleAnswerCheck, terrain_world, World)
+from reference import walk_route
 from std_msgs.msg import Header
 
 # Every test here needs ROS; the ones that start a node process are also slow.
@@ -64,6 +66,19 @@ def stopped(proc):
 
 
 # --------------------------------------------------------------------------- ROS-free parts
+
+def test_the_harness_rewalks_with_the_walker_it_is_given(monkeypatch):
+    free = np.ones((2, 3), dtype=bool)
+    cost = np.array([[1, 2, 3], [4, 5, 6]])
+    route = np.array([[0, 0], [0, 1], [1, 2]])
+    monkeypatch.setattr(harness, '_walk_route', None)
+    with pytest.raises(RuntimeError, match='no route re-walker'):
+        harness.walk_route(free, cost, [(1, 2)], route, start=(0, 0))
+    harness.use_walker(walk_route)
+    assert harness.walk_route(free, cost, [(1, 2)], route, start=(0, 0)) == (24, 9)
+    with pytest.raises(AssertionError, match='is not a move to an 8-neighbour'):
+        harness.walk_route(free, cost, [(1, 2)], route[[0, 2]], start=(0, 0))
+
 
 def test_database_tag_names_fingerprint_and_generation():
     fp = 'ab' * 32

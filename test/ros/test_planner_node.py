@@ -1,7 +1,7 @@
 """
 The planner node on a real ROS graph (loopback DDS, a ROS domain per module).
 
-The installed ``planner_node`` runs as a child process (see ros_harness);
+The installed ``planner_node`` runs as a child process (see cellmap_planner.ros.harness);
 a test node publishes maps, cost grids and goals, sends requests and checks
 what comes back against the library run in this process:
 
@@ -30,20 +30,23 @@ module, so that two nodes named ``cellmap_planner`` never share a graph.
 import itertools
 import math
 import os
+from pathlib import Path
 import subprocess
 import sys
 
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.ros.convert import path_to_cells
+from cellmap_planner.ros.harness import (check_answer, claim_domain_id, GraphClient,
+                                         PlannerProcess, terrain_world, World)
 from cellmap_planner.selection import select_route
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 from reference import walk_route
-from ros_harness import (check_answer, claim_domain_id, GraphClient, PlannerProcess, ROOT,
-                         terrain_world, World)
 import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
 
 # Every test here needs ROS; the ones that start a node process are also slow.
 pytestmark = pytest.mark.ros

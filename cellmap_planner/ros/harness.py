@@ -1,5 +1,10 @@
 """
-Helpers for tests that run a real ROS graph on loopback.
+Drive a planner node on loopback DDS: the harness of the ROS tests and of ``bench/bench_node.py``.
+
+It serves ``test/ros/`` and the node benchmark alike (so that ``bench/``
+imports nothing from ``test/``); importing it puts this process's DDS on
+loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no static peers) and
+its ROS log in a temporary folder.
 
 * :func:`claim_domain_id` picks a ROS domain id in 1..100 that no other run
   holds (the lock files of ``run_tests.sh``), one per test module;
@@ -39,11 +44,14 @@ import sys
 import tempfile
 import time
 
-from cellmap_planner.tools import loopback
 import numpy as np
 import yaml
 
-ROOT = Path(__file__).resolve().parents[2]
+from ..tools import loopback
+
+#: The folder that holds this ``cellmap_planner`` package (the checkout, or site-packages):
+#: a node started as a module runs the same sources as this process.
+SOURCE_ROOT = Path(__file__).resolve().parents[2]
 NODE_NAME = 'cellmap_planner'
 
 # Set before the first rclpy.init of this process: rcl reads them then.
@@ -55,6 +63,32 @@ os.environ.setdefault('ROS_LOG_DIR', _LOG_DIR)
 
 #: Default timeout of the waiting helpers [s]: generous, for a loaded 2-core machine.
 TIMEOUT = 30.0
+
+# The route re-walker of the answer checks (see use_walker).
+_walk_route = None
+
+
+def use_walker(walk):
+    """
+    Set the route re-walker the answer checks use (:func:`check_answer`, :func:`run_fuzz`).
+
+    ``walk(free, costs, goals, route, start=start)`` re-adds the objectives
+    of ``route`` (int (L, 2) cells) and returns them as a tuple of int, or
+    raises on an invalid route.  The harness has none of its own: answers
+    must be checked by code that shares nothing with the planner, so the
+    tests set their reference's (``test/support/reference.py``) and
+    ``bench/bench_node.py`` its own (``bench/common.py``).
+    """
+    global _walk_route
+    _walk_route = walk
+
+
+def walk_route(free, costs, goals, route, start=None):
+    """Re-walk ``route`` with the walker of :func:`use_walker`; return its objective vector."""
+    if _walk_route is None:
+        raise RuntimeError('no route re-walker: call cellmap_planner.ros.harness.use_walker(walk) '
+                           'with an independent one first')
+    return _walk_route(free, costs, goals, route, start=start)
 
 
 # --------------------------------------------------------------------------- domain ids
@@ -77,9 +111,10 @@ def planner_command():
 
     The installed console script (``pip install .`` puts it in the venv's
     ``bin``, colcon under ``lib/cellmap_planner``) when there is one, else
-    ``python -m cellmap_planner.ros.node`` with the source tree (also
-    when ``CELLMAP_PLANNER_FROM_SOURCE=1``, to test edited sources in a venv
-    that holds an older installation).
+    ``python -m cellmap_planner.ros.node`` with this process's
+    ``cellmap_planner`` (:data:`SOURCE_ROOT`; also when
+    ``CELLMAP_PLANNER_FROM_SOURCE=1``, to run edited sources, imported
+    from the checkout, in a venv that holds an older installation).
     """
     if os.environ.get('CELLMAP_PLANNER_FROM_SOURCE') == '1':
         return [sys.executable, '-m', 'cellmap_planner.ros.node'], 'module'
@@ -128,7 +163,7 @@ class PlannerProcess:
         env = dict(env or {})
         path = os.environ.get('PYTHONPATH', '')
         if self.how == 'module':
-            path = _prepend(str(ROOT), path)
+            path = _prepend(str(SOURCE_ROOT), path)
         else:
             # pip puts the package's share/ (config, demo world) under sys.prefix.
             extra['AMENT_PREFIX_PATH'] = _prepend(sys.prefix,
@@ -261,19 +296,19 @@ class Answer:
     @property
     def tag(self):
         """Return ``(fingerprint, generation)`` of the database that answered, or None."""
-        from cellmap_planner.ros.convert import parse_database_tag
+        from .convert import parse_database_tag
         return parse_database_tag(self.markers)
 
     @property
     def inputs(self):
         """Return ``{input name: Stamp}`` of what the answer was computed from ({} if none)."""
-        from cellmap_planner.service import parse_inputs
+        from ..service import parse_inputs
         return parse_inputs(self.markers.markers[0].text) if self.markers.markers else {}
 
     @property
     def exact_counts(self):
         """Return the exact path counts of the front (None without the front)."""
-        from cellmap_planner.ros.node import front_exact_counts
+        from .node import front_exact_counts
         return front_exact_counts(self.front) if self.front is not None else None
 
     @property
@@ -540,7 +575,7 @@ class GraphClient:
         """
         from visualization_msgs.msg import Marker
 
-        from cellmap_planner.ros.convert import decode_front
+        from .convert import decode_front
 
         def stamp_of(header):
             return (header.stamp.sec, header.stamp.nanosec)
@@ -648,32 +683,32 @@ class World:
 
     @property
     def geometry(self):
-        from cellmap_planner.geometry import GridGeometry
+        from ..geometry import GridGeometry
         h, w = self.occupancy.shape
         return GridGeometry(w, h, self.resolution, self.origin[0], self.origin[1], 0.0,
                             self.frame_id)
 
     def free(self, occupied_threshold=65):
-        from cellmap_planner.conventions import occupancy_to_free
+        from ..conventions import occupancy_to_free
         return occupancy_to_free(self.occupancy, occupied_threshold)
 
     def centre(self, cell):
         return self.geometry.cell_centre(*cell)
 
     def map_msg(self):
-        from cellmap_planner.ros.convert import encode_grid
+        from .convert import encode_grid
         return encode_grid(self.occupancy, self.geometry)
 
     def cost_msg(self, geometry=None):
-        from cellmap_planner.ros.convert import encode_grid
+        from .convert import encode_grid
         return encode_grid(self.cost, geometry or self.geometry)
 
     def database(self, goals, occupied_threshold=65):
-        from cellmap_planner import build_database
+        from ..database import build_database
         return build_database(self.free(occupied_threshold), self.cost, goals)
 
     def fingerprint(self, goals, occupied_threshold=65):
-        from cellmap_planner import database_fingerprint
+        from ..database import database_fingerprint
         return database_fingerprint(self.free(occupied_threshold), self.cost, goals)
 
     def free_cells(self):
@@ -685,7 +720,7 @@ class World:
 
 def terrain_world(n, seed, obstacle_p=0.1, resolution=0.1, origin=(0.0, 0.0)):
     """Return an ``n x n`` world: smooth terrain costs, random obstacles, its own origin."""
-    from cellmap_planner.io.demo_world import smooth_terrain
+    from ..io.demo_world import smooth_terrain
     rng = np.random.default_rng(seed)
     occupancy = np.where(rng.random((n, n)) < obstacle_p, 100, 0).astype(np.int8)
     return World(occupancy, smooth_terrain((n, n), seed=seed), resolution, origin)
@@ -713,14 +748,13 @@ def check_answer(world, goals, start, answer, db=None):
     """
     Check an answer against the library database ``db`` of ``goals`` (built if None).
 
-    Every path is turned back into cells and re-walked by
-    ``reference.walk_route``: the walked vectors must be ``db.query(start)``'s
+    Every path is turned back into cells and re-walked by the walker of
+    :func:`use_walker`: the walked vectors must be ``db.query(start)``'s
     front, in order; the table (when it came) holds the same front and the
     exact path counts; the coverage (when it came) is the query's; the
     markers name ``db``.
     """
-    from cellmap_planner.ros.convert import path_to_cells
-    from reference import walk_route
+    from .convert import path_to_cells
 
     db = db or world.database(goals)
     expected = db.query(start)
@@ -735,7 +769,7 @@ def check_answer(world, goals, start, answer, db=None):
         assert (path.header.stamp.sec, path.header.stamp.nanosec) == answer.stamp
         assert tuple(route[0]) == start and tuple(route[-1]) in set(goals)
     if answer.table is not None:
-        from cellmap_planner.service import saturating_float
+        from ..service import saturating_float
         assert answer.columns == ['length_m'] + [f'cost_{k + 1}' for k in range(
             expected.front.shape[1] - 1)] + ['path_count']
         assert np.allclose(answer.table[:, 0], expected.front[:, 0] / 10 * world.resolution)
@@ -885,8 +919,8 @@ def hostile_messages(world, goal, rng, unreachable=None):
             ox += 0.5 * res
         else:
             frame = 'odom'
-        from cellmap_planner.geometry import GridGeometry
-        from cellmap_planner.ros.convert import encode_grid
+        from ..geometry import GridGeometry
+        from .convert import encode_grid
         msg = encode_grid(np.zeros((h, w), dtype=np.int8),
                           GridGeometry(w, h, res, ox, oy, 0.0, frame))
         return Hostile(f'cost_map_geometry_{kind}', 'cost_map', msg, 'cost_map', 'InvalidGrid')
@@ -993,9 +1027,8 @@ def run_fuzz(client, process, world, goal, rng, hostile, burst=8, good_per_burst
     re-walks to the library's front and names the library's database.
     Raises AssertionError on the first difference; returns a :class:`FuzzResult`.
     """
-    from cellmap_planner.ros.convert import path_to_cells
-    from cellmap_planner.selection import select_route
-    from reference import walk_route
+    from .convert import path_to_cells
+    from ..selection import select_route
 
     db = world.database([goal])
     starts = [c for c in world.free_cells() if c != goal and len(db.front(c))]
