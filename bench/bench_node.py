@@ -348,7 +348,10 @@ class LiveRun:
         step = max(1, len(order) // max(1, every))
         for stamp, front in list(zip(order, fronts))[::step]:
             start = self.sent[stamp][0]
-            sec = parse_inputs(front_inputs(front))['cost_map'].sec
+            inputs = parse_inputs(front_inputs(front))
+            if not front.data and 'cost_map' not in inputs:
+                continue            # answered empty (dropped from a full queue): no routes
+            sec = inputs['cost_map'].sec
             free, cost, ref = library(sec)
             walked = [walk_route(free, cost, [goal], self.answers.cells(p), start=start)
                       for p in self.answers.paths[stamp]]
@@ -432,9 +435,11 @@ def bench_live(args, domain, work):
     print(f'  cost grids published: {k}; first build {first_build:.2f} s ({warm["kernel"]}), '
           f'builds {values["builds"]}, cancelled {values["cancelled_builds"]}, build time '
           f'p50 {percentile(builds, 50):.2f} s, max {max(builds, default=float("nan")):.2f} s')
-    print(f'  requests: {len(sent)} sent, {len(received)} answered, '
-          f'{len(in_time) / args.live_seconds:.1f} answers/s while the cost grid changed; '
-          f'{checked} checked against the library database of the cost grid they name')
+    empty = sum(1 for f in fronts if not f.data)
+    print(f'  requests: {len(sent)} sent, {len(received)} answered ({empty} of them empty: '
+          f'dropped from a full queue), {len(in_time) / args.live_seconds:.1f} answers/s while '
+          f'the cost grid changed; {checked} checked against the library database of the cost '
+          'grid they name')
     print(f'  latency [ms]: p50 {percentile(lat, 50):.1f}, p99 {percentile(lat, 99):.1f}, '
           f'max {max(lat, default=float("nan")):.1f}')
     print(f'  cost grid of an answer: p50 {percentile(behind, 50):.0f}, max '
