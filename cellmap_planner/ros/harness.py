@@ -726,21 +726,29 @@ def terrain_world(n, seed, obstacle_p=0.1, resolution=0.1, origin=(0.0, 0.0)):
     return World(occupancy, smooth_terrain((n, n), seed=seed), resolution, origin)
 
 
-def publish_world(client, process, world, goal, fingerprint=None):
+def publish_world(client, process, world, goal, fingerprint=None, goal_poses=False):
     """
     Publish map, cost grid and goal; wait for the ready database; return its status values.
 
-    ``fingerprint`` is the database's (other step lengths, epsilon); None: the
-    exact one of ``world`` and ``goal`` with the default steps.
+    ``goal`` is one cell (a ``goal_pose``), or with ``goal_poses`` a list of
+    cells (one ``goal_poses`` PoseArray).  The goal goes out once the node
+    has taken the map (a goal checked against a previous map could be
+    refused).  ``fingerprint`` is the database's (other step lengths,
+    epsilon); None: the exact one of ``world`` and the goals with the
+    default steps.
     """
+    goals = [tuple(g) for g in goal] if goal_poses else [goal]
     mark = client.status_mark()
     client.publish_grid('map', world.map_msg())
     client.publish_grid('cost_map', world.cost_msg())
     text = world.geometry.describe()
     client.wait_for_status(lambda s, v: v.get('map') == text, mark,
                            what=f'the node to take the map {text}', process=process)
-    client.publish_goal(*world.centre(goal), frame_id=world.frame_id)
-    return client.wait_ready(fingerprint or world.fingerprint([goal]), mark,
+    if goal_poses:
+        client.publish_goals([world.centre(g) for g in goals], frame_id=world.frame_id)
+    else:
+        client.publish_goal(*world.centre(goal), frame_id=world.frame_id)
+    return client.wait_ready(fingerprint or world.fingerprint(goals), mark,
                              process=process)[1]
 
 

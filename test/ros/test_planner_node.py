@@ -38,7 +38,7 @@ from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.ros.convert import path_to_cells
 from cellmap_planner.ros.harness import (check_answer, claim_domain_id, GraphClient,
-                                         PlannerProcess, terrain_world, World)
+                                         PlannerProcess, publish_world, terrain_world, World)
 from cellmap_planner.selection import select_route
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
@@ -84,22 +84,6 @@ def free_cells(world, occupied_threshold=65):
     return [(int(r), int(c)) for r, c in zip(*np.nonzero(free)) if (r, c) != (1, 1)]
 
 
-def publish_world(client, planner, world, goals, goal_poses=False):
-    """Publish map and cost grid, then the goal; wait until the node's database is ready."""
-    mark = client.status_mark()
-    client.publish_grid('map', world.map_msg())
-    client.publish_grid('cost_map', world.cost_msg())
-    # Wait for the map first: a goal checked against the previous map could be refused.
-    text = world.geometry.describe()
-    client.wait_for_status(lambda s, v: v.get('map') == text, mark,
-                           what=f'the node to take the map {text}', process=planner)
-    if goal_poses:
-        client.publish_goals([world.centre(g) for g in goals])
-    else:
-        client.publish_goal(*world.centre(goals[0]))
-    return client.wait_ready(world.fingerprint(goals), mark, process=planner)
-
-
 def check_empty(answer):
     assert answer.paths == []
     assert answer.table is None or answer.table.shape[0] == 0
@@ -139,7 +123,7 @@ def world():
 @pytest.mark.slow
 def test_answers_rewalk_to_the_library_front(client, planner, world):
     w, goals, starts = world
-    publish_world(client, planner, w, goals)
+    publish_world(client, planner, w, goals[0])
     db = w.database(goals)
     assert len(starts) == 3
     for start in starts:
@@ -153,7 +137,7 @@ def test_goal_change_answers_only_the_new_goal(client, planner):
     w = make_world(21, height=24, width=28)
     cells = free_cells(w)
     goal_a, goal_b = [cells[-1]], [cells[len(cells) // 2]]
-    publish_world(client, planner, w, goal_a)
+    publish_world(client, planner, w, goal_a[0])
     start = min(set(reachable_cells(w, goal_a)) & set(reachable_cells(w, goal_b))
                 - set(goal_a + goal_b))
     check_answer(w, goal_a, start, client.request(*w.centre(start), process=planner))
@@ -174,7 +158,7 @@ def test_goal_storm_ends_with_the_last_goal(client, planner):
     w = make_world(22, height=24, width=28)
     cells = free_cells(w)
     goals = [cells[-1 - 7 * i] for i in range(6)]
-    publish_world(client, planner, w, goals[:1])
+    publish_world(client, planner, w, goals[0])
     common = set.intersection(*(set(reachable_cells(w, [g])) for g in goals))
     start = min(common - set(goals))
     stamps = []
@@ -225,7 +209,7 @@ REQUEST_FAILURES = {
 @pytest.mark.parametrize('case', sorted(REQUEST_FAILURES))
 def test_request_failure_reports_answers_empty_and_recovers(client, planner, world, case):
     w, goals, starts = world
-    publish_world(client, planner, w, goals)
+    publish_world(client, planner, w, goals[0])
     error, make = REQUEST_FAILURES[case]
     (x, y), frame = make(w)
     mark = client.status_mark()
@@ -267,7 +251,7 @@ INPUT_FAILURES = {
 @pytest.mark.parametrize('case', sorted(INPUT_FAILURES))
 def test_bad_input_reports_and_keeps_the_database(client, planner, world, case):
     w, goals, starts = world
-    publish_world(client, planner, w, goals)
+    publish_world(client, planner, w, goals[0])
     error, event, send = INPUT_FAILURES[case]
     mark = client.status_mark()
     send(client, w)
@@ -283,7 +267,7 @@ def test_bad_input_reports_and_keeps_the_database(client, planner, world, case):
 def test_a_cost_grid_of_another_geometry_is_kept_until_its_map_comes(client, planner, world):
     """A valid cost grid that does not match the map: a warning, kept, used with its map."""
     w, goals, starts = world
-    publish_world(client, planner, w, goals)
+    publish_world(client, planner, w, goals[0])
     g = w.geometry
     wide = World(np.zeros((g.height, g.width + 1), dtype=np.int8),
                  np.random.default_rng(5).integers(0, 101, (g.height, g.width + 1)),
@@ -314,7 +298,7 @@ def test_get_plan_returns_the_selected_route_and_rebuilds_for_its_goal(client, p
     w = make_world(41)
     cells = free_cells(w)
     goal_a, goal_b = [cells[-1]], [cells[len(cells) // 2]]
-    publish_world(client, planner, w, goal_a)
+    publish_world(client, planner, w, goal_a[0])
     start = next(c for c in reachable_cells(w, goal_b) if c not in goal_b)
     response = client.call_get_plan(w.centre(start), w.centre(goal_b[0]), process=planner)
     plan = response.plan
@@ -345,7 +329,7 @@ def test_database_too_large_keeps_the_previous_database(tmp_path):
             flat = World(np.zeros((12, 12), dtype=np.int8), np.zeros((12, 12), dtype=np.int64),
                          0.5, (0.0, 0.0))
             goals = [(11, 11)]
-            publish_world(c, proc, flat, goals)           # 144 labels
+            publish_world(c, proc, flat, goals[0])           # 144 labels
             rough = World(flat.occupancy, np.random.default_rng(3).integers(0, 101, (12, 12)),
                           0.5, (0.0, 0.0))
             mark = c.status_mark()
@@ -406,7 +390,7 @@ def test_out_of_the_box_the_node_waits_for_its_map_and_never_serves_another_worl
             # The user's world arrives: the request that waited is answered from it.
             w = World(np.zeros((40, 40), dtype=np.int8),
                       np.random.default_rng(7).integers(0, 101, (40, 40)), 0.5, (0.0, 0.0))
-            publish_world(c, proc, w, [(39, 39)])
+            publish_world(c, proc, w, (39, 39))
             answer = c.wait_answer(stamp, None, process=proc)
             start = w.geometry.cell_of(*demo.start_xy)
             check_answer(w, [(39, 39)], start, answer)
@@ -615,7 +599,7 @@ def test_full_request_queue_drops_the_oldest(own_domain, tmp_path):
     try:
         with GraphClient(own_domain) as c:
             c.wait_for_planner(proc)
-            publish_world(c, proc, world, [first])
+            publish_world(c, proc, world, first)
             mark = c.status_mark()
             c.publish_goal(*world.centre(goal))
             c.wait_for_status(lambda s, v: v.get('goal') == f'[{goal}]', mark, process=proc)
