@@ -67,6 +67,29 @@ def _push2(p, k, nf1, na2, nr1, nr2, y, mvd, empty, tv, tmv, s_f1, s_n, s_cells)
         tmv[p, k] = mvd
 
 
+@numba.njit(cache=True, nogil=True, inline='always')
+def _next_layer(s_f1, s_n):
+    """
+    Return ``(slot, f1, size, most)`` of the least pending f1 layer (slot -1: none is left).
+
+    ``size`` is the number of entries of that slot, ``most`` the largest of
+    the other pending slots: the bound the layer's pushes are checked against.
+    """
+    f1 = -1
+    k = -1
+    for j in range(s_f1.shape[0]):
+        if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
+            f1 = s_f1[j]
+            k = j
+    if k < 0:
+        return -1, f1, 0, 0
+    most = 0
+    for j in range(s_f1.shape[0]):
+        if j != k and s_f1[j] >= 0 and s_n[j] > most:
+            most = s_n[j]
+    return k, f1, s_n[k], most
+
+
 @numba.njit(cache=True, nogil=True)
 def bi_seed(goals, cost, offset, step, opp, g, g2min, empty, tv, tmv, s_f1, s_n, s_cells):
     """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
@@ -107,20 +130,10 @@ def bi_run(st, num, den, g2min, cost, offset, step, opp, g, empty, tv, tmv, s_f1
     po = np.empty(nslot, dtype=np.int64)
     ks = np.empty(8, dtype=np.int64)
     while True:
-        f1 = -1
-        k = -1
-        for j in range(nslot):
-            if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
-                f1 = s_f1[j]
-                k = j
-        if f1 < 0:
+        k, f1, m, most = _next_layer(s_f1, s_n)
+        if k < 0:
             break
-        m = s_n[k]
         # Worst case of the layer: 8 pushes per label into one slot, one element per label.
-        most = 0
-        for j in range(nslot):
-            if j != k and s_f1[j] >= 0 and s_n[j] > most:
-                most = s_n[j]
         if most + 8 * m > cap or n_el + m > elcap:
             st[NEED_E] = most + 8 * m
             st[NEED_EL] = n_el + m
@@ -492,19 +505,9 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
     vr = np.empty(nobj, dtype=np.int64)
     vb = np.empty(nobj, dtype=np.int64)
     while True:
-        f1 = -1
-        k = -1
-        for j in range(nslot):
-            if s_f1[j] >= 0 and (f1 < 0 or s_f1[j] < f1):
-                f1 = s_f1[j]
-                k = j
-        if f1 < 0:
+        k, f1, m, most = _next_layer(s_f1, s_n)
+        if k < 0:
             break
-        m = s_n[k]
-        most = 0
-        for j in range(nslot):
-            if j != k and s_f1[j] >= 0 and s_n[j] > most:
-                most = s_n[j]
         if most + 8 * m > cap or n_el + m > elcap:
             st[NEED_E] = most + 8 * m
             st[NEED_EL] = n_el + m
