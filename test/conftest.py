@@ -11,6 +11,12 @@ other (``cellmap_planner.tools.loopback``).
 
 from cellmap_planner.tools.loopback import claim_domain_id
 import pytest
+from ros_available import MISSING
+
+
+def pytest_report_header(config):
+    """Say in the header when the ROS tests are left out (no ROS 2 here)."""
+    return MISSING
 
 
 @pytest.fixture(scope='module')

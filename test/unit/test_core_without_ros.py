@@ -32,6 +32,7 @@ every cell of the path, start and goal included.
 
 import json
 from pathlib import Path
+import re
 import subprocess
 import sys
 import textwrap
@@ -57,7 +58,7 @@ EXPECTED_COVERAGE = [
     [False, True, True, True],
 ]
 
-CHILD = textwrap.dedent("""
+BLOCKER = textwrap.dedent("""
     import importlib
     import importlib.abc
     import json
@@ -83,6 +84,9 @@ CHILD = textwrap.dedent("""
 
 
     sys.meta_path.insert(0, RosBlocker())
+""")
+
+CHILD = BLOCKER + textwrap.dedent("""
     ros_side = set(sys.argv[1].split(','))
 
     import numpy as np
@@ -157,3 +161,25 @@ def test_core_imports_and_solves_without_ros():
     assert len(report['namoa_routes']) == len(EXPECTED_ROUTES)
     for route, allowed in zip(report['namoa_routes'], EXPECTED_ROUTES):
         assert route in allowed
+
+
+COLLECT = BLOCKER + textwrap.dedent("""
+    import pytest
+
+    sys.exit(pytest.main(['--collect-only', '-m', 'not ros', '-p', 'no:xdist',
+                          '-p', 'no:cacheprovider', 'test']))
+""")
+
+
+def test_the_suite_collects_without_ros():
+    # `-m "not ros"` where no ROS module imports: the ROS tests are left out, the rest is
+    # collected without an error (running it that way was checked in a venv without ROS).
+    proc = subprocess.run([sys.executable, '-c', COLLECT], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    out = proc.stdout
+    assert proc.returncode == 0, f'collection failed without ROS:\n{out[-3000:]}{proc.stderr}'
+    assert 'ROS tests not collected: import of' in out
+    assert 'test/ros/' not in out and 'error' not in out.lower().split('collected')[-1]
+    match = re.search(r'(\d+)(?:/\d+)? tests? collected', out)
+    assert match, out[-2000:]
+    assert int(match.group(1)) > 500
