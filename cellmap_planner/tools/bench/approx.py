@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from .common import (chart, Checker, fmt_ratio, fmt_sec, reset_peak, run_package_child,
-                     save_chart, Section, status_kb, Table)
+from .common import (chart, Checker, fmt_ratio, fmt_sec, measure, run_package_child,
+                     save_chart, Section, Table)
 from ...database import build_database
 from ...engine import approx, compiled
 from ...io.demo_world import load_demo_world, smooth_terrain
@@ -105,13 +105,9 @@ def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
     compiled.warmup()
     approx.warmup()
     name, free, costs, goal, start = approx_instance(kind, n, seed)
-    reset_peak()
-    before = status_kb('VmRSS')
-    t0, c0 = time.perf_counter(), time.process_time()
-    db = build_database(free, costs, [goal], max_labels=_MAX_LABELS, max_bytes=_MAX_BYTES,
-                        epsilon=epsilon, threads=1)
-    build, cpu = time.perf_counter() - t0, time.process_time() - c0
-    peak = (status_kb('VmHWM') or 0) - (before or 0)
+    m = measure(lambda: build_database(free, costs, [goal], max_labels=_MAX_LABELS,
+                                       max_bytes=_MAX_BYTES, epsilon=epsilon, threads=1))
+    db = m.result
     db.query(start)
     t0 = time.perf_counter()
     q = db.query(start)
@@ -119,8 +115,8 @@ def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
     if front_path is not None:
         np.save(front_path, q.front)
     out = {'name': name, 'free': int(free.sum()), 'labels': db.num_labels,
-           'support': db.num_support, 'nbytes': db.nbytes, 'build': build, 'cpu': cpu,
-           'peak_kb': peak, 'query': query, 'front': len(q.front), 'start': list(start)}
+           'support': db.num_support, 'nbytes': db.nbytes, 'build': m.wall, 'cpu': m.cpu,
+           'peak_kb': m.peak_kb, 'query': query, 'front': len(q.front), 'start': list(start)}
     if epsilon == 0 and db.num_objectives == 2:
         out['least'] = {repr(float(e)): least_labels(db.offsets, db.columns, e)
                         for e in cover_epsilons}

@@ -11,8 +11,9 @@ What every section of the benchmark suite shares: presets, results, timing, form
   timing (:func:`cpu_seconds`, :func:`cpu_median`) and the two fits of the
   report (:func:`fit_power`, :func:`break_even`);
 * measurements in fresh processes: :func:`run_package_child` runs a
-  function of this copy of the package in a new Python, whose peak memory
-  :func:`reset_peak` and :func:`status_kb` measure;
+  function of this copy of the package in a new Python, where
+  :func:`measure` times a build and its peak memory (with :func:`reset_peak`
+  and :func:`status_kb`);
 * the number formats of the tables and the figure helpers (matplotlib and
   Pillow are imported only when a figure is drawn).
 """
@@ -33,11 +34,11 @@ from ...engine import compiled
 from ...errors import InvalidParameter
 
 __all__ = [
-    'Checker', 'Config', 'Context', 'Figure', 'NAMOA_HEURISTIC', 'Report', 'SECTIONS',
-    'Section', 'Table', 'break_even', 'chart', 'cpu_median', 'cpu_seconds', 'fit_power',
-    'fmt_cell', 'fmt_count', 'fmt_ms', 'fmt_ratio', 'fmt_sec', 'front_png', 'load_average',
-    'machine', 'median', 'reset_peak', 'routes_png', 'run_package_child', 'save_chart',
-    'stamp_png', 'status_kb',
+    'Checker', 'Config', 'Context', 'Figure', 'Measured', 'NAMOA_HEURISTIC', 'Report',
+    'SECTIONS', 'Section', 'Table', 'break_even', 'chart', 'cpu_median', 'cpu_seconds',
+    'fit_power', 'fmt_cell', 'fmt_count', 'fmt_ms', 'fmt_ratio', 'fmt_sec', 'front_png',
+    'load_average', 'machine', 'measure', 'median', 'reset_peak', 'routes_png',
+    'run_package_child', 'save_chart', 'stamp_png', 'status_kb',
 ]
 
 #: Section names, in the order they run and appear in the report.
@@ -338,6 +339,57 @@ def reset_peak():
         return True
     except OSError:
         return False
+
+
+@dataclass(frozen=True)
+class Measured:
+    """
+    What :func:`measure` saw of one call.
+
+    Attributes
+    ----------
+    result : object
+        What the call returned.
+    wall, cpu : float
+        Its wall-clock and CPU seconds (this process).
+    before_kb, after_kb : int
+        Resident size before the call and high-water mark after it [kB]; where
+        the high-water mark could not be reset, both are high-water marks (only
+        its increase is known), and where ``/proc`` has none, both are
+        ``getrusage``'s maximum.
+    reset : bool
+        Whether the high-water mark was reset before the call.
+
+    """
+
+    result: object
+    wall: float
+    cpu: float
+    before_kb: int
+    after_kb: int
+    reset: bool
+
+    @property
+    def peak_kb(self):
+        """Return the growth of the resident size during the call [kB]."""
+        return self.after_kb - self.before_kb
+
+
+def measure(fn):
+    """Run ``fn()`` (a build, in a fresh process); return its :class:`Measured` time and peak."""
+    reset = reset_peak()
+    hwm_before, before = status_kb('VmHWM'), status_kb('VmRSS')
+    t0, c0 = time.perf_counter(), time.process_time()
+    result = fn()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    after = status_kb('VmHWM')
+    if not reset:
+        before = hwm_before
+    if after is None or before is None:
+        import resource
+        reset = False
+        before = after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return Measured(result, wall, cpu, before, after, reset)
 
 
 def run_package_child(module, function, args, timeout=None):

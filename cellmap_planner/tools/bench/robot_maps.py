@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from .common import (Checker, fmt_cell, fmt_ms, fmt_sec, NAMOA_HEURISTIC, reset_peak,
-                     run_package_child, Section, status_kb, Table)
+from .common import (Checker, fmt_cell, fmt_ms, fmt_sec, measure, NAMOA_HEURISTIC,
+                     run_package_child, Section, Table)
 from .instances import movingai_dir, pick_pair
 from ...database import build_database, ParetoDatabase
 from ...engine import compiled
@@ -58,12 +58,9 @@ def robot_child(kind, n, seed, check):
     """Measure one instance (see the module docstring) and print the result as JSON."""
     compiled.warmup()
     name, free, cost, goal, start = robot_instance(kind, n, seed)
-    reset = reset_peak()
-    before = status_kb('VmRSS')
-    t0 = time.perf_counter()
-    db = build_database(free, cost, [goal], max_labels=_MAX_LABELS, max_bytes=_MAX_BYTES)
-    build = time.perf_counter() - t0
-    peak = (status_kb('VmHWM') or 0) - (before or 0)
+    m = measure(lambda: build_database(free, cost, [goal], max_labels=_MAX_LABELS,
+                                       max_bytes=_MAX_BYTES))
+    db = m.result
     parts = {}
     db.query(start)      # the graph the queries share is set up once
     for part in ('front', 'path_counts', 'routes', 'coverage', 'query'):
@@ -73,8 +70,8 @@ def robot_child(kind, n, seed, check):
         if part == 'query':
             q = result
     out = {'name': name, 'shape': list(free.shape), 'free': int(free.sum()),
-           'labels': db.num_labels, 'nbytes': db.nbytes, 'build': build, 'peak_kb': peak,
-           'reset': reset, 'parts': parts, 'front': len(q.front),
+           'labels': db.num_labels, 'nbytes': db.nbytes, 'build': m.wall,
+           'peak_kb': m.peak_kb, 'reset': m.reset, 'parts': parts, 'front': len(q.front),
            'digits': max([len(str(c)) for c in q.counts] or [0]), 'goal': list(goal),
            'start': list(start), 'namoa_same': None, 'counts_same': None}
     if check:

@@ -8,13 +8,11 @@ that runs :func:`scaling_child` and reads its one JSON line.
 
 import json
 import statistics
-import time
 
 import numpy as np
 
 from .common import (chart, Checker, cpu_seconds, Figure, fit_power, fmt_cell, fmt_ms, fmt_sec,
-                     NAMOA_HEURISTIC, reset_peak, run_package_child, save_chart, Section,
-                     status_kb, Table)
+                     measure, NAMOA_HEURISTIC, run_package_child, save_chart, Section, Table)
 from .instances import scaling_instance
 from ...database import build_database
 from ...engine import compiled
@@ -26,26 +24,13 @@ __all__ = ['run_child', 'scaling_child', 'section_scaling']
 def scaling_child(n, seed, repeat, namoa):
     """Measure one scaling size in this (fresh) process; print one JSON line."""
     import gc
-    import resource
     warm = compiled.warmup()
     inst = scaling_instance(n, seed)
     free, cost, goal, start = inst.free, inst.cost, [inst.goal], inst.start
     gc.collect()
-    # Reset the peak resident size (VmHWM) so that the peak after the build is the build's.
-    reset = reset_peak()
-    hwm_before = status_kb('VmHWM')
-    before = status_kb('VmRSS')
-    t0 = time.perf_counter()
-    t_build, db = cpu_seconds(lambda: build_database(free, cost, goal))
-    wall = time.perf_counter() - t0
-    after = status_kb('VmHWM')
-    if not reset:
-        # Without the reset only the increase of the high-water mark is known.
-        before = hwm_before
-    if after is None or before is None:
-        reset = False
-        before = after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    times = [t_build]
+    m = measure(lambda: build_database(free, cost, goal))
+    db = m.result
+    times = [m.cpu]
     for _ in range(int(repeat) - 1):
         t, again = cpu_seconds(lambda: build_database(free, cost, goal))
         times.append(t)
@@ -54,8 +39,8 @@ def scaling_child(n, seed, repeat, namoa):
     second = (start[0], start[1] + 1)
     t_query2, _ = cpu_seconds(lambda: db.query(second))
     out = {'n': n, 'labels': db.num_labels, 'nbytes': db.nbytes, 'build': times,
-           'build_wall': wall, 'rss_before_kb': before, 'rss_after_kb': after,
-           'hwm_reset': reset,
+           'build_wall': m.wall, 'rss_before_kb': m.before_kb, 'rss_after_kb': m.after_kb,
+           'hwm_reset': m.reset,
            'query': t_query, 'query2': t_query2, 'front': len(q.front),
            'paths_digits': len(str(sum(q.counts))), 'warmup': warm, 'namoa': None,
            'same': None}
