@@ -100,6 +100,19 @@ def grid(data, geo=None, stamp=0):
     return GridInput(geo, data, Stamp(stamp, 0))
 
 
+def set_world(service, map_stamp=0, cost_stamp=0):
+    """Give the service MAP, COST and the goal (0, 3): the world of most tests here."""
+    service.set_map(grid(MAP, stamp=map_stamp))
+    service.set_cost('cost_map', grid(COST, stamp=cost_stamp))
+    service.set_goal(Goal.cells([(0, 3)]))
+
+
+def job_database(job):
+    """Return the database of ``job``'s composition (numpy kernels), as a builder would."""
+    comp = job.composition
+    return build_database(comp.free, comp.costs, list(comp.goals), kernel='numpy')
+
+
 def build_all(service, fail=None):
     """Build every job the service has for us (numpy kernels); return how many."""
     n = 0
@@ -111,9 +124,7 @@ def build_all(service, fail=None):
         if fail is not None:
             service.finish_job(job, error=fail)
             continue
-        comp = job.composition
-        db = build_database(comp.free, comp.costs, list(comp.goals), kernel='numpy')
-        service.finish_job(job, db)
+        service.finish_job(job, job_database(job))
 
 
 def serve_all(service):
@@ -174,9 +185,7 @@ def test_a_cost_grid_of_another_geometry_waits_for_its_map():
 
 def test_latched_redeliveries_change_nothing_but_the_stamps():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP, stamp=1))
-    service.set_cost('cost_map', grid(COST, stamp=1))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service, map_stamp=1, cost_stamp=1)
     assert build_all(service) == 1
     generation = service.status().generation
     assert not service.set_map(grid(MAP, stamp=2))
@@ -190,9 +199,7 @@ def test_latched_redeliveries_change_nothing_but_the_stamps():
 
 def test_a_grid_back_to_the_served_content_reuses_the_database():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     other = Geo(4, 3, origin_x=9.0)
     service.set_cost('cost_map', grid(COST, other))         # kept, not matching
@@ -208,18 +215,14 @@ def test_a_cost_grid_back_to_the_served_content_drops_the_builds_of_others(taken
     # cost-only update never cancels a build) but never replaces the database of the
     # latest inputs.
     service, rec, _ = make_service()
-    service.set_map(grid(MAP, stamp=1))
-    service.set_cost('cost_map', grid(COST, stamp=2))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service, map_stamp=1, cost_stamp=2)
     assert build_all(service) == 1
     service.set_cost('cost_map', grid(COST + 1, stamp=3))
     running = service.take_job(timeout=0) if taken else None
     service.set_cost('cost_map', grid(COST, stamp=4))
     if taken:
         assert not running.cancelled()
-        comp = running.composition
-        service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
-                                                   kernel='numpy'))
+        service.finish_job(running, job_database(running))
     assert build_all(service) == 0
     status = service.status()
     assert status.state == 'ready'
@@ -237,18 +240,14 @@ def test_a_running_build_serves_when_its_costs_are_the_latest_again():
     # A costmap flickering between two contents (a door, a pallet put back): A served,
     # B building, A again, B again.  B's build was never cancelled and now serves.
     service, rec, _ = make_service()
-    service.set_map(grid(MAP, stamp=1))
-    service.set_cost('cost_map', grid(COST, stamp=2))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service, map_stamp=1, cost_stamp=2)
     assert build_all(service) == 1
     service.set_cost('cost_map', grid(COST + 1, stamp=3))
     running = service.take_job(timeout=0)
     service.set_cost('cost_map', grid(COST, stamp=4))
     service.set_cost('cost_map', grid(COST + 1, stamp=5))
     assert not running.cancelled()
-    comp = running.composition
-    service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
-                                               kernel='numpy'))
+    service.finish_job(running, job_database(running))
     assert build_all(service) == 0
     status = service.status()
     assert status.answers_from == status.inputs == \
@@ -260,17 +259,13 @@ def test_a_running_build_serves_when_its_costs_are_the_latest_again():
 
 def test_cost_only_updates_never_cancel_the_running_build():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST, stamp=1))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service, cost_stamp=1)
     running = service.take_job(timeout=0)
     for k in range(2, 6):       # a live costmap: four updates during the build
         service.set_cost('cost_map', grid(COST + k, stamp=k))
     assert not running.cancelled()
     service.submit(Request((2, 0)))
-    comp = running.composition
-    service.finish_job(running, build_database(comp.free, comp.costs, list(comp.goals),
-                                               kernel='numpy'))
+    service.finish_job(running, job_database(running))
     # The request is answered from the database just built (older costs, same map and goal).
     serve_all(service)
     [out] = rec.outcomes
@@ -279,8 +274,7 @@ def test_cost_only_updates_never_cancel_the_running_build():
     nxt = service.take_job(timeout=0)
     assert service.take_job(timeout=0) is None
     assert nxt.composition.costs[0].tolist() == (COST + 5).tolist()
-    service.finish_job(nxt, build_database(nxt.composition.free, nxt.composition.costs,
-                                           list(nxt.composition.goals), kernel='numpy'))
+    service.finish_job(nxt, job_database(nxt))
     assert service.status().answers_from.split()[3] == '5.000000000'
     assert service.status().counters.get('cancelled_builds', 0) == 0
 
@@ -288,9 +282,7 @@ def test_cost_only_updates_never_cancel_the_running_build():
 @pytest.mark.parametrize('change', ['map', 'goal'])
 def test_a_map_or_goal_change_supersedes_the_running_build(change):
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     service.submit(Request((2, 0)))
     serve_all(service)
@@ -316,17 +308,13 @@ def test_a_map_or_goal_change_supersedes_the_running_build(change):
 
 def test_a_database_finished_after_its_map_changed_never_answers():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     job = service.take_job(timeout=0)
     service.submit(Request((2, 0)))
     changed = MAP.copy()
     changed[0, 1] = 100
     service.set_map(grid(changed))
-    comp = job.composition
-    service.finish_job(job, build_database(comp.free, comp.costs, list(comp.goals),
-                                           kernel='numpy'))     # ignored the cancel
+    service.finish_job(job, job_database(job))     # ignored the cancel
     serve_all(service)
     assert rec.outcomes == []
     assert service.status().state == 'building'
@@ -334,9 +322,7 @@ def test_a_database_finished_after_its_map_changed_never_answers():
 
 def test_an_answer_computed_while_the_map_changes_waits_for_the_next_database():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     changed = MAP.copy()
     changed[2, 1] = 100
@@ -357,9 +343,7 @@ def test_an_answer_computed_while_the_map_changes_waits_for_the_next_database():
 
 def test_a_routes_only_request_gets_the_front_and_its_routes():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     service.submit(Request((2, 0)))
     service.submit(Request((2, 0), source='get_plan', routes_only=True))
@@ -375,9 +359,7 @@ def test_a_routes_only_request_gets_the_front_and_its_routes():
 
 def test_requests_fail_with_typed_errors():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     for start in [(5, 0), (1, 1), (-1, 2)]:
         service.submit(Request(start))
@@ -403,9 +385,7 @@ def test_requests_before_any_input_wait_and_time_out():
     assert isinstance(rec.outcomes[0].error, PlannerTimedOut)
     assert rec.outcomes[0].error.error_code == PlannerTimedOut.error_code
     assert 'within 5 s (waiting for a map)' in str(rec.outcomes[0].error)
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     serve_all(service)
     assert rec.outcomes[1].ok
@@ -417,9 +397,7 @@ def test_the_queue_drops_the_oldest():
         service.submit(Request((2, k % 4)))
     assert [type(o.error) for o in rec.outcomes] == [RequestDropped] * 3
     assert [o.request.start for o in rec.outcomes] == [(2, 0), (2, 1), (2, 2)]
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     serve_all(service)
     assert [o.request.start for o in rec.outcomes[3:]] == [(2, 3), (2, 0)]
@@ -427,9 +405,7 @@ def test_the_queue_drops_the_oldest():
 
 def test_a_request_with_its_own_goal_is_answered_only_from_that_goal():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     plan = Request((2, 0), source='get_plan')
     service.submit(plan, goal=Goal.cells([(2, 3)]))
@@ -447,9 +423,7 @@ def test_a_request_with_its_own_goal_is_answered_only_from_that_goal():
 
 def test_a_failed_build_keeps_the_database_of_the_same_map_and_goal():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     service.set_cost('cost_map', grid(COST * 2))
     build_all(service, fail=DatabaseTooLarge('too many labels', labels=10, max_labels=5))
@@ -474,9 +448,7 @@ def test_a_failed_build_keeps_the_database_of_the_same_map_and_goal():
 def test_stop_fails_every_waiting_request():
     service, rec, _ = make_service()
     service.submit(Request((0, 0)))
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     job = service.take_job(timeout=0)
     service.stop()
     assert job.cancelled()
@@ -499,9 +471,7 @@ def test_stop_fails_every_waiting_request():
 ])
 def test_malformed_grids_never_replace_good_ones(bad):
     service, rec, _ = make_service(max_cells=100)
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     for setter in (service.set_map, lambda g: service.set_cost('cost_map', g)):
         with pytest.raises(InvalidGrid):
@@ -515,9 +485,7 @@ def test_malformed_grids_never_replace_good_ones(bad):
 
 def test_a_goal_refused_by_the_map_changes_nothing():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     with pytest.raises(GoalOccupied):
         service.set_goal(Goal.cells([(1, 2)]))
@@ -528,9 +496,7 @@ def test_a_goal_refused_by_the_map_changes_nothing():
 
 def test_a_goal_made_invalid_by_a_new_map_is_kept_for_the_next_one():
     service, rec, _ = make_service()
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     build_all(service)
     blocked = MAP.copy()
     blocked[0, 3] = 100
@@ -917,9 +883,7 @@ class ServiceMachine(RuleBasedStateMachine):
             self.service.finish_job(job, error=DatabaseTooLarge('on purpose', labels=2,
                                                                 max_labels=1))
             return
-        comp = job.composition
-        db = build_database(comp.free, comp.costs, list(comp.goals), kernel='numpy')
-        self.service.finish_job(job, db)
+        self.service.finish_job(job, job_database(job))
 
     @rule()
     def answer(self):
@@ -940,9 +904,7 @@ class ServiceMachine(RuleBasedStateMachine):
             job = self.service.take_job(timeout=0)
             if job is None:
                 break
-            comp = job.composition
-            self.service.finish_job(job, build_database(comp.free, comp.costs, list(comp.goals),
-                                                        kernel='numpy'))
+            self.service.finish_job(job, job_database(job))
         while self.service.serve_next():
             pass
         status = self.service.status()
@@ -982,9 +944,7 @@ def test_database_builder_uses_the_cache(tmp_path):
     service, rec, _ = make_service()
     builder = DatabaseBuilder(service, kernel='numpy',
                               cache=DatabaseCache(tmp_path, 2 ** 30, 'numpy'))
-    service.set_map(grid(MAP))
-    service.set_cost('cost_map', grid(COST))
-    service.set_goal(Goal.cells([(0, 3)]))
+    set_world(service)
     job = service.take_job(timeout=0)
     first = builder.obtain(job)
     assert first.source == 'build'
