@@ -501,6 +501,12 @@ class GraphClient:
             return None
         return self.spin_until(find, timeout, what, process)
 
+    def wait_map(self, geometry, mark=0, timeout=TIMEOUT, process=None):
+        """Wait for the node to report that it took a map of ``geometry`` (a GridGeometry)."""
+        text = geometry.describe()
+        return self.wait_for_status(lambda s, v: v.get('map') == text, mark, timeout,
+                                    f'the node to take the map {text}', process)
+
     def wait_ready(self, fingerprint, mark=0, timeout=TIMEOUT, process=None):
         """Wait for the node to report a ready database with this fingerprint."""
         return self.wait_for_status(
@@ -741,9 +747,7 @@ def publish_world(client, process, world, goal, fingerprint=None, goal_poses=Fal
     mark = client.status_mark()
     client.publish_grid('map', world.map_msg())
     client.publish_grid('cost_map', world.cost_msg())
-    text = world.geometry.describe()
-    client.wait_for_status(lambda s, v: v.get('map') == text, mark,
-                           what=f'the node to take the map {text}', process=process)
+    client.wait_map(world.geometry, mark, process=process)
     if goal_poses:
         client.publish_goals([world.centre(g) for g in goals], frame_id=world.frame_id)
     else:

@@ -69,12 +69,6 @@ def reachable(world, goal, db=None):
     return [c for c in world.free_cells() if c != goal and len(db.front(c))]
 
 
-def wait_map(c, proc, world, mark):
-    text = world.geometry.describe()
-    return c.wait_for_status(lambda s, v: v.get('map') == text, mark,
-                             what=f'the node to take the map {text}', process=proc)
-
-
 def stamp_of(msg):
     return (msg.header.stamp.sec, msg.header.stamp.nanosec)
 
@@ -95,7 +89,7 @@ def test_a_cost_grid_before_its_map_is_kept_and_used(domain, tmp_path):
             status, _ = c.wait_for_error('InvalidGrid', mark, process=proc)
             assert 'kept' in status.message
             c.publish_grid('map', b.map_msg())
-            wait_map(c, proc, b, mark)
+            c.wait_map(b.geometry, mark, process=proc)
             goal = (40, 52)
             c.publish_goal(*b.centre(goal))
             c.wait_ready(b.fingerprint([goal]), mark, process=proc)
@@ -117,7 +111,7 @@ def test_a_map_before_its_cost_grid(domain, tmp_path):
             publish_world(c, proc, a, (19, 23))
             mark = c.status_mark()
             c.publish_grid('map', b.map_msg())
-            wait_map(c, proc, b, mark)
+            c.wait_map(b.geometry, mark, process=proc)
             goal = (29, 34)
             c.publish_goal(*b.centre(goal))
             # B's map with A's cost grid: nothing to build, requests wait (never map A).
@@ -166,7 +160,7 @@ def test_the_node_started_after_its_latched_publishers(domain, tmp_path):
         proc = PlannerProcess(domain, tmp_path, parameters=BASE).start()
         try:
             c.wait_for_planner(proc)
-            wait_map(c, proc, w, 0)
+            c.wait_map(w.geometry, 0, process=proc)
             c.publish_goal(*w.centre(goal))
             _, values = c.wait_ready(w.fingerprint([goal]), 0, process=proc)
             builds, generation = values['builds'], values['generation']
@@ -325,7 +319,7 @@ def test_a_nav2_costmap_as_cost_input(domain, tmp_path):
             c.publish_grid('map', free_map.map_msg())   # the static map knows no obstacles
             c.publish_grid('cost_map', World(free_map.occupancy, costmap, res,
                                              (0.0, 0.0)).cost_msg())
-            wait_map(c, proc, free_map, mark)
+            c.wait_map(free_map.geometry, mark, process=proc)
             free = world.free_cells()
             goal = min(free, key=lambda cell: abs(cell[0] - h // 2) + abs(cell[1] - (w - 3)))
             c.publish_goal(*world.centre(goal))
@@ -361,7 +355,7 @@ def test_the_lifecycle_from_a_client(domain, tmp_path):
             assert c.change_state('configure', process=proc)
             assert c.lifecycle_state(process=proc) == 'inactive'
             c.wait_for_planner(proc)
-            wait_map(c, proc, w, 0)
+            c.wait_map(w.geometry, 0, process=proc)
             c.publish_goal(*w.centre(goal))
             # Inactive: inputs are taken and built, requests are not answered.
             _, values = c.wait_ready(w.fingerprint([goal]), 0, process=proc)
@@ -438,7 +432,7 @@ def test_a_signal_during_a_build_stops_at_once(domain, tmp_path, sig):
             c.wait_for_planner(proc)
             c.publish_grid('map', world.map_msg())
             c.publish_grid('cost_map', world.cost_msg())
-            wait_map(c, proc, world, 0)
+            c.wait_map(world.geometry, 0, process=proc)
             c.publish_goal(*world.centre((n // 2, n - 1)))
             c.wait_for_status(lambda s, v: v.get('state') == 'building'
                               and int(v.get('labels', 0)) > 0, process=proc)
