@@ -29,13 +29,13 @@ import time
 
 import numpy as np
 
-from . import storage
 from .engine import approx, get_engine, iterative, METHODS
 from .engine.common import Watch
 from .errors import CountsUnavailable, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
 from .pareto import front_rows
+from .store import storage
 
 __all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'available_cores',
            'build_database', 'database_fingerprint']
@@ -86,8 +86,8 @@ def available_cores():
 
 def database_fingerprint(free, costs, goals, straight=10, diagonal=14, epsilon=0.0):
     """Return the fingerprint a database built from these inputs carries."""
-    fingerprint = validate_problem(free, costs, goals, straight, diagonal).fingerprint()
-    return approx.epsilon_fingerprint(fingerprint, approx.validate_epsilon(epsilon))
+    problem = validate_problem(free, costs, goals, straight, diagonal)
+    return problem.fingerprint(approx.validate_epsilon(epsilon))
 
 
 def build_database(free, costs, goals, *, straight=10, diagonal=14, method='label_setting',
@@ -377,8 +377,7 @@ class ParetoDatabase:
     def fingerprint(self):
         """Return the hex digest of map, costs, goals, step lengths (and epsilon if not 0)."""
         if self._fingerprint is None:
-            self._fingerprint = approx.epsilon_fingerprint(self._problem.fingerprint(),
-                                                           self._epsilon)
+            self._fingerprint = self._problem.fingerprint(self._epsilon)
         return self._fingerprint
 
     def __repr__(self):
@@ -550,7 +549,7 @@ class ParetoDatabase:
         Write the database to ``path`` (a numpy ``.npz`` archive, written atomically).
 
         The file holds the map, costs, goals and parameters with their
-        fingerprint, and a digest of its arrays (see :mod:`cellmap_planner.storage`).
+        fingerprint, and a digest of its arrays (see :mod:`cellmap_planner.store.storage`).
         """
         extra = {}
         if self._store is not None:

@@ -58,15 +58,26 @@ class Problem:
         """Return ``1 + K``: the path length and one objective per cost layer."""
         return 1 + self.costs.shape[0]
 
-    def fingerprint(self):
-        """Return a hex digest identifying map, costs, goals and step lengths."""
+    def fingerprint(self, epsilon=0.0):
+        """
+        Return the fingerprint of a database built from these inputs: a hex digest.
+
+        It identifies map, costs, goals and step lengths; a database built
+        with ``epsilon > 0`` (approximate) has one of its own, derived from
+        the exact one and ``epsilon``, which ``epsilon == 0`` keeps unchanged.
+        The one home of the database fingerprint: the facade, the file
+        format and the cache all take it from here.
+        """
         h = hashlib.sha256()
         h.update(np.array([*self.free.shape, self.costs.shape[0], self.straight,
                            self.diagonal], dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(self.free, dtype=np.uint8).tobytes())
         h.update(np.ascontiguousarray(self.costs, dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(self.goals, dtype=np.int64).tobytes())
-        return h.hexdigest()
+        exact = h.hexdigest()
+        if epsilon == 0:
+            return exact
+        return hashlib.sha256(f'{exact};epsilon={float(epsilon)!r}'.encode()).hexdigest()
 
 
 # numpy dtype kinds accepted as numbers: bool, signed and unsigned integers, floats.

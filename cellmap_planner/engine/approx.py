@@ -84,7 +84,6 @@ its element can be non-dominated.  The tests check the bound against the
 exact build on every map they use.
 """
 
-import hashlib
 import heapq
 import math
 import numbers
@@ -103,9 +102,8 @@ except Exception as exc:  # numba missing or broken in this environment
 else:
     IMPORT_ERROR = None
 
-__all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_fingerprint', 'epsilon_ratio',
-           'find_vectors', 'front_ids', 'suggest_epsilon', 'validate_epsilon', 'walk_routes',
-           'warmup']
+__all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_ratio', 'find_vectors', 'front_ids',
+           'suggest_epsilon', 'validate_epsilon', 'walk_routes', 'warmup']
 
 # Exponent of the power-of-two denominator of the rational epsilon (at most).
 _DEN_BITS = 30
@@ -127,17 +125,6 @@ def validate_epsilon(epsilon, method='label_setting'):
         raise InvalidParameter(f'epsilon: an approximate database (epsilon {float(epsilon):g}) '
                                f'needs method label_setting, got {method!r}')
     return float(epsilon)
-
-
-def epsilon_fingerprint(fingerprint, epsilon):
-    """
-    Return the fingerprint of a database built with ``epsilon`` from inputs of ``fingerprint``.
-
-    ``epsilon == 0`` (exact) keeps the inputs' fingerprint unchanged.
-    """
-    if epsilon == 0:
-        return fingerprint
-    return hashlib.sha256(f'{fingerprint};epsilon={float(epsilon)!r}'.encode()).hexdigest()
 
 
 def epsilon_ratio(graph, epsilon):

@@ -44,7 +44,7 @@ class DatabaseBuilder:
 
     ``kernel`` (``'numba'`` or ``'numpy'``) may change between builds (the
     warm-up switches it to numba once the kernels are compiled).  ``cache``
-    is a :class:`~cellmap_planner.db_cache.DatabaseCache` or None;
+    is a :class:`~cellmap_planner.store.db_cache.DatabaseCache` or None;
     ``threads`` the threads a build may use; ``epsilon`` > 0 builds
     approximate databases (see :func:`~cellmap_planner.database.build_database`).
     """

@@ -25,8 +25,9 @@ import os
 import re
 import time
 
-from .database import ParetoDatabase
-from .errors import DatabaseFileError, DatabaseTooLarge, InvalidParameter
+from .storage import is_temp_name
+from ..database import ParetoDatabase
+from ..errors import DatabaseFileError, DatabaseTooLarge, InvalidParameter
 
 __all__ = ['CacheLookup', 'CacheStore', 'DatabaseCache', 'TEMP_MAX_AGE', 'cache_file_name',
            'estimate_file_bytes']
@@ -34,8 +35,6 @@ __all__ = ['CacheLookup', 'CacheStore', 'DatabaseCache', 'TEMP_MAX_AGE', 'cache_
 _PREFIX = 'pareto-'
 _SUFFIX = '.npz'
 _NAME = re.compile(r'^pareto-([0-9a-f]{64})\.npz$')
-# What ParetoDatabase.save names its temporary file before the rename.
-_TEMP = re.compile(r'^\.tmp-.*\.npz$')
 #: Seconds after which a temporary file is taken for the leftover of a crashed save.
 TEMP_MAX_AGE = 600.0
 # Bytes added to the array sizes when a file size is estimated: zip and .npy headers
@@ -237,7 +236,7 @@ class DatabaseCache:
         except OSError:
             return out
         for name in names:
-            if not (_NAME.match(name) or _TEMP.match(name)):
+            if not (_NAME.match(name) or is_temp_name(name)):
                 continue
             path = os.path.join(self.directory, name)
             try:
@@ -264,7 +263,7 @@ class DatabaseCache:
         now = time.time()
         entries = []
         for path, size, mtime in self.entries():
-            if _TEMP.match(os.path.basename(path)) and now - mtime > TEMP_MAX_AGE:
+            if is_temp_name(os.path.basename(path)) and now - mtime > TEMP_MAX_AGE:
                 if self._remove(path):
                     removed.append(path)
                 continue
@@ -273,7 +272,7 @@ class DatabaseCache:
         for path, size, _ in entries:
             if total + reserve <= self.max_bytes:
                 break
-            if path == keep or _TEMP.match(os.path.basename(path)):
+            if path == keep or is_temp_name(os.path.basename(path)):
                 continue        # a save in progress is not ours to remove
             if self._remove(path):
                 removed.append(path)

@@ -23,14 +23,14 @@ import tempfile
 
 import numpy as np
 
-from .engine import METHODS
-from .engine.approx import epsilon_fingerprint, GOAL_MOVE
-from .engine.common import lex_less
-from .errors import CorruptDatabase, DatabaseFileError, PlannerError, StaleDatabase
-from .grid import Problem, validate_problem
+from ..engine import METHODS
+from ..engine.approx import GOAL_MOVE
+from ..engine.common import lex_less
+from ..errors import CorruptDatabase, DatabaseFileError, PlannerError, StaleDatabase
+from ..grid import Problem, validate_problem
 
-__all__ = ['FORMAT_VERSION', 'StoredDatabase', 'file_digest', 'read_database',
-           'write_database']
+__all__ = ['FORMAT_VERSION', 'StoredDatabase', 'TEMP_PREFIX', 'TEMP_SUFFIX', 'file_digest',
+           'is_temp_name', 'read_database', 'write_database']
 
 #: Version of the file layout this module writes and reads.
 FORMAT_VERSION = 1
@@ -38,6 +38,16 @@ _FILE_KEYS = ('format', 'fingerprint', 'free', 'costs', 'goals', 'steps', 'offse
               'columns', 'method', 'build_seconds')
 # The extra keys of an approximate database.
 _APPROX_KEYS = ('epsilon', 'visible', 'moves')
+#: Name of the temporary file a save writes next to its target before the rename:
+#: ``TEMP_PREFIX + <random> + TEMP_SUFFIX`` (:func:`is_temp_name`).
+TEMP_PREFIX = '.tmp-'
+TEMP_SUFFIX = '.npz'
+
+
+def is_temp_name(name):
+    """Return True when the file name ``name`` is that of a save's temporary file."""
+    return (len(name) >= len(TEMP_PREFIX) + len(TEMP_SUFFIX) and name.startswith(TEMP_PREFIX)
+            and name.endswith(TEMP_SUFFIX))
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +73,7 @@ def write_database(path, problem, offsets, columns, *, method, build_seconds, ep
     fingerprint, and a digest of its arrays; with ``epsilon > 0`` also
     ``epsilon``, ``visible`` and ``moves``.
     """
-    fingerprint = epsilon_fingerprint(problem.fingerprint(), epsilon)
+    fingerprint = problem.fingerprint(epsilon)
     arrays = {
         'format': np.array(FORMAT_VERSION), 'fingerprint': np.array(fingerprint),
         'free': problem.free, 'costs': problem.costs, 'goals': problem.goals,
@@ -78,7 +88,7 @@ def write_database(path, problem, offsets, columns, *, method, build_seconds, ep
     np.savez(buf, digest=np.array(file_digest(arrays)), **arrays)
     folder = os.path.dirname(os.path.abspath(path))
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix='.tmp-', suffix='.npz')
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=TEMP_PREFIX, suffix=TEMP_SUFFIX)
     except OSError as exc:
         raise DatabaseFileError(f'{path}: cannot write the database ({exc})') from None
     try:
@@ -142,7 +152,7 @@ def read_database(path, fingerprint=None):
     except (PlannerError, ValueError, TypeError, IndexError) as exc:
         raise CorruptDatabase(f'{path}: invalid inputs stored ({exc})') from None
     epsilon = _stored_epsilon(path, data)
-    if epsilon_fingerprint(problem.fingerprint(), epsilon) != stored:
+    if problem.fingerprint(epsilon) != stored:
         raise CorruptDatabase(f'{path}: the stored inputs do not match their fingerprint')
     offsets, columns = data['offsets'], data['columns']
     method, seconds = data['method'], data['build_seconds']

@@ -1189,7 +1189,7 @@ def _craft(arrays, key, how):
 @fuzz(250)
 @given(st.data())
 def test_crafted_files_are_refused_or_harmless(data):
-    from cellmap_planner.storage import file_digest as _digest  # the format's checksum
+    from cellmap_planner.store.storage import file_digest as _digest  # the format's checksum
     db, good = _saved_database()
     with np.load(io.BytesIO(good)) as archive:
         arrays = {k: archive[k] for k in archive.files if k != 'digest'}
@@ -1445,7 +1445,7 @@ def test_regression_save_load_path_errors(case, tmp_path):
                                     'int8 offsets', 'text build_seconds',
                                     'array build_seconds'])
 def test_regression_crafted_file_with_odd_dtypes(change, tmp_path):
-    from cellmap_planner.storage import file_digest as _digest
+    from cellmap_planner.store.storage import file_digest as _digest
     _, good = _saved_database()
     with np.load(io.BytesIO(good)) as archive:
         arrays = {k: archive[k] for k in archive.files if k != 'digest'}

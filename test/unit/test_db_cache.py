@@ -1,5 +1,5 @@
 """
-The database cache (cellmap_planner.db_cache): naming, checks, eviction, bound.
+The database cache (cellmap_planner.store.db_cache): naming, checks, eviction, bound.
 
 No ROS here: the cache is part of the core.  Every database read back is
 compared array by array with the one saved; every damaged file must be
@@ -11,10 +11,11 @@ import os
 import shutil
 
 from cellmap_planner import build_database
-from cellmap_planner.db_cache import (cache_file_name, DatabaseCache, estimate_file_bytes,
-                                      TEMP_MAX_AGE)
 from cellmap_planner.errors import (CorruptDatabase, DatabaseFileError, DatabaseTooLarge,
                                     InvalidParameter, StaleDatabase)
+from cellmap_planner.store.db_cache import (cache_file_name, DatabaseCache, estimate_file_bytes,
+                                            TEMP_MAX_AGE)
+from cellmap_planner.store.storage import is_temp_name, TEMP_PREFIX, TEMP_SUFFIX
 import numpy as np
 import pytest
 
@@ -183,7 +184,7 @@ def test_unwritable_target_raises_a_typed_error(tmp_path):
     os.mkdir(cache.path(db.fingerprint))     # a directory where the file should go
     with pytest.raises(DatabaseFileError, match='cannot save'):
         cache.store(db)
-    assert [n for n in os.listdir(tmp_path) if n.startswith('.tmp-')] == []
+    assert [n for n in os.listdir(tmp_path) if is_temp_name(n)] == []
 
 
 # --------------------------------------------------------------------------- the bound
@@ -241,9 +242,12 @@ def test_the_bound_holds_after_every_operation(tmp_path):
 
 def test_temporary_files_count_and_old_ones_are_removed(tmp_path):
     cache = DatabaseCache(tmp_path, 10 ** 7)
-    fresh = tmp_path / '.tmp-fresh.npz'
-    stale = tmp_path / '.tmp-crashed.npz'
+    # Named as a save names its temporary file (the one rule of store.storage).
+    fresh = tmp_path / f'{TEMP_PREFIX}fresh{TEMP_SUFFIX}'
+    stale = tmp_path / f'{TEMP_PREFIX}crashed{TEMP_SUFFIX}'
     foreign = tmp_path / 'notes.txt'
+    assert is_temp_name(fresh.name) and not is_temp_name(foreign.name)
+    assert not is_temp_name(TEMP_PREFIX[:-1] + TEMP_SUFFIX)
     for p in (fresh, stale, foreign):
         p.write_bytes(b'x' * 1000)
     set_mtime(stale, os.path.getmtime(fresh) - TEMP_MAX_AGE - 60)

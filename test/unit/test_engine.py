@@ -251,7 +251,7 @@ def test_query_answers_are_fresh_and_read_only():
 
 
 def test_storage_reads_what_the_facade_writes(tmp_path):
-    from cellmap_planner import storage
+    from cellmap_planner.store import storage
     db = build_database(np.ones((4, 4), bool), np.arange(16).reshape(4, 4) % 5, [(0, 0)])
     db.save(tmp_path / 'db.npz')
     stored = storage.read_database(tmp_path / 'db.npz', fingerprint=db.fingerprint)
