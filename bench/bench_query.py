@@ -84,7 +84,7 @@ def _run(python, path, start, repeat, pythonpath, numba_cache):
 def measure(size, seed, repeat, baseline, before_python, tmp):
     """Build one instance, time both packages on it; print the table, return True if same."""
     from cellmap_planner import build_database
-    from cellmap_planner.compiled import warmup
+    from cellmap_planner.engine.compiled import warmup
     from cellmap_planner.io.robot_maps import warehouse_map
     warmup()  # the build time below is the build, not numba's compilation
     m = warehouse_map((size, size), seed=seed)

@@ -8,10 +8,11 @@ so ``data[row * width + col]`` is the cell at ``(row, col)`` and its centre in
 the grid frame is ``origin + (index + 0.5) * resolution`` (the convention of
 Nav2's ``costmap_2d``).
 
-A cell of an occupancy grid (-1 unknown, 0..100) is free when its value is
-known and below the occupied threshold (:func:`occupancy_to_free`).  Where
-a grid lies in the world (a yawed origin) is :mod:`cellmap_planner.geometry`,
-built on the two un-rotated primitives here.
+The values of an occupancy grid (-1 unknown, 0..100) and of a Nav2 costmap
+are named here; what they mean for paths (free cells, costs) is
+:mod:`cellmap_planner.grid_values`.  Where a grid lies in the world (a
+yawed origin) is :mod:`cellmap_planner.geometry`, built on the two
+un-rotated primitives here.
 
 The motion model is the paper's: 8-connected, a move may go to any free
 neighbour, a straight move has length ``STRAIGHT`` and a diagonal one
@@ -19,19 +20,16 @@ neighbour, a straight move has length ``STRAIGHT`` and a diagonal one
 """
 
 import math
-import numbers
 
 import numpy as np
-
-from .errors import InvalidParameter
 
 __all__ = [
     'DEFAULT_DIAGONAL', 'DEFAULT_OCCUPIED_THRESHOLD', 'DEFAULT_STRAIGHT', 'DIAGONAL_MOVES',
     'MOTIONS', 'NAV2_COSTMAP_INSCRIBED', 'NAV2_COSTMAP_LETHAL', 'NAV2_FREE_SPACE',
     'NAV2_INSCRIBED_INFLATED_OBSTACLE', 'NAV2_LETHAL_OBSTACLE', 'NAV2_NO_INFORMATION',
     'OCCUPANCY_FREE', 'OCCUPANCY_OCCUPIED', 'OCCUPANCY_UNKNOWN',
-    'cell_to_world', 'flat_index', 'label_dtype', 'motion_steps',
-    'occupancy_to_free', 'step_length', 'unflat_index', 'world_to_cell',
+    'cell_to_world', 'flat_index', 'label_dtype', 'motion_steps', 'step_length',
+    'unflat_index', 'world_to_cell',
 ]
 
 #: Length of a straight (horizontal or vertical) move, in tenths of a cell.
@@ -60,52 +58,6 @@ NAV2_NO_INFORMATION = 255
 #: table): 100 lethal, 99 inscribed, 1..98 inflation, 0 free, -1 unknown.
 NAV2_COSTMAP_LETHAL = 100
 NAV2_COSTMAP_INSCRIBED = 99
-
-
-def occupancy_to_free(data, occupied_threshold=DEFAULT_OCCUPIED_THRESHOLD,
-                      allow_unknown=False):
-    """
-    Return the cells of an occupancy grid a path may use: bool, the shape of ``data``.
-
-    The one occupancy -> free rule of the package.  A known cell is free when
-    ``0 <= value < occupied_threshold``; an unknown cell (-1) is free only
-    with ``allow_unknown``.  ``occupied_threshold`` is any finite real number
-    on the scale of the values (percent): an integer ``t`` makes ``t..100``
-    obstacles, a fraction acts as the next integer up (64.5 as 65), 0 or less
-    makes every known cell an obstacle and more than 100 none.  The node's
-    ``occupied_threshold`` parameter is an integer 1..100 (its descriptor
-    checks that); the CLI and :meth:`GridMap.free` take any number.
-
-    Parameters
-    ----------
-    data : array_like of int
-        Occupancy values, -1 or 0..100 (not checked here: decoders check them).
-    occupied_threshold : int or float
-        Values at or above it are obstacles.
-    allow_unknown : bool
-        Let paths use unknown (-1) cells.
-
-    Raises
-    ------
-    InvalidParameter
-        If ``occupied_threshold`` is not a finite real number (a bool is not).
-
-    """
-    threshold = None
-    if not isinstance(occupied_threshold, (bool, np.bool_)) \
-            and isinstance(occupied_threshold, numbers.Real):
-        try:
-            threshold = float(occupied_threshold)
-        except OverflowError:       # an integer beyond the float range
-            pass
-    if threshold is None or not math.isfinite(threshold):
-        raise InvalidParameter(f'occupied_threshold: expected a finite number (values at or '
-                               f'above it are obstacles), got {occupied_threshold!r}')
-    data = np.asarray(data)
-    free = (data >= OCCUPANCY_FREE) & (data < threshold)
-    if allow_unknown:
-        free |= data == OCCUPANCY_UNKNOWN
-    return free
 
 
 def label_dtype(top):

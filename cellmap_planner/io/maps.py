@@ -46,10 +46,11 @@ from PIL import Image, UnidentifiedImageError
 import yaml
 
 from ..conventions import (DEFAULT_OCCUPIED_THRESHOLD, OCCUPANCY_FREE, OCCUPANCY_OCCUPIED,
-                           occupancy_to_free, OCCUPANCY_UNKNOWN)
+                           OCCUPANCY_UNKNOWN)
 # MapFileError lives in cellmap_planner.errors; importable from here as before.
 from ..errors import InvalidGrid, InvalidParameter, MapFileError
 from ..geometry import GridGeometry
+from ..grid_values import occupancy_to_free
 
 __all__ = [
     'GridMap', 'MOVINGAI_BLOCKED', 'MOVINGAI_PASSABLE', 'MapFileError', 'MapYaml',
@@ -148,7 +149,7 @@ class GridMap:
         """
         Return the cells a path may use, a bool array (H, W).
 
-        :func:`cellmap_planner.conventions.occupancy_to_free`: a known cell
+        :func:`cellmap_planner.grid_values.occupancy_to_free`: a known cell
         is free when ``0 <= value < occupied_threshold`` (any finite number;
         Nav2's default ``occupied_thresh`` 0.65 is 65 here); an unknown cell
         (-1) is free only with ``allow_unknown``.

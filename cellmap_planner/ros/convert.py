@@ -7,7 +7,9 @@ Everything that goes into the core passes here: an ``nav_msgs/OccupancyGrid``
 becomes a :class:`Grid` (its geometry and its int8 cells), a pose becomes a
 cell; everything the core answers goes out here as message objects: routes
 become ``nav_msgs/Path``, the front a labelled ``std_msgs/Float64MultiArray``,
-the Pareto set an ``OccupancyGrid``.  :mod:`cellmap_planner.ros.fast_cdr`
+the Pareto set an ``OccupancyGrid``.  The layout and the texts of an answer
+are :mod:`cellmap_planner.answer` (ROS-free, what clients read answers
+with); the messages are built here.  :mod:`cellmap_planner.ros.fast_cdr`
 writes the two large answers (paths and markers) as CDR bytes instead, and
 checks at start-up that its bytes are the ones rclpy would send for the
 messages built here.
@@ -15,9 +17,10 @@ messages built here.
 Conventions: where a grid lies, cell centres and headings are
 :class:`cellmap_planner.geometry.GridGeometry` (a grid whose origin is rotated
 about z, a map_server ``origin`` with a yaw, is handled; an origin tilted out
-of the plane, roll or pitch, is refused); which cells are free is
-:func:`cellmap_planner.conventions.occupancy_to_free`; the errors of a bad
-start or goal are :data:`cellmap_planner.errors.ROLE_ERRORS`.
+of the plane, roll or pitch, is refused); what grid values mean
+(free cells, costs) is :mod:`cellmap_planner.grid_values`, applied by the
+planning service; the errors of a bad start or goal are
+:data:`cellmap_planner.errors.ROLE_ERRORS`.
 
 Every bad input raises a typed error from :mod:`cellmap_planner.errors`
 whose message names the argument and the offending values.
@@ -35,38 +38,23 @@ import numpy as np
 from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..conventions import (OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, occupancy_to_free,
-                           OCCUPANCY_UNKNOWN)
+from ..answer import front_layout, route_label
+from ..conventions import OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, OCCUPANCY_UNKNOWN
 from ..errors import (FrameMismatch, GoalOccupied, GridTooLarge, InvalidGoal, InvalidGrid,
-                      InvalidParameter, NAV2_TF_ERROR, NotReady, RequestDropped, ROLE_ERRORS)
+                      InvalidParameter, ROLE_ERRORS)
 from ..geometry import (GridGeometry, normalize_yaw, quaternion_of_yaw, yaw_of_quaternion)
-from ..service import exact_decimal
 
 __all__ = [
-    'DEFAULT_MAX_CELLS', 'FRONT_ROWS_LABEL', 'FrameMismatch', 'Grid', 'GridGeometry',
-    'GridTooLarge', 'MarkerPart', 'NotReady', 'RequestDropped', 'TF_ERROR',
-    'clear_markers', 'cost_layer', 'count_text', 'coverage_to_grid', 'database_tag',
-    'decode_front',
-    'decode_grid', 'diagnostic_array', 'encode_grid', 'front_columns', 'front_to_array',
-    'goal_cells', 'grid_from_array', 'marker_parts', 'marker_scales', 'occupancy_to_free',
-    'parse_database_tag', 'path_to_cells', 'pose_to_cell', 'quaternion_to_yaw',
-    'route_markers', 'route_to_path', 'stamp_or_zero', 'yaw_to_quaternion',
+    'DEFAULT_MAX_CELLS', 'Grid', 'MarkerPart', 'clear_markers', 'coverage_to_grid',
+    'decode_grid', 'diagnostic_array', 'encode_grid', 'front_to_array', 'goal_cells',
+    'grid_from_array', 'marker_parts', 'marker_scales', 'path_to_cells', 'pose_to_cell',
+    'quaternion_to_yaw', 'route_markers', 'route_to_path', 'stamp_or_zero',
+    'yaw_to_quaternion',
 ]
 
 #: Default limit on ``width * height`` of a received grid (checked before anything is
 #: allocated): 4096 x 4096 cells.
 DEFAULT_MAX_CELLS = 4096 * 4096
-#: ``nav2_msgs/action/ComputePathToPose`` result code for a transform failure (the code of
-#: :class:`FrameMismatch`; kept here for one release, see :mod:`cellmap_planner.errors`).
-TF_ERROR = NAV2_TF_ERROR
-#: Label of the first (row) dimension of the ``pareto_front`` array.
-FRONT_ROWS_LABEL = 'routes'
-_TAG_DATABASE = 'database'
-_TAG_GENERATION = 'generation'
-
-# FrameMismatch, GridTooLarge, NotReady, RequestDropped (cellmap_planner.errors),
-# GridGeometry (cellmap_planner.geometry) and occupancy_to_free (cellmap_planner.conventions)
-# are imported from here by older code: re-exported for one release.
 
 
 # --------------------------------------------------------------------------- geometry
@@ -233,28 +221,6 @@ def encode_grid(data, geometry, stamp=None):
     return msg
 
 
-# --------------------------------------------------------------------------- grids -> core
-
-def cost_layer(data, allow_unknown=False, unknown_cost=100):
-    """
-    Turn a cost grid (int (H, W) of -1/0..100) into one terrain cost layer.
-
-    Returns ``(costs, blocked)``: ``costs`` int64 (H, W), the value of each
-    known cell and ``unknown_cost`` on unknown ones; ``blocked`` bool (H, W),
-    the unknown cells when ``allow_unknown`` is false (an unknown cost makes a
-    cell an obstacle, as an unknown map cell does), else nothing.
-    """
-    if isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, np.integer)) \
-            or not 0 <= unknown_cost <= 100:
-        raise InvalidParameter(f'unknown_cost: expected an integer in 0..100, got '
-                               f'{unknown_cost!r}')
-    data = np.asarray(data)
-    unknown = data == OCCUPANCY_UNKNOWN
-    costs = np.where(unknown, int(unknown_cost), data).astype(np.int64)
-    blocked = unknown if not allow_unknown else np.zeros(data.shape, dtype=bool)
-    return costs, blocked
-
-
 # --------------------------------------------------------------------------- poses -> cells
 
 def _check_frame(frame_id, geometry, name):
@@ -414,70 +380,23 @@ def path_to_cells(path, geometry):
     return np.array(cells, dtype=np.int64).reshape(-1, 2)
 
 
-def front_columns(num_costs):
-    """Return the column names of a ``pareto_front`` array with ``num_costs`` cost layers."""
-    return ['length_m'] + [f'cost_{k + 1}' for k in range(num_costs)] + ['path_count']
-
-
-def front_to_array(front, counts, straight, resolution, num_costs=None):
+def front_to_array(front, counts, straight, resolution, tag=None, num_costs=None):
     """
-    Return a front as a ``std_msgs/Float64MultiArray``, one row per route.
+    Return a front as the ``pareto_front`` answer, a ``std_msgs/Float64MultiArray``.
 
-    Columns: ``length_m`` (``f1 / straight * resolution``: the path length in
-    metres with a straight move one cell long), ``cost_1 .. cost_K`` and
-    ``path_count``.  ``layout.dim[0]`` is labelled ``routes``,
-    ``layout.dim[1]`` with the column names joined by commas.  Counts above
-    2**53 are rounded by float64 (the text markers carry them exactly).
-    ``counts`` None (an approximate database counts no paths) fills
-    ``path_count`` with NaN.  ``num_costs`` gives K for an empty front of
-    unknown width.
+    The layout (one row per route: ``length_m``, ``cost_1 .. cost_K``,
+    ``path_count``; labelled dimensions; with ``tag`` the inputs and the
+    exact counts) is :func:`cellmap_planner.answer.front_layout`'s, whose
+    arguments these are; :func:`cellmap_planner.answer.decode_front` reads
+    it back.
     """
-    front = np.asarray(front, dtype=np.int64)
-    if front.ndim != 2:
-        raise InvalidParameter(f'front: expected an array (m, 1 + K), got shape {front.shape}')
-    if counts is None:
-        counts = [math.nan] * len(front)
-    if len(front) != len(counts):
-        raise InvalidParameter(f'counts: {len(counts)} counts for a front of {len(front)} rows')
-    k = front.shape[1] - 1 if front.shape[1] > 0 else (num_costs or 0)
-    columns = front_columns(k)
-    rows = len(front)
-    table = np.empty((rows, len(columns)), dtype=np.float64)
-    if rows:
-        table[:, 0] = front[:, 0] / float(straight) * float(resolution)
-        table[:, 1:1 + k] = front[:, 1:]
-        table[:, -1] = [float(c) for c in counts]
+    layout = front_layout(front, counts, straight, resolution, tag, num_costs)
     msg = Float64MultiArray()
-    msg.layout.dim = [
-        MultiArrayDimension(label=FRONT_ROWS_LABEL, size=rows, stride=rows * len(columns)),
-        MultiArrayDimension(label=','.join(columns), size=len(columns), stride=len(columns)),
-    ]
+    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
+                      for label, size, stride in layout.dims]
     msg.layout.data_offset = 0
-    msg.data = array.array('d', table.tobytes())
+    msg.data = array.array('d', layout.table.tobytes())
     return msg
-
-
-def decode_front(msg):
-    """
-    Read a ``pareto_front`` array back: ``(columns, table)``.
-
-    ``columns`` is the list of column names, ``table`` a float64 array
-    (rows, columns).  Raises ``InvalidParameter`` for a layout other than the
-    one :func:`front_to_array` writes.
-    """
-    dims = msg.layout.dim
-    # The node adds dimensions of size 1 after the columns (inputs, exact counts).
-    if len(dims) < 2 or dims[0].label != FRONT_ROWS_LABEL \
-            or any(int(d.size) != 1 for d in dims[2:]):
-        raise InvalidParameter('pareto_front: expected two layout dimensions, the first '
-                               f"labelled '{FRONT_ROWS_LABEL}' (and more of size 1)")
-    rows, cols = int(dims[0].size), int(dims[1].size)
-    columns = dims[1].label.split(',')
-    if len(columns) != cols or len(msg.data) != msg.layout.data_offset + rows * cols:
-        raise InvalidParameter(f'pareto_front: layout {rows} x {cols} does not match '
-                               f'{len(columns)} column names and {len(msg.data)} values')
-    table = np.asarray(msg.data, dtype=np.float64)[msg.layout.data_offset:]
-    return columns, table.reshape(rows, cols)
 
 
 def _front_colour(i, m):
@@ -487,41 +406,12 @@ def _front_colour(i, m):
                      b=float(max(0.0, 1.0 - 2.0 * t)), a=1.0)
 
 
-def database_tag(fingerprint, generation):
-    """
-    Return the text naming the database an answer comes from.
-
-    ``'database <fingerprint> generation <n>'``: the fingerprint of the
-    database (:attr:`ParetoDatabase.fingerprint`) and the node's input
-    generation it served.  The node writes it into the DELETEALL marker that
-    opens every ``pareto_markers`` answer (RViz ignores the text of a
-    DELETEALL marker), so that a client can tell which database answered.
-    """
-    return f'{_TAG_DATABASE} {fingerprint} {_TAG_GENERATION} {int(generation)}'
-
-
-def parse_database_tag(markers):
-    """
-    Return ``(fingerprint, generation)`` of a ``pareto_markers`` answer, or None.
-
-    None when the answer names no database (an empty answer to a request that
-    no database could serve: no map, a full queue...).
-    """
-    if not markers.markers:
-        return None
-    # The node appends the stamps of the answer's inputs after these four words.
-    words = markers.markers[0].text.split()
-    if len(words) < 4 or words[0] != _TAG_DATABASE or words[2] != _TAG_GENERATION \
-            or not words[3].isdigit():
-        return None
-    return words[1], int(words[3])
-
-
 def clear_markers(frame_id, stamp=None, database=''):
     """
     Return a MarkerArray holding one DELETEALL marker (an empty answer).
 
-    ``database`` (a :func:`database_tag`, or '') becomes the marker's text.
+    ``database`` (the answer's tag, :func:`cellmap_planner.answer.answer_tag`, or '')
+    becomes the marker's text.
     """
     clear = Marker()
     clear.header.frame_id = frame_id
@@ -569,26 +459,9 @@ def marker_parts(routes, front, counts, geometry, straight):
         if len(xs) == 1:
             xs, ys = xs * 2, ys * 2
         c = _front_colour(i, m)
-        vec = [int(v) for v in front[i]]
-        length = vec[0] / float(straight) * geometry.resolution
-        costs = ', '.join(str(v) for v in vec[1:])
-        paths = '' if counts is None else f', {count_text(counts[i])} paths'
-        yield MarkerPart(i, xs, ys, (c.r, c.g, c.b, c.a),
-                         f'#{i}: {length:.2f} m, cost {costs}{paths}')
-
-
-def count_text(count, digits=60):
-    """
-    Return a path count as a marker shows it: exact up to ``digits`` digits, else ``1.234e108``.
-
-    The exact value of every count is in the ``pareto_front`` answer; a label
-    of thousands of digits would only hide the picture (and ``str()`` refuses
-    ints of more than 4300 digits).
-    """
-    text = exact_decimal(count)
-    if len(text) <= digits:
-        return text
-    return f'{text[0]}.{text[1:4]}e{len(text) - 1}'
+        label = route_label(i, front[i], straight, geometry.resolution,
+                            None if counts is None else counts[i])
+        yield MarkerPart(i, xs, ys, (c.r, c.g, c.b, c.a), label)
 
 
 def marker_scales(geometry):
@@ -602,7 +475,7 @@ def route_markers(routes, front, counts, geometry, straight, stamp=None, ns='par
     Return the routes of an answer as one ``visualization_msgs/MarkerArray``.
 
     The first marker deletes whatever the previous answer showed (DELETEALL)
-    and carries ``database`` (a :func:`database_tag`) as its text; then, per
+    and carries ``database`` (the answer's tag) as its text; then, per
     route ``i`` in front order, a LINE_STRIP (``ns + '_routes'``, id ``i``)
     through the cell centres, coloured from blue (shortest) to red (the far
     end of the front), and a TEXT_VIEW_FACING marker (``ns + '_labels'``, id

@@ -15,6 +15,8 @@ demo world's map and cost when the answer's grid has the demo world's
 geometry (a node run with ``map_yaml: demo``), else only the routes and the
 Pareto set.  Path counts are printed exactly (the decimal counts the node
 publishes in the ``pareto_front`` layout), however many digits they have.
+The answer is read with :mod:`cellmap_planner.answer`, as any client can,
+without importing the node.
 """
 
 import argparse
@@ -35,8 +37,8 @@ from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .convert import decode_front, decode_grid, path_to_cells
-from .node import front_exact_counts
+from .convert import decode_grid, path_to_cells
+from ..answer import decode_front, front_exact_counts
 
 __all__ = ['DemoClient', 'main']
 

@@ -36,8 +36,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .convert import (database_tag, GridGeometry, marker_parts, marker_scales, route_markers,
-                      route_to_path, stamp_or_zero)
+from .convert import marker_parts, marker_scales, route_markers, route_to_path, stamp_or_zero
+from ..answer import database_tag
+from ..geometry import GridGeometry
 
 __all__ = ['Writers', 'cdr_difference', 'serialize_markers', 'serialize_path', 'verify']
 

@@ -42,28 +42,14 @@ or wait (``request_timeout``, ``get_plan_timeout``, ``max_queued_requests``)
 and fail with Nav2's code; ``map_yaml: ''`` (the default) waits for the
 map topic, the demo world is opt-in (``map_yaml: demo``).
 
-What an answer carries (documented for clients):
-
-* ``pareto_front``: ``layout.dim[0]`` is ``routes``, ``dim[1]`` the column
-  names (``length_m,cost_1[,cost_2...],path_count``); ``path_count`` is a
-  float64, ``inf`` beyond its range; two more dimensions of size 1 follow:
-  ``dim[2].label`` is ``'inputs '`` + the answer's tag (below) and
-  ``dim[3].label`` is ``'path_count_exact '`` + the exact number of optimal
-  paths of each route as decimal digits, comma separated (an approximate
-  database, ``epsilon`` > 0, counts no paths: ``path_count`` is NaN and this
-  dimension is left out);
-* the tag ``database <fingerprint> generation <n> map <stamp> <layer>
-  <stamp>... goal <stamp>`` names the database and the stamps (``sec.nanosec``)
-  of the map, cost and goal messages it was computed from; it is the text
-  of the DELETEALL marker that opens every ``pareto_markers`` answer
-  (:func:`~cellmap_planner.ros.convert.parse_database_tag`,
-  :func:`~cellmap_planner.service.parse_inputs`) and the ``answers_from``
-  value on ``diagnostics``; each route's label marker holds its exact count
-  (``1.234e108`` beyond 60 digits);
-* an empty answer (a failure) is a ``pareto_front`` with no rows, no
-  ``pareto_paths``, a ``pareto_markers`` holding only the DELETEALL marker
-  and an all-zero ``pareto_set``; the failure is one log line and a WARN or
-  ERROR status on ``diagnostics`` with its Nav2 error code.
+What an answer carries (the front array and its labels, the tag naming the
+database and the stamps of its inputs, the exact counts) is documented, written
+and read back by :mod:`cellmap_planner.answer`: clients read answers with it
+without importing this module.  An empty answer (a failure) is a
+``pareto_front`` with no rows, no ``pareto_paths``, a ``pareto_markers``
+holding only the DELETEALL marker and an all-zero ``pareto_set``; the
+failure is one log line and a WARN or ERROR status on ``diagnostics`` with
+its Nav2 error code.
 
 Each field of an answer is converted on its own: one that cannot be
 converted is reported and the others are published.  Paths and markers go
@@ -73,7 +59,8 @@ objects of thousands of poses would cost 20 times more); at *configure*
 serialisation, and on any difference the node logs a warning and publishes
 message objects instead (``diagnostics``: ``answer_writer``).
 
-Threads: callbacks run in a pool of three threads (inputs; requests, which
+Threads: callbacks run in a pool of three threads
+(:class:`~cellmap_planner.ros.executor.CallbackPool`: inputs; requests, which
 are only handed over; get_plan, which waits); answers are computed and
 published by a thread of the node's own; builds run in the service's
 :class:`~cellmap_planner.service.BuildWorker` (compute only); the numba
@@ -86,7 +73,6 @@ are destroyed.  SIGINT/SIGTERM stop the node within about a second at any
 moment.
 """
 
-from concurrent.futures import ThreadPoolExecutor, wait as wait_futures
 import faulthandler
 from functools import partial
 import math
@@ -107,35 +93,31 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import (Executor, ExternalShutdownException, ShutdownException,
-                             TimeoutException)
+from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.logging import LoggingSeverity
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import uninstall_signal_handlers
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from . import params
-from .convert import (clear_markers, cost_layer, coverage_to_grid, database_tag, decode_grid,
-                      diagnostic_array, front_to_array, goal_cells, grid_from_array,
-                      pose_to_cell, route_markers, route_to_path)
+from .convert import (clear_markers, coverage_to_grid, decode_grid, diagnostic_array,
+                      front_to_array, goal_cells, grid_from_array, pose_to_cell, route_markers,
+                      route_to_path)
+from .executor import CallbackPool, fix_mmap_threshold
 from .fast_cdr import Writers
-from ..conventions import occupancy_to_free
+from ..answer import answer_tag, Stamp
 from ..errors import (DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, NotReady,
                       PlannerError, PlannerTimedOut)
+from ..grid_values import occupancy_to_free
 from ..selection import select_route
-from ..service import (BuildWorker, DatabaseBuilder, exact_decimal, exact_int, Goal, GridInput,
-                       GridRules, inputs_text, KernelWarmup, nav2_costmap_layer,
-                       PlanningService, Request, saturating_float, ServiceConfig, Stamp)
+from ..service import (BuildWorker, DatabaseBuilder, Goal, GridInput, KernelWarmup,
+                       PlanningService, Request, ServiceConfig)
 
-__all__ = ['CallbackPool', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL',
-           'HEAP_MMAP_THRESHOLD', 'MAP_QOS', 'NODE_NAME', 'PARAMETERS', 'PlannerNode',
-           'fix_mmap_threshold', 'front_exact_counts', 'front_inputs', 'main']
+__all__ = ['MAP_QOS', 'NODE_NAME', 'PlannerNode', 'main']
 
 NODE_NAME = 'cellmap_planner'
-#: Re-exported from :mod:`cellmap_planner.ros.params` (the old home).
-PARAMETERS = params.PARAMETERS
 DEMO_MAP = params.DEMO_MAP
 #: QoS of map-like topics, as map_server and Nav2's costmap publisher use.
 MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -150,9 +132,6 @@ _ANSWER_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 _SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 _STATUS_NAME = 'cellmap_planner: database'
-#: Labels of the two size-1 dimensions that follow the columns of ``pareto_front``.
-FRONT_INPUTS_LABEL = 'inputs'
-FRONT_EXACT_COUNTS_LABEL = 'path_count_exact'
 # Seconds the node's own threads and the callback pool get at shutdown.
 _JOIN_SECONDS = 0.5
 # Python packages behind optional features, with what installs them.
@@ -185,61 +164,6 @@ class _Call:
         self.service = service
         self.done = threading.Event() if service else None
         self.outcome = None
-
-
-class CallbackPool(Executor):
-    """
-    Run callbacks in a pool of threads that :meth:`join` waits for.
-
-    What rclpy's MultiThreadedExecutor does, with one difference: in rclpy
-    7 its ``shutdown()`` does not wait for the callbacks it started and
-    never stops its pool, so a callback (and the message take or service
-    response around it) could still run while the node is destroyed.
-    Exceptions of callbacks are printed, never raised into the spin loop.
-    """
-
-    def __init__(self, num_threads=3, *, context=None):
-        super().__init__(context=context)
-        self._pool = ThreadPoolExecutor(num_threads, thread_name_prefix='cellmap_planner_cb')
-        self._running = set()
-        self._running_lock = threading.Lock()
-
-    def spin_once(self, timeout_sec=None):
-        """Wait up to ``timeout_sec`` for one ready callback and start it in the pool."""
-        try:
-            handler, _, _ = self.wait_for_ready_callbacks(timeout_sec=timeout_sec)
-        except (ExternalShutdownException, ShutdownException, TimeoutException):
-            return
-        except Exception:
-            # A signal shut the context down under the wait (rclpy then fails to create its
-            # timeout timer): that is a stop, not an error.
-            if self.context.ok():
-                raise
-            return
-        future = self._pool.submit(self._run, handler)
-        with self._running_lock:
-            self._running.add(future)
-        future.add_done_callback(self._forget)
-
-    @staticmethod
-    def _run(handler):
-        handler()
-        if handler.done() and handler.exception() is not None:
-            exc = handler.exception()
-            traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
-
-    def _forget(self, future):
-        with self._running_lock:
-            self._running.discard(future)
-
-    def join(self, timeout):
-        """Wait up to ``timeout`` seconds for running callbacks; stop the pool; return True."""
-        with self._running_lock:
-            running = list(self._running)
-        _, late = wait_futures(running, timeout)
-        # Idle threads end at once; a callback still running is not waited for again.
-        self._pool.shutdown(wait=not late, cancel_futures=True)
-        return not late
 
 
 class PlannerNode(LifecycleNode):
@@ -289,7 +213,7 @@ class PlannerNode(LifecycleNode):
         """Read the parameters, load ``map_yaml``, subscribe and start building."""
         self._configure_error = None
         try:
-            values = {name: self.get_parameter(name).value for name, _, _ in PARAMETERS}
+            values = {name: self.get_parameter(name).value for name, _, _ in params.PARAMETERS}
             self._setup(params.read(values))
         except (PlannerError, ParameterException, NameValidationException) as exc:
             self._configure_error = f'{type(exc).__name__}: {exc}'
@@ -345,16 +269,15 @@ class PlannerNode(LifecycleNode):
     def _setup(self, p):
         self._p = p
         self._selection = p.selection
-        unknown = {'allow_unknown': p.allow_unknown, 'unknown_cost': p.unknown_cost}
-        layer_rules = {'cost_map': partial(nav2_costmap_layer, **unknown)} \
-            if p.cost_format == 'nav2_costmap' else None
-        rules = GridRules(partial(occupancy_to_free, occupied_threshold=p.occupied_threshold,
-                                  allow_unknown=p.allow_unknown),
-                          partial(cost_layer, **unknown), layer_rules)
+        # cost_format is the format of the cost_map topic; extra layers hold terrain costs.
+        formats = {'cost_map': p.cost_format} if 'cost_map' in p.cost_layers else {}
         config = ServiceConfig(cost_layers=p.cost_layers, map_costs=p.cost_source == 'occupancy',
                                max_queued=p.max_queued_requests, max_ready=_REQUEST_QOS.depth,
-                               request_timeout=p.request_timeout, max_cells=p.max_cells)
-        self._service = PlanningService(config, rules, self._deliver, self._on_event)
+                               request_timeout=p.request_timeout, max_cells=p.max_cells,
+                               occupied_threshold=p.occupied_threshold,
+                               allow_unknown=p.allow_unknown, unknown_cost=p.unknown_cost,
+                               cost_formats=formats)
+        self._service = PlanningService(config, self._deliver, self._on_event)
         # The hand-written CDR of paths and markers, checked against rclpy once: on any
         # difference the answers go out as message objects (slower, always right).
         self._writers = Writers.checked()
@@ -424,7 +347,7 @@ class PlannerNode(LifecycleNode):
         """Open the database cache; a cache that cannot be used is reported, not fatal."""
         if not p.database_cache_dir:
             return None
-        from ..db_cache import DatabaseCache
+        from ..store.db_cache import DatabaseCache
         try:
             cache = DatabaseCache(p.database_cache_dir, p.database_cache_max_bytes, 'numpy')
         except PlannerError as exc:
@@ -639,8 +562,8 @@ class PlannerNode(LifecycleNode):
                     traceback.print_exc()
 
     def _tag(self, served):
-        return (database_tag(served.db.fingerprint, served.generation) + ' '
-                + inputs_text(self._service.provenance(served)))
+        return answer_tag(served.db.fingerprint, served.generation,
+                          self._service.provenance(served))
 
     def _render(self, req, served, result):
         """Turn a query into what is published (in the answer thread, without locks)."""
@@ -675,17 +598,8 @@ class PlannerNode(LifecycleNode):
 
         An approximate database (``counts`` None) gives NaN counts and no exact ones.
         """
-        msg = front_to_array(front, None if counts is None else
-                             [saturating_float(c) for c in counts], self._p.straight,
-                             resolution, num_costs=self._service.config.num_costs)
-        msg.layout.dim.append(MultiArrayDimension(
-            label=f'{FRONT_INPUTS_LABEL} {tag}'.rstrip(), size=1, stride=1))
-        if counts is None:
-            return msg
-        msg.layout.dim.append(MultiArrayDimension(
-            label=f"{FRONT_EXACT_COUNTS_LABEL} {','.join(exact_decimal(c) for c in counts)}"
-            .rstrip(), size=1, stride=1))
-        return msg
+        return front_to_array(front, counts, self._p.straight, resolution, tag,
+                              num_costs=self._service.config.num_costs)
 
     def _path_bytes(self, route, geometry, stamp):
         try:
@@ -1000,53 +914,6 @@ class PlannerNode(LifecycleNode):
         """Stop the node's work, then destroy the node."""
         self.stop()
         return super().destroy_node()
-
-
-def front_inputs(msg):
-    """Return the tag of a ``pareto_front`` answer (its inputs), '' when it names none."""
-    for dim in msg.layout.dim[2:]:
-        word, _, rest = dim.label.partition(' ')
-        if word == FRONT_INPUTS_LABEL:
-            return rest
-    return ''
-
-
-def front_exact_counts(msg):
-    """Return the exact path counts (ints) of a ``pareto_front`` answer, or None without them."""
-    for dim in msg.layout.dim[2:]:
-        word, _, rest = dim.label.partition(' ')
-        if word == FRONT_EXACT_COUNTS_LABEL:
-            return [exact_int(v) for v in rest.split(',')] if rest else []
-    return None
-
-
-#: glibc's ``mallopt`` parameter of the mmap threshold (``M_MMAP_THRESHOLD``).
-_M_MMAP_THRESHOLD = -3
-#: Allocations from this size on get pages of their own, returned when freed [bytes].
-HEAP_MMAP_THRESHOLD = 128 * 1024
-
-
-def fix_mmap_threshold(threshold=HEAP_MMAP_THRESHOLD):
-    """
-    Keep glibc's mmap threshold fixed; return True when set (glibc), False elsewhere.
-
-    glibc raises the threshold up to 32 MiB each time a large block is freed,
-    and from then on arrays of a database (built in one thread, freed when
-    the next one serves) come from the heap arenas of several threads, which
-    seldom shrink: measured on a 1000 x 1000 Nav2-like costmap republished
-    every second and answered twice a second (``bench_node.py costmap``, 70
-    s), the node held 650 MB without a fixed threshold and 360 MB with it
-    (as ``MALLOC_MMAP_THRESHOLD_`` would).  A fixed threshold keeps every
-    large array in pages of its own.
-    """
-    if not sys.platform.startswith('linux'):
-        return False
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None)
-        return bool(libc.mallopt(_M_MMAP_THRESHOLD, int(threshold)))
-    except (OSError, AttributeError):     # not glibc (musl has no mallopt)
-        return False
 
 
 def main(args=None):

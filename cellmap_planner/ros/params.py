@@ -14,13 +14,13 @@ import math
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-from .convert import cost_layer, DEFAULT_MAX_CELLS, occupancy_to_free
+from .convert import DEFAULT_MAX_CELLS
 from ..database import available_cores
 from ..engine import METHODS
 from ..engine.approx import validate_epsilon
 from ..errors import InvalidParameter
+from ..grid_values import COST_FORMATS, occupancy_to_free, validate_unknown_cost
 from ..selection import SELECTIONS, validate_selection
-from ..service import COST_FORMATS
 
 __all__ = ['COST_SOURCES', 'DEMO_MAP', 'METHODS', 'PARAMETERS', 'PlannerParams', 'declare',
            'read', 'selection_from', 'selection_text']
@@ -261,7 +261,7 @@ def read(p):
     epsilon = validate_epsilon(p['epsilon'], method)
     # Checked here so that a bad value stops the node at start-up, not at the first map.
     occupancy_to_free(np.zeros((1, 1), dtype=np.int8), p['occupied_threshold'])
-    cost_layer(np.zeros((1, 1), dtype=np.int8), p['allow_unknown'], p['unknown_cost'])
+    validate_unknown_cost(p['unknown_cost'])
     return PlannerParams(
         autostart=bool(p['autostart']),
         map_yaml=p['map_yaml'],

@@ -1,5 +1,5 @@
 """
-The planning service's state machine: what the node knows and decides (issue 11).
+The planning service's state machine: what the node knows and decides.
 
 :class:`PlanningService` owns the state machine of the ROS node, without
 ROS: the latest valid message of each input (the map, each cost layer, the
@@ -45,46 +45,24 @@ import traceback
 
 import numpy as np
 
-from ..conventions import NAV2_COSTMAP_INSCRIBED, NAV2_COSTMAP_LETHAL
+from ..answer import inputs_text, Stamp
+from ..conventions import DEFAULT_OCCUPIED_THRESHOLD
 from ..errors import (BuildCancelled, GridTooLarge, InvalidGoal, InvalidGrid, InvalidParameter,
                       NotReady, NoValidPath, PlannerError, PlannerTimedOut, RequestDropped)
 from ..grid import as_cells
+from ..grid_values import (cost_layer, DEFAULT_UNKNOWN_COST, occupancy_to_free,
+                           validate_cost_format, validate_unknown_cost)
 
 __all__ = [
-    'COST_FORMATS', 'Composition', 'Event', 'GridInput', 'GridRules', 'Goal',
-    'NAV2_COSTMAP_INSCRIBED', 'NAV2_COSTMAP_LETHAL', 'Outcome', 'PlanningService',
-    'Provenance', 'Request', 'Served', 'ServiceConfig', 'ServiceStatus', 'Stamp',
-    'exact_decimal', 'exact_int', 'inputs_text', 'nav2_costmap_layer', 'parse_inputs',
-    'saturating_float',
+    'Composition', 'Event', 'GridInput', 'Goal', 'Outcome', 'PlanningService', 'Provenance',
+    'Request', 'Served', 'ServiceConfig', 'ServiceStatus',
 ]
-
-#: Cost grid formats: ``occupancy`` = terrain cost 0..100 per cell; ``nav2_costmap`` = a Nav2
-#: costmap (lethal and inscribed cells are obstacles, 0..98 the terrain cost).
-COST_FORMATS = ('occupancy', 'nav2_costmap')
 
 _GRID_MIN, _GRID_MAX = -1, 100
 _MAX_GOALS_SHOWN = 4
 
 
 # --------------------------------------------------------------------------- plain data
-
-class Stamp(collections.namedtuple('Stamp', 'sec nanosec')):
-    """The stamp of a message (``builtin_interfaces/Time``): seconds and nanoseconds."""
-
-    __slots__ = ()
-
-    def text(self):
-        """Return ``'<sec>.<nanosec, 9 digits>'``."""
-        return f'{int(self.sec)}.{int(self.nanosec):09d}'
-
-    @classmethod
-    def parse(cls, text):
-        """Return the Stamp of :meth:`text`'s output; raise ValueError for anything else."""
-        sec, dot, nsec = text.partition('.')
-        if not dot or len(nsec) != 9 or not nsec.isdigit() or not sec.lstrip('-').isdigit():
-            raise ValueError(f'not a stamp: {text!r}')
-        return cls(int(sec), int(nsec))
-
 
 _ZERO = Stamp(0, 0)
 
@@ -115,52 +93,6 @@ class GridInput:
         """Return True when ``other`` holds the same cells: same geometry, same values."""
         return (other is not None and self.geometry.same_as(other.geometry)
                 and np.array_equal(self.data, other.data))
-
-
-@dataclass(frozen=True)
-class GridRules:
-    """
-    What grid values mean (the node takes them from its parameters).
-
-    ``free(data)`` returns the cells of a map a path may use (bool (H, W));
-    ``cost(data)`` returns ``(costs, blocked)`` of a cost grid: int64 (H, W)
-    terrain costs and bool (H, W) cells it makes obstacles (unknown ones).
-    ``layers`` maps a cost layer name (``'map'`` for the map's own costs) to
-    a rule of its own (e.g. :func:`nav2_costmap_layer`); the others use
-    ``cost``.  Rules may raise :class:`PlannerError` for values they refuse.
-    """
-
-    free: object
-    cost: object
-    layers: dict = None
-
-    def cost_of(self, name):
-        """Return the cost rule of layer ``name``."""
-        return (self.layers or {}).get(name, self.cost)
-
-
-def nav2_costmap_layer(data, allow_unknown=False, unknown_cost=100):
-    """
-    Turn a Nav2 costmap published as an OccupancyGrid into one terrain cost layer.
-
-    Nav2 translates its costmap for ``nav_msgs/OccupancyGrid`` as 100 =
-    lethal, 99 = inscribed (the robot would touch an obstacle), 1..98 =
-    inflation, 0 = free, -1 = unknown.  Returns ``(costs, blocked)`` like
-    :class:`GridRules` ``cost``: lethal and inscribed cells are obstacles
-    (``blocked``, cost 0), every other known cell costs its value; an
-    unknown cell costs ``unknown_cost`` and is an obstacle unless
-    ``allow_unknown``.
-    """
-    if isinstance(unknown_cost, bool) or not isinstance(unknown_cost, (int, np.integer)) \
-            or not 0 <= unknown_cost <= 100:
-        raise InvalidParameter(f'unknown_cost: expected an integer in 0..100, got '
-                               f'{unknown_cost!r}')
-    data = np.asarray(data)
-    unknown = data < 0
-    lethal = data >= NAV2_COSTMAP_INSCRIBED
-    costs = np.where(unknown, int(unknown_cost), np.where(lethal, 0, data)).astype(np.int64)
-    blocked = lethal | (unknown if not allow_unknown else False)
-    return costs, np.asarray(blocked, dtype=bool)
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,85 +179,6 @@ class Provenance:
     goal: Stamp = _ZERO
 
 
-def inputs_text(provenance):
-    """Return ``'map <stamp> <layer> <stamp>... goal <stamp>'`` (see :func:`parse_inputs`)."""
-    words = ['map', provenance.map_stamp.text()]
-    for name, stamp in provenance.costs:
-        words += [name, stamp.text()]
-    words += ['goal', provenance.goal.text()]
-    return ' '.join(words)
-
-
-def parse_inputs(text):
-    """
-    Return ``{input name: Stamp}`` read from a text holding :func:`inputs_text`.
-
-    Words are read in pairs (name, stamp) after an optional leading
-    ``database <fingerprint> generation <n>``; what is not a pair of a name
-    and a stamp ends the reading.  Returns ``{}`` for a text naming no inputs.
-    """
-    words = text.split()
-    if len(words) >= 4 and words[0] == 'database' and words[2] == 'generation':
-        words = words[4:]
-    out = {}
-    for name, value in zip(words[::2], words[1::2]):
-        try:
-            out[name] = Stamp.parse(value)
-        except ValueError:
-            break
-    return out
-
-
-def saturating_float(value):
-    """Return ``float(value)`` of an int, ``inf`` (with its sign) beyond float64's range."""
-    try:
-        return float(value)
-    except OverflowError:
-        return math.inf if value > 0 else -math.inf
-
-
-def exact_decimal(value):
-    """
-    Return the decimal digits of an int of any size.
-
-    ``str()`` refuses ints of more than ``sys.get_int_max_str_digits()``
-    digits (4300 by default); this converts such ints in chunks.
-    """
-    value = int(value)
-    try:
-        return str(value)
-    except ValueError:
-        pass
-    sign = '-' if value < 0 else ''
-    value = abs(value)
-    chunk = 10 ** 1000
-    parts = []
-    while value:
-        value, low = divmod(value, chunk)
-        parts.append(low)
-    text = str(parts[-1]) + ''.join(f'{p:01000d}' for p in reversed(parts[:-1]))
-    return sign + text
-
-
-def exact_int(text):
-    """
-    Return the int of decimal digits of any length (the inverse of :func:`exact_decimal`).
-
-    ``int()`` refuses strings of more than ``sys.get_int_max_str_digits()``
-    digits; this converts them in chunks.  Raises ValueError for anything but
-    an optional ``-`` and digits.
-    """
-    text = text.strip()
-    digits = text[1:] if text.startswith('-') else text
-    if not digits.isdigit() or not digits.isascii():
-        raise ValueError(f'not a decimal integer: {text[:40]!r}')
-    value = 0
-    for at in range(0, len(digits), 1000):
-        part = digits[at:at + 1000]
-        value = value * 10 ** len(part) + int(part)
-    return -value if text.startswith('-') else value
-
-
 # --------------------------------------------------------------------------- configuration
 
 @dataclass(frozen=True)
@@ -350,6 +203,21 @@ class ServiceConfig:
         Seconds a request waits for a database of the current inputs by default.
     max_cells : int or None
         Grids with more cells are refused.
+    occupied_threshold : int or float
+        Map values at or above it are obstacles.
+    allow_unknown : bool
+        Paths may use unknown (-1) cells of the map and of the cost grids.
+    unknown_cost : int
+        Cost of an unknown cell of a cost grid, 0..100.
+    cost_formats : mapping or sequence of pairs
+        ``{layer name: format}`` for cost layers whose values are not
+        ``'occupancy'`` (``'nav2_costmap'``: a Nav2 costmap); kept as a
+        sorted tuple of pairs.  The layer named ``'map'`` is the map's own
+        values (``map_costs``).
+
+    What the values mean is :mod:`cellmap_planner.grid_values`:
+    ``occupancy_to_free`` turns a map into free cells, ``cost_layer`` a
+    cost grid into costs and blocked cells.
 
     """
 
@@ -359,6 +227,10 @@ class ServiceConfig:
     max_ready: int = 50
     request_timeout: float = 30.0
     max_cells: int = None
+    occupied_threshold: float = DEFAULT_OCCUPIED_THRESHOLD
+    allow_unknown: bool = False
+    unknown_cost: int = DEFAULT_UNKNOWN_COST
+    cost_formats: tuple = ()
 
     def __post_init__(self):
         names = tuple(self.cost_layers)
@@ -376,11 +248,30 @@ class ServiceConfig:
         if not (self.request_timeout >= 0.0):
             raise InvalidParameter(f'request_timeout: expected seconds >= 0, got '
                                    f'{self.request_timeout!r}')
+        occupancy_to_free(np.zeros((1, 1), dtype=np.int8), self.occupied_threshold)
+        validate_unknown_cost(self.unknown_cost)
+        formats = dict(self.cost_formats)
+        layers = names + (('map',) if self.map_costs else ())
+        for name, value in formats.items():
+            if name not in layers:
+                raise InvalidParameter(f'cost_formats: {name!r} is not a cost layer of this '
+                                       f'service ({", ".join(layers)})')
+            validate_cost_format(value, f'cost_formats[{name!r}]')
+        object.__setattr__(self, 'cost_formats', tuple(sorted(formats.items())))
 
     @property
     def num_costs(self):
         """Return the number of cost layers (objectives after the length)."""
         return len(self.cost_layers) + int(self.map_costs)
+
+    def free_cells(self, data):
+        """Return the cells of map values ``data`` a path may use (bool, its shape)."""
+        return occupancy_to_free(data, self.occupied_threshold, self.allow_unknown)
+
+    def layer_costs(self, name, data):
+        """Return ``(costs, blocked)`` of the values ``data`` of cost layer ``name``."""
+        return cost_layer(data, dict(self.cost_formats).get(name, 'occupancy'),
+                          self.allow_unknown, self.unknown_cost)
 
 
 # --------------------------------------------------------------------------- internal state
@@ -580,9 +471,7 @@ class PlanningService:
     Parameters
     ----------
     config : ServiceConfig
-        The inputs it takes and its bounds.
-    rules : GridRules
-        What grid values mean.
+        The inputs it takes, what their values mean and its bounds.
     deliver : callable(Outcome), optional
         Called once per request with its outcome, with the service's lock held
         (publish there: no newer map can be taken in between).
@@ -596,9 +485,8 @@ class PlanningService:
 
     """
 
-    def __init__(self, config, rules, deliver=None, notify=None, clock=time.monotonic):
+    def __init__(self, config, deliver=None, notify=None, clock=time.monotonic):
         self.config = config
-        self._rules = rules
         self._deliver_cb = deliver or (lambda outcome: None)
         self._notify_cb = notify or (lambda event: None)
         self._clock = clock
@@ -626,7 +514,7 @@ class PlanningService:
         """
         Take a map (:class:`GridInput`); return True when it changed the inputs.
 
-        Raises InvalidGrid (or what the rules raise) for a malformed grid.
+        Raises InvalidGrid for a malformed grid.
         """
         grid = _check_grid(grid, 'map', self.config.max_cells)
         with self._cond:
@@ -636,10 +524,10 @@ class PlanningService:
         if reuse is not None:
             slot = replace(reuse, grid=grid)
         else:
-            free = _readonly(self._rules.free(grid.data), bool)
+            free = _readonly(self.config.free_cells(grid.data), bool)
             costs = blocked = None
             if self.config.map_costs:
-                costs, blocked = self._rules.cost_of('map')(grid.data)
+                costs, blocked = self.config.layer_costs('map', grid.data)
                 costs, blocked = _readonly(costs, np.int64), _readonly(blocked, bool)
             slot = _Slot(grid, next(self._versions), free, costs, blocked)
         with self._cond:
@@ -673,7 +561,7 @@ class PlanningService:
         if reuse is not None:
             slot = replace(reuse, grid=grid)
         else:
-            costs, blocked = self._rules.cost_of(name)(grid.data)
+            costs, blocked = self.config.layer_costs(name, grid.data)
             slot = _Slot(grid, next(self._versions), None, _readonly(costs, np.int64),
                          _readonly(blocked, bool))
         with self._cond:

@@ -10,9 +10,10 @@ writes big-endian CDR, and the fallback then gives the same messages.
 import inspect
 
 from cellmap_planner import errors
+from cellmap_planner.answer import database_tag
+from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.ros import convert, fast_cdr
-from cellmap_planner.ros.convert import (database_tag, GridGeometry, route_markers,
-                                         route_to_path)
+from cellmap_planner.ros.convert import route_markers, route_to_path
 from cellmap_planner.ros.fast_cdr import (cdr_difference, serialize_markers, serialize_path,
                                           verify, Writers)
 from nav_msgs.msg import Path
@@ -154,11 +155,9 @@ def test_another_middleware_encoding_forces_the_fallback(monkeypatch):
 # --------------------------------------------------------------------------- errors
 
 def test_ros_side_errors_are_the_ones_of_errors():
-    for name in ('FrameMismatch', 'GridTooLarge', 'NotReady', 'RequestDropped'):
-        assert getattr(convert, name) is getattr(errors, name)
-    assert convert.TF_ERROR == errors.FrameMismatch.error_code == 202
-    from cellmap_planner.ros import node
-    for module in (convert, fast_cdr, node):
+    assert errors.NAV2_TF_ERROR == errors.FrameMismatch.error_code == 202
+    from cellmap_planner.ros import executor, node, params
+    for module in (convert, executor, fast_cdr, node, params):
         for name, cls in vars(module).items():
             if inspect.isclass(cls) and issubclass(cls, errors.PlannerError):
                 assert cls.__module__ == 'cellmap_planner.errors', f'{module.__name__}.{name}'

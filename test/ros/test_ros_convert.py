@@ -8,17 +8,17 @@ type the module raises is provoked once at least.
 import math
 
 from cellmap_planner import conventions
-from cellmap_planner.errors import (GoalOccupied, GoalOutsideMap, InvalidGoal, InvalidGrid,
-                                    InvalidParameter, InvalidStart, PlannerError,
-                                    StartOccupied, StartOutsideMap)
-from cellmap_planner.ros.convert import (clear_markers, cost_layer, coverage_to_grid,
-                                         decode_front, decode_grid, diagnostic_array,
-                                         encode_grid, FrameMismatch, front_columns,
-                                         front_to_array, goal_cells, grid_from_array,
-                                         GridGeometry, GridTooLarge, occupancy_to_free,
-                                         path_to_cells, pose_to_cell, quaternion_to_yaw,
-                                         route_markers, route_to_path, TF_ERROR,
-                                         yaw_to_quaternion)
+from cellmap_planner.answer import decode_front, front_columns
+from cellmap_planner.errors import (FrameMismatch, GoalOccupied, GoalOutsideMap, GridTooLarge,
+                                    InvalidGoal, InvalidGrid, InvalidParameter, InvalidStart,
+                                    NAV2_TF_ERROR, PlannerError, StartOccupied,
+                                    StartOutsideMap)
+from cellmap_planner.geometry import GridGeometry
+from cellmap_planner.ros.convert import (clear_markers, coverage_to_grid, decode_grid,
+                                         diagnostic_array, encode_grid, front_to_array,
+                                         goal_cells, grid_from_array, path_to_cells,
+                                         pose_to_cell, quaternion_to_yaw, route_markers,
+                                         route_to_path, yaw_to_quaternion)
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Pose, Quaternion
 from nav_msgs.msg import OccupancyGrid
@@ -159,38 +159,6 @@ def test_same_geometry_tolerates_float32_resolution_but_not_a_shift():
     assert not a.same_as(geometry(width=6, resolution=0.05))
 
 
-# --------------------------------------------------------------------------- grids -> core
-
-def test_occupancy_threshold_and_unknown():
-    data = np.array([[-1, 0, 64, 65, 100]], dtype=np.int8)
-    assert occupancy_to_free(data, 65).tolist() == [[False, True, True, False, False]]
-    assert occupancy_to_free(data, 65, allow_unknown=True).tolist() == \
-        [[True, True, True, False, False]]
-    assert occupancy_to_free(data, 100).tolist() == [[False, True, True, True, False]]
-    # The one rule of cellmap_planner.conventions: any finite number, as GridMap.free.
-    assert occupancy_to_free is conventions.occupancy_to_free
-    assert occupancy_to_free(data, 65.0).tolist() == occupancy_to_free(data, 65).tolist()
-    assert occupancy_to_free(data, 64.5).tolist() == occupancy_to_free(data, 65).tolist()
-    assert occupancy_to_free(data, 0).tolist() == [[False] * 5]
-    assert occupancy_to_free(data, 101).tolist() == [[False, True, True, True, True]]
-    for bad in (True, np.True_, float('nan'), float('inf'), '65', None, 10 ** 400):
-        with pytest.raises(InvalidParameter, match='occupied_threshold'):
-            occupancy_to_free(data, bad)
-
-
-def test_cost_layer_values_and_unknown_cells():
-    data = np.array([[0, 37, -1, 100]], dtype=np.int8)
-    costs, blocked = cost_layer(data)
-    assert costs.dtype == np.int64
-    assert costs.tolist() == [[0, 37, 100, 100]]
-    assert blocked.tolist() == [[False, False, True, False]]
-    costs, blocked = cost_layer(data, allow_unknown=True, unknown_cost=20)
-    assert costs.tolist() == [[0, 37, 20, 100]]
-    assert not blocked.any()
-    with pytest.raises(InvalidParameter, match='unknown_cost'):
-        cost_layer(data, unknown_cost=101)
-
-
 # --------------------------------------------------------------------------- poses -> cells
 
 def test_every_cell_centre_maps_back_to_its_cell():
@@ -225,7 +193,7 @@ def test_pose_frame_must_be_empty_or_the_map_frame():
     assert pose_to_cell(pose(-0.75, 2.25), '', g) == (0, 0)
     with pytest.raises(FrameMismatch, match="frame 'odom' is not the map frame 'map'") as info:
         pose_to_cell(pose(-0.75, 2.25), 'odom', g)
-    assert info.value.error_code == TF_ERROR
+    assert info.value.error_code == NAV2_TF_ERROR
     assert isinstance(info.value, PlannerError)
 
 

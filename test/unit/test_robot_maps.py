@@ -3,9 +3,9 @@
 import math
 
 from cellmap_planner.errors import InvalidParameter
+from cellmap_planner.grid_values import cost_layer
 from cellmap_planner.io.robot_maps import (distance_to_obstacles, inflation_cost,
                                            nav2_costmap_grid, RobotMap, warehouse_map)
-from cellmap_planner.service import nav2_costmap_layer
 import numpy as np
 import pytest
 
@@ -75,7 +75,7 @@ def test_nav2_costmap_grid_is_what_nav2_publishes():
     assert np.array_equal(grid[rest], inflation_cost(obstacles, 0.05)[rest])
     assert grid[rest].max() <= 98 and grid[rest].min() == 0
     # What the node reads back: obstacles and inscribed cells blocked, the rest its cost.
-    costs, blocked = nav2_costmap_layer(grid)
+    costs, blocked = cost_layer(grid, 'nav2_costmap')
     assert np.array_equal(blocked, obstacles | inscribed)
     assert np.array_equal(costs[rest], grid[rest])
 

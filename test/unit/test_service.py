@@ -25,16 +25,16 @@ clock is a fake one.
 
 import math
 
+from cellmap_planner.answer import (exact_decimal, exact_int, inputs_text, parse_inputs,
+                                    saturating_float, Stamp)
 from cellmap_planner.database import build_database
 from cellmap_planner.errors import (BuildCancelled, DatabaseTooLarge, GoalOccupied,
                                     GoalOutsideMap, InvalidGrid, InvalidParameter, NotReady,
                                     NoValidPath, PlannerError, PlannerTimedOut, RequestDropped,
                                     StartOccupied, StartOutsideMap)
 from cellmap_planner.geometry import GridGeometry
-from cellmap_planner.service import (DatabaseBuilder, exact_decimal, exact_int, Goal, GridInput,
-                                     GridRules, inputs_text, nav2_costmap_layer, parse_inputs,
-                                     PlanningService, Provenance, Request, saturating_float,
-                                     ServiceConfig, Stamp)
+from cellmap_planner.service import (DatabaseBuilder, Goal, GridInput, PlanningService,
+                                     Provenance, Request, ServiceConfig)
 from hypothesis import event, HealthCheck, settings, strategies as st
 from hypothesis.stateful import (initialize, invariant, precondition, rule,
                                  RuleBasedStateMachine)
@@ -52,6 +52,8 @@ def Geo(width, height, resolution=1.0, origin_x=0.0, origin_y=0.0, origin_yaw=0.
     return GridGeometry(width, height, resolution, origin_x, origin_y, origin_yaw, frame_id)
 
 
+# The tests' own model of what grid values mean with ServiceConfig's defaults
+# (occupied_threshold 65, unknown cells obstacles that cost 100).
 def free_rule(data):
     data = np.asarray(data)
     return (data >= 0) & (data < OCCUPIED)
@@ -60,9 +62,6 @@ def free_rule(data):
 def cost_rule(data):
     data = np.asarray(data)
     return np.where(data < 0, UNKNOWN_COST, data).astype(np.int64), data < 0
-
-
-RULES = GridRules(free_rule, cost_rule)
 
 
 class Recorder:
@@ -89,8 +88,8 @@ class Clock:
 
 def make_service(config=None, **kwargs):
     rec, clock = Recorder(), Clock()
-    service = PlanningService(config or ServiceConfig(**kwargs), RULES, rec.deliver,
-                              rec.notify, clock)
+    service = PlanningService(config or ServiceConfig(**kwargs), rec.deliver, rec.notify,
+                              clock)
     return service, rec, clock
 
 
@@ -535,18 +534,6 @@ def test_extra_layers_and_the_maps_own_costs():
     assert [n for n, _ in service.provenance(out.served).costs] == ['map', 'slope']
 
 
-def test_nav2_costmap_lethal_and_inscribed_are_obstacles():
-    data = np.array([[0, 1, 50, 98, 99, 100, -1]])
-    costs, blocked = nav2_costmap_layer(data)
-    assert blocked.tolist() == [[False, False, False, False, True, True, True]]
-    assert costs[~blocked].tolist() == [0, 1, 50, 98]
-    costs, blocked = nav2_costmap_layer(data, allow_unknown=True, unknown_cost=7)
-    assert blocked.tolist() == [[False, False, False, False, True, True, False]]
-    assert costs[0, -1] == 7
-    with pytest.raises(InvalidParameter):
-        nav2_costmap_layer(data, unknown_cost=101)
-
-
 def test_a_synthesised_nav2_costmap_plans_around_the_inflation():
     """Obstacles with Nav2's exponential inflation: routes avoid lethal and inscribed cells."""
     h, w, res = 30, 40, 0.05
@@ -560,9 +547,9 @@ def test_a_synthesised_nav2_costmap_plans_around_the_inflation():
     cost = np.where(d == 0, 100, np.where(d <= inscribed, 99, np.floor(
         98 * np.exp(-decay * (d - inscribed))))).astype(np.int8)
     assert {100, 99}.issubset(set(cost.ravel().tolist())) and cost.min() == 0
-    rules = GridRules(free_rule, nav2_costmap_layer)
     rec = Recorder()
-    service = PlanningService(ServiceConfig(), rules, rec.deliver, rec.notify)
+    service = PlanningService(ServiceConfig(cost_formats={'cost_map': 'nav2_costmap'}),
+                              rec.deliver, rec.notify)
     service.set_map(grid(np.zeros((h, w))))      # the map knows no obstacles: the costmap does
     service.set_cost('cost_map', grid(cost))
     service.set_goal(Goal.cells([(15, 39)]))
@@ -576,6 +563,49 @@ def test_a_synthesised_nav2_costmap_plans_around_the_inflation():
         assert walk_route(free, np.where(free, cost, 0), [(15, 39)], route,
                           start=(15, 0)) == tuple(int(v) for v in vec)
     assert len(out.result.front) > 1     # a short route near the pillar, a cheap one around
+
+
+def test_grid_values_come_from_the_configuration():
+    """Threshold, unknown cells and cost formats are plain settings of the service."""
+    occupancy = np.array([[0, 40, -1, 70]], dtype=np.int8)
+    cost = np.array([[5, -1, 99, 100]], dtype=np.int8)
+    config = ServiceConfig(cost_layers=('cost_map', 'slope'), occupied_threshold=50,
+                           allow_unknown=True, unknown_cost=7,
+                           cost_formats={'cost_map': 'nav2_costmap'})
+    assert config.cost_formats == (('cost_map', 'nav2_costmap'),)
+    assert config.free_cells(occupancy).tolist() == [[True, True, True, False]]
+    costs, blocked = config.layer_costs('cost_map', cost)
+    assert costs.tolist() == [[5, 7, 0, 0]] and blocked.tolist() == [[False, False, True, True]]
+    costs, blocked = config.layer_costs('slope', cost)
+    assert costs.tolist() == [[5, 7, 99, 100]] and not blocked.any()
+    service, rec, _ = make_service(config)
+    service.set_map(grid(np.zeros((1, 4))))
+    service.set_cost('cost_map', grid(cost))
+    service.set_cost('slope', grid(np.zeros((1, 4))))
+    service.set_goal(Goal.cells([(0, 0)]))
+    build_all(service)
+    comp = service.status().served.composition
+    assert comp.free.tolist() == [[True, True, False, False]]
+    assert comp.costs[0].tolist() == [[5, 7, 0, 0]]
+
+
+@pytest.mark.parametrize('settings, match', [
+    ({'occupied_threshold': float('nan')}, 'occupied_threshold'),
+    ({'occupied_threshold': True}, 'occupied_threshold'),
+    ({'unknown_cost': 101}, 'unknown_cost'),
+    ({'cost_formats': {'cost_map': 'nav2'}}, 'cost_format'),
+    ({'cost_formats': {'slope': 'nav2_costmap'}}, 'not a cost layer'),
+    ({'cost_formats': {'map': 'nav2_costmap'}}, 'not a cost layer'),
+])
+def test_bad_grid_value_settings_are_refused(settings, match):
+    with pytest.raises(InvalidParameter, match=match):
+        ServiceConfig(**settings)
+
+
+def test_the_map_own_costs_may_have_a_format_of_their_own():
+    config = ServiceConfig(cost_layers=(), map_costs=True, cost_formats={'map': 'nav2_costmap'})
+    costs, blocked = config.layer_costs('map', np.array([[3, 99, 100]]))
+    assert costs.tolist() == [[3, 0, 0]] and blocked.tolist() == [[False, True, True]]
 
 
 # --------------------------------------------------------------------------- texts
@@ -632,8 +662,8 @@ class ServiceMachine(RuleBasedStateMachine):
     def setup(self):
         self.clock = Clock()
         self.service = PlanningService(
-            ServiceConfig(max_queued=MAX_QUEUED, request_timeout=TIMEOUT), RULES,
-            self.on_outcome, lambda event: None, self.clock)
+            ServiceConfig(max_queued=MAX_QUEUED, request_timeout=TIMEOUT), self.on_outcome,
+            lambda event: None, self.clock)
         self.map = None             # (Geo, data, stamp)
         self.cost = None
         self.goal = None            # tuple of goal cells
@@ -939,7 +969,7 @@ test_service_against_its_model = ServiceMachine.TestCase
 
 
 def test_database_builder_uses_the_cache(tmp_path):
-    from cellmap_planner.db_cache import DatabaseCache
+    from cellmap_planner.store.db_cache import DatabaseCache
 
     service, rec, _ = make_service()
     builder = DatabaseBuilder(service, kernel='numpy',

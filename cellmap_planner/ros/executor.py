@@ -1,0 +1,102 @@
+"""
+How the node's process runs: the callback executor and the allocator tuning of ``main``.
+
+* :class:`CallbackPool`: the executor of :func:`cellmap_planner.ros.node.main`,
+  callbacks in a pool of threads that :meth:`CallbackPool.join` waits for;
+* :func:`fix_mmap_threshold`: glibc's mmap threshold kept fixed, so that the
+  arrays of a freed database go back to the system.
+"""
+
+from concurrent.futures import ThreadPoolExecutor, wait as wait_futures
+import sys
+import threading
+import traceback
+
+from rclpy.executors import (Executor, ExternalShutdownException, ShutdownException,
+                             TimeoutException)
+
+__all__ = ['CallbackPool', 'HEAP_MMAP_THRESHOLD', 'fix_mmap_threshold']
+
+
+class CallbackPool(Executor):
+    """
+    Run callbacks in a pool of threads that :meth:`join` waits for.
+
+    What rclpy's MultiThreadedExecutor does, with one difference: in rclpy
+    7 its ``shutdown()`` does not wait for the callbacks it started and
+    never stops its pool, so a callback (and the message take or service
+    response around it) could still run while the node is destroyed.
+    Exceptions of callbacks are printed, never raised into the spin loop.
+    """
+
+    def __init__(self, num_threads=3, *, context=None):
+        super().__init__(context=context)
+        self._pool = ThreadPoolExecutor(num_threads, thread_name_prefix='cellmap_planner_cb')
+        self._running = set()
+        self._running_lock = threading.Lock()
+
+    def spin_once(self, timeout_sec=None):
+        """Wait up to ``timeout_sec`` for one ready callback and start it in the pool."""
+        try:
+            handler, _, _ = self.wait_for_ready_callbacks(timeout_sec=timeout_sec)
+        except (ExternalShutdownException, ShutdownException, TimeoutException):
+            return
+        except Exception:
+            # A signal shut the context down under the wait (rclpy then fails to create its
+            # timeout timer): that is a stop, not an error.
+            if self.context.ok():
+                raise
+            return
+        future = self._pool.submit(self._run, handler)
+        with self._running_lock:
+            self._running.add(future)
+        future.add_done_callback(self._forget)
+
+    @staticmethod
+    def _run(handler):
+        handler()
+        if handler.done() and handler.exception() is not None:
+            exc = handler.exception()
+            traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+
+    def _forget(self, future):
+        with self._running_lock:
+            self._running.discard(future)
+
+    def join(self, timeout):
+        """Wait up to ``timeout`` seconds for running callbacks; stop the pool; return True."""
+        with self._running_lock:
+            running = list(self._running)
+        _, late = wait_futures(running, timeout)
+        # Idle threads end at once; a callback still running is not waited for again.
+        self._pool.shutdown(wait=not late, cancel_futures=True)
+        return not late
+
+
+#: glibc's ``mallopt`` parameter of the mmap threshold (``M_MMAP_THRESHOLD``).
+_M_MMAP_THRESHOLD = -3
+#: Allocations from this size on get pages of their own, returned when freed [bytes].
+HEAP_MMAP_THRESHOLD = 128 * 1024
+
+
+def fix_mmap_threshold(threshold=HEAP_MMAP_THRESHOLD):
+    """
+    Keep glibc's mmap threshold fixed; return True when set (glibc), False elsewhere.
+
+    glibc raises the threshold up to 32 MiB each time a large block is freed,
+    and from then on arrays of a database (built in one thread, freed when
+    the next one serves) come from the heap arenas of several threads, which
+    seldom shrink: measured on a 1000 x 1000 Nav2-like costmap republished
+    every second and answered twice a second (``bench_node.py costmap``, 70
+    s), the node held 650 MB without a fixed threshold and 360 MB with it
+    (as ``MALLOC_MMAP_THRESHOLD_`` would).  A fixed threshold keeps every
+    large array in pages of its own.
+    """
+    if not sys.platform.startswith('linux'):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        return bool(libc.mallopt(_M_MMAP_THRESHOLD, int(threshold)))
+    except (OSError, AttributeError):     # not glibc (musl has no mallopt)
+        return False
