@@ -8,7 +8,7 @@
 set -euo pipefail
 
 # The venv bootstrap is shared with run_tests.sh (sourcing it defines the functions; it runs
-# the suite only when executed); the run itself is cellmap_planner/tools/run.py.
+# the suite only when executed); the run itself is tools/run.py.
 # shellcheck source=run_tests.sh
 source "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/run_tests.sh"
 

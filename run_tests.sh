@@ -9,7 +9,7 @@
 # for --pdb).
 #
 # This file only bootstraps the venv; the run itself (ROS environment, domain lock, timeout,
-# process group, /dev/shm cleanup) is cellmap_planner/tools/run.py.  run_demo.sh sources this
+# process group, /dev/shm cleanup) is tools/run.py.  run_demo.sh sources this
 # file for cellmap_setup_venv; the suite runs only when this file is executed.
 set -euo pipefail
 
@@ -81,11 +81,12 @@ cellmap_setup_venv() {
     exec {lock_fd}>&-
 }
 
-# Hand over to the runner, as the venv's Python with the package just installed (-I: the
-# installed package, not the sources in the current directory, and no PYTHON* variables).
+# Hand over to the runner (tools/run.py, not installed), as the venv's Python with the package
+# just installed (-I: the installed package, not the sources in the checkout's folders, and no
+# PYTHON* variables).
 cellmap_run() {
     cd "$CELLMAP_ROOT"
-    exec "$CELLMAP_VENV/bin/python" -I -m cellmap_planner.tools.run "$@"
+    exec "$CELLMAP_VENV/bin/python" -I "$CELLMAP_ROOT/tools/run.py" "$@"
 }
 
 if [[ "${BASH_SOURCE[0]}" == "$0" ]]; then

@@ -29,7 +29,9 @@ def tree_data_files(top):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    # Only the product: the library, the node, the CLI and the demo.  The test and benchmark
+    # drivers (test/, bench/, tools/) stay in the checkout.
+    packages=find_packages(include=[package_name, package_name + '.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         (share, ['package.xml']),
@@ -58,7 +60,7 @@ setup(
         'console_scripts': [
             'planner_node = cellmap_planner.ros.node:main',
             'demo_client = cellmap_planner.ros.demo_client:main',
-            'cellmap = cellmap_planner.tools.cli:main',
+            'cellmap = cellmap_planner.cli:main',
         ],
     },
 )

@@ -1,11 +1,11 @@
 """
-Approximate databases against the exact one (issue 13's targets), one fresh process per row.
+Approximate databases against the exact one, one fresh process per row.
 
 Instances ``KIND:N`` (default ``warehouse:1000 smooth2:60 demo2:117``):
 ``warehouse`` is ``warehouse_map((N, N), seed)`` (two objectives), ``smooth2``
 N x N all free with two smooth layers, ``demo2`` the demo world with a second
 smooth layer (three objectives); see
-``cellmap_planner.tools.bench.approx.approx_instance``.  Per (instance,
+``suite.approx.approx_instance`` (``bench/suite/approx.py``).  Per (instance,
 epsilon): labels (visible, support), wall and CPU seconds of the build (numba,
 one thread), peak resident memory of the build, one full query from the
 instance's start and its front size, and the ratios to the exact build.
@@ -17,12 +17,12 @@ Run:  .venv/bin/python bench/bench_approx.py [--instances warehouse:1000 demo2:1
 import argparse
 import sys
 
-from cellmap_planner.tools.bench.common import run_package_child
+from suite.common import run_package_child
 
 
 def measure(kind, n, seed, epsilon):
     """Run one (instance, epsilon) in a fresh process; return its figures (a dict)."""
-    return run_package_child('cellmap_planner.tools.bench.approx', 'approx_child',
+    return run_package_child('suite.approx', 'approx_child',
                              (kind, int(n), int(seed), float(epsilon)))
 
 

@@ -1,5 +1,5 @@
 """
-Benchmark of the planner node's reliability (issue 6) and start-up (issue 5).
+Benchmark of the planner node: reliability, start-up, live costmaps and load.
 
 Each part starts the planner node (the installed ``planner_node``, or the
 sources with ``CELLMAP_PLANNER_FROM_SOURCE=1``) on loopback DDS in a ROS
@@ -11,10 +11,10 @@ domain of its own and prints its figures:
   an empty database cache (a build) and again with the file saved by the
   first node (a load), on the demo world and on an N x N smooth terrain;
 * ``fuzz``: malformed messages in bursts, interleaved with good requests
-  (``cellmap_planner.ros.harness.run_fuzz``): messages sent, failures reported and logged,
+  (``tools/harness.py``: ``run_fuzz``): messages sent, failures reported and logged,
   good requests answered correctly, crashes, threads and RSS before/after;
 * ``storm``: goal changes at random times while requests keep coming
-  (``cellmap_planner.ros.harness.run_storm``): stale answers, builds and cancelled builds,
+  (``tools/harness.py``: ``run_storm``): stale answers, builds and cancelled builds,
   threads and RSS before/after;
 * ``live``: a cost grid that changes every second on an N x N map (400 by
   default, builds with the numba kernels) while requests keep coming:
@@ -36,7 +36,9 @@ domain of its own and prints its figures:
   Pareto-optimal route as a nav_msgs/Path, markers, the Pareto set).
 
 Every answer is checked against the library (routes re-walked by
-``common.walk_route``).
+``common.walk_route``).  The graph harness (node process, graph client,
+answer checks) is the checkout's ``tools/harness.py``, shared with the ROS
+tests; this script puts ``tools/`` on its path.
 
 Run:  python bench/bench_node.py [warmup restart fuzz storm live load] [--duration 60] ...
 """
@@ -52,15 +54,16 @@ import sys
 import tempfile
 import time
 
-from cellmap_planner.ros.harness import (claim_domain_id, GraphClient, LibraryDatabases,
-                                         PlannerProcess, process_resources, publish_world,
-                                         ros_env, run_fuzz, run_storm, terrain_world,
-                                         use_walker, World)
-from common import machine, walk_route
+from cellmap_planner.answer import front_exact_counts, front_inputs, parse_inputs
+from common import machine, TOOLS, walk_route
 import numpy as np
 
-# The harness's answer checks re-walk routes with this benchmark's own walker.
-use_walker(walk_route)
+# The graph harness, shared with the ROS tests, is the checkout's tools/harness.py (test and
+# benchmark tooling, not installed); its answer checks re-walk routes with walk_route.
+sys.path.insert(0, TOOLS)
+from harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa: E402, I100
+                     PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
+                     run_storm, terrain_world, World)
 
 PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'costmap', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
@@ -189,7 +192,8 @@ def bench_fuzz(args, domain, work):
         with GraphClient(domain) as c:
             c.wait_for_planner(proc, timeout=LONG)
             publish_world(c, proc, world, goal)
-            result = run_fuzz(c, proc, world, goal, rng, hostile=args.fuzz, unreachable=(1, 1))
+            result = run_fuzz(c, proc, world, goal, rng, hostile=args.fuzz, unreachable=(1, 1),
+                              walk=walk_route)
             alive = proc.alive()
     finally:
         code = proc.stop()
@@ -236,7 +240,8 @@ def bench_storm(args, domain, work):
             c.wait_for_planner(proc, timeout=LONG)
             publish_world(c, proc, world, first)
             result = run_storm(c, proc, world, first, goals, starts, args.storm_seconds,
-                               args.storm_rate, rng, library=library, timeout=LONG)
+                               args.storm_rate, rng, library=library, timeout=LONG,
+                               walk=walk_route)
             alive = proc.alive()
     finally:
         code = proc.stop()
@@ -341,8 +346,6 @@ class LiveRun:
         stamped ``sec``; each answer goes out (front, paths, markers) under the
         service's lock: the i-th front belongs to the i-th markers array.
         """
-        from cellmap_planner.ros.node import front_exact_counts, front_inputs
-        from cellmap_planner.service import parse_inputs
         order = list(self.answers.routes)
         checked = 0
         step = max(1, len(order) // max(1, every))
@@ -370,9 +373,6 @@ def statuses_of(client, key):
 
 
 def bench_live(args, domain, work):
-    from cellmap_planner.ros.node import front_inputs
-    from cellmap_planner.service import parse_inputs
-
     n = args.live_size
     print(f'\n== live: a cost grid changing every {args.live_period:g} s on a {n} x {n} map, '
           f'{args.live_rate:g} path_request/s for {args.live_seconds:g} s')

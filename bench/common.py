@@ -2,21 +2,28 @@
 Shared helpers of the benchmark scripts: machine description, timing, peak memory, route check.
 
 The scripts import the installed package: run them with the project's
-virtual environment (``.venv/bin/python bench/<script>.py``).  Nothing here
-or in the scripts comes from ``test/``: the route check below is written
+virtual environment (``.venv/bin/python bench/<script>.py``); the section
+suite is the package ``suite`` beside them, and the graph harness of
+``bench_node.py`` (shared with the ROS tests) is ``tools/harness.py`` of the
+checkout.  Nothing here or in the scripts comes from ``test/``: the route check below is written
 from the problem's definition, like the tests' own reference, and shares no
 code with the planner.
 """
 
+import os
 import statistics
 import time
 import tracemalloc
 
-# One description of the machine for every benchmark (the suite's own).
-from cellmap_planner.tools.bench import machine
 import numpy as np
+# One description of the machine for every benchmark (the suite's own).
+from suite import machine
 
-__all__ = ['machine', 'peak_memory', 'timed', 'walk_route']
+__all__ = ['TOOLS', 'machine', 'peak_memory', 'timed', 'walk_route']
+
+#: The checkout's ``tools/`` folder: drivers shared with the tests (the graph harness), not
+#: installed.  ``bench_node.py`` puts it on its path.
+TOOLS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'tools')
 
 
 def timed(fn, repeat):

@@ -32,8 +32,8 @@ import time
 
 import numpy as np
 
-from ..errors import (InvalidGoal, InvalidGrid, InvalidParameter, InvalidStart, MapFileError,
-                      PlannerError, ROLE_ERRORS)
+from .errors import (InvalidGoal, InvalidGrid, InvalidParameter, InvalidStart, MapFileError,
+                     PlannerError, ROLE_ERRORS)
 
 __all__ = ['build_parser', 'main']
 
@@ -124,28 +124,8 @@ def _add_plan_parser(subparsers):
     p.set_defaults(func=_plan)
 
 
-def _add_bench_parser(subparsers):
-    from .bench import SECTIONS
-    p = subparsers.add_parser(
-        'bench', help='the benchmark suite: regenerate docs/results.md and its figures',
-        description="Run the benchmark suite (the paper's check on random maps, many starts, "
-                    "goal areas, the paper's two scenes, scaling, MovingAI maps) and write "
-                    'DIR/results.md and DIR/figures/*.png.  The full run takes about 10 to 12 '
-                    'minutes on 2 cores; --quick runs a few small maps per section in seconds.',
-        formatter_class=_DefaultsFormatter)
-    p.add_argument('--sections', nargs='+', choices=SECTIONS + ('all',), default=['all'],
-                   metavar='NAME', help=f'sections to run: all, or some of {", ".join(SECTIONS)}')
-    p.add_argument('--quick', action='store_true',
-                   help='a few small maps per section (seconds; for CI), not the full suite')
-    p.add_argument('--out', metavar='DIR', default='docs',
-                   help='folder for results.md (figures go to DIR/figures)')
-    p.add_argument('--seed', type=int, default=0, help='base seed of every random instance')
-    p.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
-    p.set_defaults(func=_bench)
-
-
 # Subcommands, in the order `cellmap --help` lists them.
-_SUBCOMMANDS = (_add_plan_parser, _add_bench_parser)
+_SUBCOMMANDS = (_add_plan_parser,)
 
 
 def build_parser():
@@ -266,8 +246,8 @@ def _load_world(args):
     default goals, default starts, notes)``; the defaults are None except for
     the demo world, the notes are lines for stderr.
     """
-    from ..io.demo_world import load_demo_world, smooth_terrain
-    from ..io.maps import load_cost, load_map, load_movingai
+    from .io.demo_world import load_demo_world, smooth_terrain
+    from .io.maps import load_cost, load_map, load_movingai
 
     demo = None
     notes = []
@@ -321,7 +301,7 @@ def _endpoints(args, role, grid, free, default):
 
 
 def _plan(args):
-    from ..database import build_database, DEFAULT_MAX_LABELS
+    from .database import build_database, DEFAULT_MAX_LABELS
 
     if args.map is not None:
         for role in ('goal', 'start'):
@@ -424,7 +404,7 @@ def _print_table(out, front, length_m, counts, names):
 
 
 def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names):
-    from ..io.plotting import plot_front, plot_routes
+    from .io.plotting import plot_front, plot_routes
     ox, oy, yaw = grid.origin
     # The picture's axes are the grid's own; with a rotated origin they are labelled in cells.
     frame = (ox, oy, grid.resolution) if yaw == 0.0 else None
@@ -445,28 +425,6 @@ def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names
     front_png = plot_front(os.path.join(folder, 'front.png'), pts, counts,
                            labels=['length [m]'] + names)
     return [routes_png, front_png]
-
-
-# --------------------------------------------------------------------------- bench
-
-def _bench(args):
-    from .bench import run, SECTIONS
-
-    def log(text):
-        print(f'cellmap bench: {text}', file=sys.stderr, flush=True)
-
-    sections = SECTIONS if 'all' in args.sections else args.sections
-    report = run(sections, args.out, quick=args.quick, seed=args.seed,
-                 log=None if args.quiet else log)
-    print(f'wrote {report.path} and {len(report.figures)} figures in '
-          f'{os.path.join(args.out, "figures")}; {report.checks} answers cross-checked, '
-          f'{report.mismatches} mismatches; {report.seconds:.0f} s')
-    if report.mismatches:
-        for section in report.sections:
-            for problem in section.problems:
-                print(f'cellmap bench: mismatch: {problem}', file=sys.stderr)
-        return 1
-    return 0
 
 
 if __name__ == '__main__':

@@ -2,14 +2,14 @@
 Fixtures shared by the whole suite.
 
 The independent reference (``reference``, a plain module) lives in
-``test/support`` (on ``sys.path`` through ``pytest.ini``); the node harness
-of the ROS tests, shared with ``bench/bench_node.py``, is
-``cellmap_planner.ros.harness``.  ROS tests claim
+``test/support``; the node harness of the ROS tests, shared with
+``bench/bench_node.py``, is ``tools/harness.py`` (both folders are on
+``sys.path`` through ``pytest.ini``; neither is installed).  ROS tests claim
 their own ROS domain id so that two runs, or two modules, never hear each
-other (``cellmap_planner.tools.loopback``).
+other (``cellmap_planner.ros.loopback``).
 """
 
-from cellmap_planner.tools.loopback import claim_domain_id
+from cellmap_planner.ros.loopback import claim_domain_id
 import pytest
 from ros_available import MISSING
 

@@ -2,9 +2,13 @@
 Drive a planner node on loopback DDS: the harness of the ROS tests and of ``bench/bench_node.py``.
 
 It serves ``test/ros/`` and the node benchmark alike (so that ``bench/``
-imports nothing from ``test/``); importing it puts this process's DDS on
-loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no static peers) and
-its ROS log in a temporary folder.
+imports nothing from ``test/``), from the checkout's ``tools/`` folder: it is
+test and benchmark tooling, not part of the installed package.  Importing it
+changes nothing (no environment variable, no global): :class:`GraphClient`
+puts this process's DDS on loopback (:func:`use_loopback`) before it starts
+rclpy, and the answer checks re-walk routes with the walker their caller
+passes (``walk``), code that shares nothing with the planner (the tests'
+reference, the benchmark's own).
 
 * :func:`claim_domain_id` picks a ROS domain id in 1..100 that no other run
   holds (the lock files of ``run_tests.sh``), one per test module;
@@ -29,6 +33,11 @@ its ROS log in a temporary folder.
 
 Every process here runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, a
 claimed ``ROS_DOMAIN_ID`` and ``ROS_LOG_DIR`` in a temporary folder.
+
+``walk(free, costs, goals, route, start=start)`` (the ``walk`` argument of
+:func:`check_answer`, :func:`run_fuzz` and :func:`run_storm`) re-adds the
+objectives of ``route`` (int (L, 2) cells) and returns them as a tuple of
+int, or raises on an invalid route.
 """
 
 import array
@@ -44,63 +53,71 @@ import sys
 import tempfile
 import time
 
+import cellmap_planner
+from cellmap_planner.answer import (decode_front, front_exact_counts, markers_tag,
+                                    parse_database_tag, parse_inputs, saturating_float)
+from cellmap_planner.database import build_database, database_fingerprint
+from cellmap_planner.geometry import GridGeometry
+from cellmap_planner.grid_values import occupancy_to_free
+from cellmap_planner.io.demo_world import smooth_terrain
+from cellmap_planner.ros import loopback
+from cellmap_planner.ros.loopback import claim_domain_id, DomainClaim
+from cellmap_planner.selection import select_route
 import numpy as np
 import yaml
 
-from ..tools import loopback
+__all__ = [
+    'Answer', 'DomainClaim', 'FuzzResult', 'GraphClient', 'Hostile', 'LibraryDatabases',
+    'PlannerProcess', 'Resources', 'SOURCE_ROOT', 'SentRequest', 'StaleAnswerCheck',
+    'StormResult', 'TIMEOUT', 'World', 'blocked_imports_dir', 'check_answer',
+    'claim_domain_id', 'hostile_messages', 'max_generation', 'planner_command',
+    'process_resources', 'publish_world', 'ros_env', 'run_fuzz', 'run_storm',
+    'terrain_world', 'use_loopback',
+]
 
-#: The folder that holds this ``cellmap_planner`` package (the checkout, or site-packages):
-#: a node started as a module runs the same sources as this process.
-SOURCE_ROOT = Path(__file__).resolve().parents[2]
+#: The folder that holds the ``cellmap_planner`` this process imported (the checkout, or
+#: site-packages): a node started as a module runs the same sources as this process.
+SOURCE_ROOT = Path(cellmap_planner.__file__).resolve().parents[1]
 NODE_NAME = 'cellmap_planner'
-
-# Set before the first rclpy.init of this process: rcl reads them then.
-_LOG_DIR = tempfile.mkdtemp(prefix='cellmap_planner-test-ros-log.')
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_STATIC_PEERS', None)
-os.environ.pop('ROS_LOCALHOST_ONLY', None)
-os.environ.setdefault('ROS_LOG_DIR', _LOG_DIR)
 
 #: Default timeout of the waiting helpers [s]: generous, for a loaded 2-core machine.
 TIMEOUT = 30.0
 
-# The route re-walker of the answer checks (see use_walker).
-_walk_route = None
+_log_dirs = []
 
 
-def use_walker(walk):
+def _log_dir():
+    """Return this process's ROS log folder: ``ROS_LOG_DIR``, else a temporary one (made once)."""
+    if os.environ.get('ROS_LOG_DIR'):
+        return os.environ['ROS_LOG_DIR']
+    if not _log_dirs:
+        _log_dirs.append(tempfile.mkdtemp(prefix='cellmap_planner-test-ros-log.'))
+    return _log_dirs[0]
+
+
+def use_loopback(environ=None):
     """
-    Set the route re-walker the answer checks use (:func:`check_answer`, :func:`run_fuzz`).
+    Put this process's DDS on loopback; call it before the process's first ``rclpy.init``.
 
-    ``walk(free, costs, goals, route, start=start)`` re-adds the objectives
-    of ``route`` (int (L, 2) cells) and returns them as a tuple of int, or
-    raises on an invalid route.  The harness has none of its own: answers
-    must be checked by code that shares nothing with the planner, so the
-    tests set their reference's (``test/support/reference.py``) and
-    ``bench/bench_node.py`` its own (``bench/common.py``).
+    rcl reads the environment (``environ``, default :data:`os.environ`) at
+    that init: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, no static peers
+    nor ``ROS_LOCALHOST_ONLY``, and ``ROS_LOG_DIR`` (kept when set, else a
+    temporary folder).  :class:`GraphClient` calls it; the scripts' runner
+    (``tools/run.py``) has set the same already.
     """
-    global _walk_route
-    _walk_route = walk
-
-
-def walk_route(free, costs, goals, route, start=None):
-    """Re-walk ``route`` with the walker of :func:`use_walker`; return its objective vector."""
-    if _walk_route is None:
-        raise RuntimeError('no route re-walker: call cellmap_planner.ros.harness.use_walker(walk) '
-                           'with an independent one first')
-    return _walk_route(free, costs, goals, route, start=start)
+    environ = os.environ if environ is None else environ
+    environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    environ.pop('ROS_STATIC_PEERS', None)
+    environ.pop('ROS_LOCALHOST_ONLY', None)
+    if not environ.get('ROS_LOG_DIR'):
+        environ['ROS_LOG_DIR'] = _log_dir()
 
 
 # --------------------------------------------------------------------------- domain ids
 
-#: Re-exported: a free domain id held by a lock file (cellmap_planner.tools.loopback).
-claim_domain_id = loopback.claim_domain_id
-DomainClaim = loopback.DomainClaim
-
-
 def ros_env(domain_id, log_dir=None, extra=None):
     """Return an environment for a child ROS process: loopback DDS, its domain, its log dir."""
-    return loopback.ros_env(domain_id, log_dir or _LOG_DIR, extra)
+    return loopback.ros_env(domain_id, log_dir or _log_dir(), extra)
 
 
 # --------------------------------------------------------------------------- the node process
@@ -296,19 +313,16 @@ class Answer:
     @property
     def tag(self):
         """Return ``(fingerprint, generation)`` of the database that answered, or None."""
-        from .convert import parse_database_tag
-        return parse_database_tag(self.markers)
+        return parse_database_tag(markers_tag(self.markers))
 
     @property
     def inputs(self):
         """Return ``{input name: Stamp}`` of what the answer was computed from ({} if none)."""
-        from ..service import parse_inputs
-        return parse_inputs(self.markers.markers[0].text) if self.markers.markers else {}
+        return parse_inputs(markers_tag(self.markers))
 
     @property
     def exact_counts(self):
         """Return the exact path counts of the front (None without the front)."""
-        from .node import front_exact_counts
         return front_exact_counts(self.front) if self.front is not None else None
 
     @property
@@ -343,6 +357,7 @@ class GraphClient:
         from std_msgs.msg import Float64MultiArray
         from visualization_msgs.msg import MarkerArray
 
+        use_loopback()
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
@@ -581,8 +596,6 @@ class GraphClient:
         """
         from visualization_msgs.msg import Marker
 
-        from .convert import decode_front
-
         def stamp_of(header):
             return (header.stamp.sec, header.stamp.nanosec)
 
@@ -689,32 +702,28 @@ class World:
 
     @property
     def geometry(self):
-        from ..geometry import GridGeometry
         h, w = self.occupancy.shape
         return GridGeometry(w, h, self.resolution, self.origin[0], self.origin[1], 0.0,
                             self.frame_id)
 
     def free(self, occupied_threshold=65):
-        from ..conventions import occupancy_to_free
         return occupancy_to_free(self.occupancy, occupied_threshold)
 
     def centre(self, cell):
         return self.geometry.cell_centre(*cell)
 
     def map_msg(self):
-        from .convert import encode_grid
+        from cellmap_planner.ros.convert import encode_grid
         return encode_grid(self.occupancy, self.geometry)
 
     def cost_msg(self, geometry=None):
-        from .convert import encode_grid
+        from cellmap_planner.ros.convert import encode_grid
         return encode_grid(self.cost, geometry or self.geometry)
 
     def database(self, goals, occupied_threshold=65):
-        from ..database import build_database
         return build_database(self.free(occupied_threshold), self.cost, goals)
 
     def fingerprint(self, goals, occupied_threshold=65):
-        from ..database import database_fingerprint
         return database_fingerprint(self.free(occupied_threshold), self.cost, goals)
 
     def free_cells(self):
@@ -726,7 +735,6 @@ class World:
 
 def terrain_world(n, seed, obstacle_p=0.1, resolution=0.1, origin=(0.0, 0.0)):
     """Return an ``n x n`` world: smooth terrain costs, random obstacles, its own origin."""
-    from ..io.demo_world import smooth_terrain
     rng = np.random.default_rng(seed)
     occupancy = np.where(rng.random((n, n)) < obstacle_p, 100, 0).astype(np.int8)
     return World(occupancy, smooth_terrain((n, n), seed=seed), resolution, origin)
@@ -756,23 +764,23 @@ def publish_world(client, process, world, goal, fingerprint=None, goal_poses=Fal
                              process=process)[1]
 
 
-def check_answer(world, goals, start, answer, db=None):
+def check_answer(world, goals, start, answer, db=None, *, walk):
     """
     Check an answer against the library database ``db`` of ``goals`` (built if None).
 
-    Every path is turned back into cells and re-walked by the walker of
-    :func:`use_walker`: the walked vectors must be ``db.query(start)``'s
+    Every path is turned back into cells and re-walked by ``walk`` (see the
+    module's docstring): the walked vectors must be ``db.query(start)``'s
     front, in order; the table (when it came) holds the same front and the
     exact path counts; the coverage (when it came) is the query's; the
     markers name ``db``.
     """
-    from .convert import path_to_cells
+    from cellmap_planner.ros.convert import path_to_cells
 
     db = db or world.database(goals)
     expected = db.query(start)
     g = world.geometry
     cells = [path_to_cells(p, g) for p in answer.paths]
-    walked = [walk_route(world.free(), world.cost, goals, c, start=start) for c in cells]
+    walked = [walk(world.free(), world.cost, goals, c, start=start) for c in cells]
     assert walked == [tuple(int(v) for v in row) for row in expected.front], \
         f'answer {answer.stamp} from {start}: walked {walked[:3]}..., expected ' \
         f'{expected.front[:3].tolist()}...'
@@ -781,7 +789,6 @@ def check_answer(world, goals, start, answer, db=None):
         assert (path.header.stamp.sec, path.header.stamp.nanosec) == answer.stamp
         assert tuple(route[0]) == start and tuple(route[-1]) in set(goals)
     if answer.table is not None:
-        from ..service import saturating_float
         assert answer.columns == ['length_m'] + [f'cost_{k + 1}' for k in range(
             expected.front.shape[1] - 1)] + ['path_count']
         assert np.allclose(answer.table[:, 0], expected.front[:, 0] / 10 * world.resolution)
@@ -931,8 +938,7 @@ def hostile_messages(world, goal, rng, unreachable=None):
             ox += 0.5 * res
         else:
             frame = 'odom'
-        from ..geometry import GridGeometry
-        from .convert import encode_grid
+        from cellmap_planner.ros.convert import encode_grid
         msg = encode_grid(np.zeros((h, w), dtype=np.int8),
                           GridGeometry(w, h, res, ox, oy, 0.0, frame))
         return Hostile(f'cost_map_geometry_{kind}', 'cost_map', msg, 'cost_map', 'InvalidGrid')
@@ -1028,7 +1034,7 @@ def _errors(client):
 
 
 def run_fuzz(client, process, world, goal, rng, hostile, burst=8, good_per_burst=2,
-             unreachable=None, timeout=TIMEOUT):
+             unreachable=None, timeout=TIMEOUT, *, walk):
     """
     Send ``hostile`` malformed messages in random bursts, interleaved with good requests.
 
@@ -1036,11 +1042,11 @@ def run_fuzz(client, process, world, goal, rng, hostile, burst=8, good_per_burst
     the node's failure count grew by exactly the burst's hostile messages, the
     failure statuses received name exactly their (event, error type), every
     hostile request got an empty answer, every good request an answer that
-    re-walks to the library's front and names the library's database.
-    Raises AssertionError on the first difference; returns a :class:`FuzzResult`.
+    re-walks (``walk``) to the library's front and names the library's
+    database.  Raises AssertionError on the first difference; returns a
+    :class:`FuzzResult`.
     """
-    from .convert import path_to_cells
-    from ..selection import select_route
+    from cellmap_planner.ros.convert import path_to_cells
 
     db = world.database([goal])
     starts = [c for c in world.free_cells() if c != goal and len(db.front(c))]
@@ -1107,7 +1113,7 @@ def run_fuzz(client, process, world, goal, rng, hostile, burst=8, good_per_burst
         for f, start in plans:
             route = path_to_cells(f.result().plan, world.geometry)
             front = db.front(start)
-            assert walk_route(world.free(), world.cost, [goal], route, start=start) == \
+            assert walk(world.free(), world.cost, [goal], route, start=start) == \
                 tuple(int(v) for v in front[select_route(front, 'knee')])
             result.good_get_plans += 1
         for stamp in empties:
@@ -1116,7 +1122,7 @@ def run_fuzz(client, process, world, goal, rng, hostile, burst=8, good_per_burst
         for stamp, start in goods:
             result.good_requests += 1
             check_answer(world, [goal], start, client.wait_answer(stamp, None, timeout, process),
-                         db)
+                         db, walk=walk)
             result.good_answered += 1
     result.seconds = time.monotonic() - t0
     # Leave the good grids latched again (the node ignores them: nothing changed).
@@ -1240,7 +1246,7 @@ class StormResult:
 
 
 def run_storm(client, process, world, initial_goal, goals, starts, duration, request_rate, rng,
-              library=None, timeout=TIMEOUT, final_requests=3):
+              library=None, timeout=TIMEOUT, final_requests=3, *, walk):
     """
     Change the goal ``len(goals)`` times in ``duration`` seconds while requests keep coming.
 
@@ -1249,7 +1255,8 @@ def run_storm(client, process, world, initial_goal, goals, starts, duration, req
     random ``starts`` at ``request_rate`` per second.  Then the last goal's
     database must become ready, ``final_requests`` more requests must be
     answered from it, and every answer is checked: content against the
-    library (``library``: a :class:`LibraryDatabases`), staleness with
+    library (``library``: a :class:`LibraryDatabases`; routes re-walked by
+    ``walk``), staleness with
     :class:`StaleAnswerCheck`.  Thread count and RSS of the node are taken
     before and after.  Returns a :class:`StormResult`; stale answers are
     listed in ``stale`` (not raised), content errors raise AssertionError.
@@ -1321,7 +1328,7 @@ def run_storm(client, process, world, initial_goal, goals, starts, duration, req
             continue
         goal = goal_of.get(tag[0]) if tag else None
         assert goal is not None, f'{req.stamp}: answer from an unknown database {tag}'
-        check_answer(world, [goal], req.start, answer, library([goal]))
+        check_answer(world, [goal], req.start, answer, library([goal]), walk=walk)
         result.answered += 1
         result.answers_by_goal[goal] += 1
     for req in finals:

@@ -4,8 +4,8 @@ The runner of ``./run_tests.sh`` and ``./run_demo.sh``: pytest or the demo on lo
 The two scripts only bootstrap ``.venv`` (create it, install
 ``requirements.txt`` and the package), then hand over to the venv's Python::
 
-    python -I -m cellmap_planner.tools.run tests -- PYTEST_ARGS...
-    python -I -m cellmap_planner.tools.run demo -- DEMO_ARGS...
+    python -I tools/run.py tests -- PYTEST_ARGS...
+    python -I tools/run.py demo -- DEMO_ARGS...
 
 which, in the current directory (the checkout):
 
@@ -17,8 +17,9 @@ which, in the current directory (the checkout):
    library path of this venv's Python again), ``ROS_LOG_DIR`` in a new
    temporary folder (removed after a success, kept otherwise);
 2. takes ``CELLMAP_ROS_DOMAIN_ID`` (0..232) or claims a free ROS domain id in
-   1..100 with the lock files of :mod:`.loopback`; the lock is held by this
-   process and passed on to the command, so it lasts as long as either;
+   1..100 with the lock files of :mod:`cellmap_planner.ros.loopback`; the lock
+   is held by this process and passed on to the command, so it lasts as long
+   as either;
 3. runs the command (``python -m pytest ...`` or ``python -m
    cellmap_planner.ros.demo ...``; pytest on several workers with
    pytest-xdist, see :func:`worker_args`) in a session and process group of its own
@@ -35,7 +36,10 @@ which, in the current directory (the checkout):
 5. exits with the command's status (128 + N when signal N ended it; 124 on
    timeout), saying what happened on stderr.
 
-ROS-free: it only prepares environments and processes.
+ROS-free: it only prepares environments and processes.  It is the checkout's
+tooling, not part of the installed package: run as a script (``-I``: the
+installed ``cellmap_planner`` and the standard library only, nothing from
+the checkout's folders).
 """
 
 from dataclasses import dataclass
@@ -51,7 +55,7 @@ import tempfile
 import threading
 import time
 
-from .loopback import claim_domain_id, ros_env
+from cellmap_planner.ros.loopback import claim_domain_id, ros_env
 
 __all__ = ['FORWARDED_SIGNALS', 'GRACE', 'MAX_WORKERS', 'MODES', 'Mode', 'Outcome', 'SHM_DIR',
            'UsageError', 'group_members', 'main', 'messages', 'parse_domain_id', 'parse_timeout',
@@ -224,7 +228,8 @@ def script_env(domain_id, log_dir, prefix, base=None):
     """
     Return the environment of the scripts' command: loopback DDS, its domain, the ament prefix.
 
-    ``base`` defaults to ``os.environ``.  On top of :func:`.loopback.ros_env`
+    ``base`` defaults to ``os.environ``.  On top of
+    :func:`cellmap_planner.ros.loopback.ros_env`
     (loopback discovery, domain, log dir, no static peers):
     ``RMW_IMPLEMENTATION=rmw_fastrtps_cpp``, ``AMENT_PREFIX_PATH=prefix`` and
     no ``_ROS_WHEELS_BOOTSTRAP_COMPLETE`` (a value left from another venv's
@@ -484,7 +489,7 @@ def main(argv=None):
     """Run ``tests`` or ``demo`` (the first argument) with the arguments after ``--``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in MODES:
-        print(f'usage: python -m cellmap_planner.tools.run {{{",".join(MODES)}}} [-- ARGS...]',
+        print(f'usage: python tools/run.py {{{",".join(MODES)}}} [-- ARGS...]',
               file=sys.stderr)
         return 2
     mode = MODES[argv[0]]

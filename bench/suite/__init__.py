@@ -1,5 +1,5 @@
 """
-The benchmark suite behind ``cellmap bench``: the paper's experiments, measured.
+The benchmark suite of ``bench/bench_suite.py``: the paper's experiments, measured.
 
 :func:`run` runs the sections named in :data:`SECTIONS` and writes
 ``<out>/results.md`` (tables, the instances, the machine, the command) and
@@ -37,7 +37,9 @@ disagreed):
 
 What the sections share lives in :mod:`.common` (presets, result types,
 machine facts, timing, formats, figures), the maps in :mod:`.instances`,
-the markdown in :mod:`.report` and the driver in :mod:`.suite`.
+the markdown in :mod:`.report` and the driver in :mod:`.runner`.  The
+package is ``suite`` with ``bench/`` on the path (where the benchmark
+scripts run; the test suite puts it there too).
 
 Times are CPU seconds of the process doing the work (``time.process_time``;
 every kernel is single-threaded), so other programs on the machine disturb
@@ -58,9 +60,9 @@ from .many_starts import section_many_starts
 from .paper import section_paper
 from .real_maps import section_real_maps
 from .robot_maps import section_robot_maps
+from .runner import run
 from .scaling import section_scaling
 from .scenes import section_scenes
-from .suite import run
 
 __all__ = [
     'Config', 'Figure', 'Instance', 'Report', 'SECTIONS', 'Section', 'Table', 'break_even',

@@ -1,5 +1,5 @@
 """
-Section ``approx``: epsilon-approximate databases against the exact one (issue 13).
+Section ``approx``: epsilon-approximate databases against the exact one.
 
 Instances: Nav2-like warehouse costmaps (``warehouse_map``, two objectives)
 at ``cfg.approx_sizes``, and three objectives: N x N all free with two
@@ -19,14 +19,14 @@ import json
 import os
 import time
 
+from cellmap_planner.database import build_database
+from cellmap_planner.engine import approx, compiled
+from cellmap_planner.io.demo_world import load_demo_world, smooth_terrain
+from cellmap_planner.io.robot_maps import warehouse_map
 import numpy as np
 
 from .common import (chart, Checker, fmt_ratio, fmt_sec, measure, run_package_child,
                      save_chart, Section, Table)
-from ...database import build_database
-from ...engine import approx, compiled
-from ...io.demo_world import load_demo_world, smooth_terrain
-from ...io.robot_maps import warehouse_map
 
 __all__ = ['approx_child', 'approx_instance', 'least_labels', 'section_approx']
 
@@ -124,7 +124,7 @@ def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
 
 
 def _run_child(kind, n, seed, epsilon, front_path, cover_epsilons=()):
-    return run_package_child('cellmap_planner.tools.bench.approx', 'approx_child',
+    return run_package_child('suite.approx', 'approx_child',
                              (kind, int(n), int(seed), float(epsilon), front_path,
                               tuple(float(e) for e in cover_epsilons)), timeout=_TIMEOUT)
 

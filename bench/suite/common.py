@@ -11,7 +11,8 @@ What every section of the benchmark suite shares: presets, results, timing, form
   timing (:func:`cpu_seconds`, :func:`cpu_median`) and the two fits of the
   report (:func:`fit_power`, :func:`break_even`);
 * measurements in fresh processes: :func:`run_package_child` runs a
-  function of this copy of the package in a new Python, where
+  function of a suite module in a new Python (with the ``cellmap_planner``
+  this process imported), where
   :func:`measure` times a build and its peak memory (with :func:`reset_peak`
   and :func:`status_kb`);
 * the number formats of the tables and the figure helpers (matplotlib and
@@ -28,19 +29,21 @@ import subprocess
 import sys
 import time
 
+import cellmap_planner
+from cellmap_planner.engine import compiled
+from cellmap_planner.errors import InvalidParameter
 import numpy as np
 
-from ...engine import compiled
-from ...errors import InvalidParameter
-
 __all__ = [
-    'Checker', 'Config', 'Context', 'Figure', 'Measured', 'NAMOA_HEURISTIC', 'Report',
-    'SECTIONS', 'Section', 'Table', 'break_even', 'chart', 'cpu_median', 'cpu_seconds',
+    'BENCH_DIR', 'Checker', 'Config', 'Context', 'Figure', 'Measured', 'NAMOA_HEURISTIC',
+    'Report', 'SECTIONS', 'Section', 'Table', 'break_even', 'chart', 'cpu_median', 'cpu_seconds',
     'fit_power', 'fmt_cell', 'fmt_count', 'fmt_ms', 'fmt_ratio', 'fmt_sec', 'front_png',
     'load_average', 'machine', 'measure', 'median', 'reset_peak', 'routes_png',
     'run_package_child', 'save_chart', 'stamp_png', 'status_kb',
 ]
 
+#: The ``bench/`` folder of the checkout: the suite is its package ``suite``.
+BENCH_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: Section names, in the order they run and appear in the report.
 SECTIONS = ('paper', 'many_starts', 'goal_areas', 'scenes', 'scaling', 'real_maps',
             'robot_maps', 'approx')
@@ -394,18 +397,20 @@ def measure(fn):
 
 def run_package_child(module, function, args, timeout=None):
     """
-    Run ``function(*args)`` of ``module`` in a fresh Python of this copy of the package.
+    Run ``function(*args)`` of suite ``module`` (``'suite.scaling'``) in a fresh Python.
+
+    The child imports the suite from this ``bench/`` folder and the same
+    ``cellmap_planner`` as this process (the checkout's or the installed one).
 
     The child prints its result as a JSON line (the last one starting with
     ``{`` counts).  Returns that dict, or ``{'error': text, 'stderr': tail}``
     when the child fails, prints no result or runs past ``timeout`` seconds.
     ``args`` are literals (their ``repr`` is the child's code).
     """
-    # The folder holding this copy of the package comes first, installed or not.
-    package_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))))
+    # bench/ (the suite) and the folder holding this process's cellmap_planner come first.
+    package_parent = os.path.dirname(os.path.dirname(os.path.abspath(cellmap_planner.__file__)))
     env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([package_parent] + [
+    env['PYTHONPATH'] = os.pathsep.join([BENCH_DIR, package_parent] + [
         p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
     code = f'from {module} import {function}; {function}(*{tuple(args)!r})'
     try:
@@ -563,7 +568,7 @@ def stamp_png(ctx, path):
 
 def routes_png(ctx, name, free, cost, q, goals, starts, title):
     """Draw the routes and coverage of query ``q`` (``plotting.plot_routes``), stamped."""
-    from ...io.plotting import plot_routes
+    from cellmap_planner.io.plotting import plot_routes
     path = plot_routes(ctx.figure(name), free, cost, q.routes, coverage=q.coverage,
                        goals=goals, start=starts, title=title)
     return stamp_png(ctx, path)
@@ -571,6 +576,6 @@ def routes_png(ctx, name, free, cost, q, goals, starts, title):
 
 def front_png(ctx, name, q, labels):
     """Draw the front of query ``q`` (``plotting.plot_front``), stamped."""
-    from ...io.plotting import plot_front
+    from cellmap_planner.io.plotting import plot_front
     path = plot_front(ctx.figure(name), q.front, q.counts, labels=labels)
     return stamp_png(ctx, path)

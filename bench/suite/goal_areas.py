@@ -8,13 +8,13 @@ slower with more goal cells.
 import math
 import statistics
 
+from cellmap_planner.database import build_database
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (chart, Checker, cpu_median, cpu_seconds, Figure, fit_power, fmt_cell, fmt_ms,
                      fmt_ratio, NAMOA_HEURISTIC, routes_png, save_chart, Section, Table)
 from .instances import bench_world, reachable_depth
-from ...database import build_database
-from ...namoa import namoa_star
 
 __all__ = ['section_goal_areas']
 

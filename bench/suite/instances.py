@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 import math
 import os
 
+from cellmap_planner.conventions import MOTIONS
+from cellmap_planner.errors import InvalidParameter
+from cellmap_planner.io.demo_world import demo_world_dir, load_demo_world, smooth_terrain
 import numpy as np
 
-from ...conventions import MOTIONS
-from ...errors import InvalidParameter
-from ...io.demo_world import demo_world_dir, load_demo_world, smooth_terrain
 
 __all__ = ['Instance', 'bench_world', 'movingai_dir', 'paper_instance', 'pick_pair',
            'reachable_depth', 'scaling_instance']

@@ -3,14 +3,14 @@
 import math
 import statistics
 
+from cellmap_planner.database import build_database
+from cellmap_planner.errors import InvalidParameter
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (break_even, chart, Checker, cpu_median, cpu_seconds, Figure, fmt_cell, fmt_ms,
                      fmt_ratio, fmt_sec, NAMOA_HEURISTIC, save_chart, Section, Table)
 from .instances import bench_world, reachable_depth
-from ...database import build_database
-from ...errors import InvalidParameter
-from ...namoa import namoa_star
 
 __all__ = ['section_many_starts']
 

@@ -7,13 +7,13 @@ iterative update and of NAMOA* are compared on every map; CPU time of one
 database build against one NAMOA* query.
 """
 
+from cellmap_planner.database import build_database
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (chart, Checker, cpu_median, cpu_seconds, Figure, fmt_cell, fmt_count, fmt_ms,
                      fmt_ratio, median, NAMOA_HEURISTIC, save_chart, Section, Table)
 from .instances import paper_instance
-from ...database import build_database
-from ...namoa import namoa_star
 
 __all__ = ['section_paper']
 

@@ -3,16 +3,16 @@
 import glob
 import os
 
+from cellmap_planner.database import build_database
+from cellmap_planner.errors import InvalidParameter
+from cellmap_planner.io.demo_world import smooth_terrain
+from cellmap_planner.io.maps import cell_to_movingai, load_movingai
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (Checker, cpu_seconds, Figure, fmt_cell, fmt_count, fmt_ms, fmt_ratio, median,
                      NAMOA_HEURISTIC, routes_png, Section, Table)
 from .instances import movingai_dir, pick_pair
-from ...database import build_database
-from ...errors import InvalidParameter
-from ...io.demo_world import smooth_terrain
-from ...io.maps import cell_to_movingai, load_movingai
-from ...namoa import namoa_star
 
 __all__ = ['section_real_maps']
 

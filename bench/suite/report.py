@@ -81,8 +81,9 @@ def header(*, command, config, started, machine, load_before, load_after, second
         f'{example}:',
         '',
         '```python',
+        '# in the checkout, with bench/ on the path: PYTHONPATH=bench .venv/bin/python',
         'from cellmap_planner import build_database, namoa_star',
-        'from cellmap_planner.tools.bench import paper_instance',
+        'from suite import paper_instance',
         f'inst = paper_instance({example}, seed={config.seed}, sizes={tuple(config.paper_sizes)}, '
         f'count={config.paper_maps})',
         'db = build_database(inst.free, inst.cost, [inst.goal])',
@@ -149,8 +150,8 @@ def write(out_dir, markdown, figures):
 
 
 def command_line(sections, out_dir, quick, seed):
-    """Return the ``cellmap bench ...`` command that runs ``sections`` with these options."""
-    words = ['cellmap', 'bench']
+    """Return the ``python bench/bench_suite.py ...`` command that runs these sections."""
+    words = ['python', 'bench/bench_suite.py']
     if tuple(sections) != SECTIONS:
         words += ['--sections'] + list(sections)
     if quick:
@@ -160,9 +161,8 @@ def command_line(sections, out_dir, quick, seed):
 
 
 def git_head():
-    """Return the short git HEAD of the checkout the package runs from, or None."""
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))))
+    """Return the short git HEAD of the checkout this suite runs from, or None."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     try:
         out = subprocess.run(['git', '-C', root, 'rev-parse', '--short', 'HEAD'],
                              capture_output=True, text=True, timeout=10, check=False)

@@ -16,16 +16,16 @@ import os
 import tempfile
 import time
 
+from cellmap_planner.database import build_database, ParetoDatabase
+from cellmap_planner.engine import compiled
+from cellmap_planner.io.maps import load_movingai
+from cellmap_planner.io.robot_maps import inflation_cost, office_map, warehouse_map
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (Checker, fmt_cell, fmt_ms, fmt_sec, measure, NAMOA_HEURISTIC,
                      run_package_child, Section, Table)
 from .instances import movingai_dir, pick_pair
-from ...database import build_database, ParetoDatabase
-from ...engine import compiled
-from ...io.maps import load_movingai
-from ...io.robot_maps import inflation_cost, office_map, warehouse_map
-from ...namoa import namoa_star
 
 __all__ = ['robot_child', 'robot_instance', 'section_robot_maps']
 
@@ -86,7 +86,7 @@ def robot_child(kind, n, seed, check):
 
 
 def _run_child(kind, n, seed, check):
-    return run_package_child('cellmap_planner.tools.bench.robot_maps', 'robot_child',
+    return run_package_child('suite.robot_maps', 'robot_child',
                              (kind, int(n), int(seed), bool(check)))
 
 

@@ -5,6 +5,8 @@ import datetime
 import os
 import time
 
+from cellmap_planner.engine import compiled
+from cellmap_planner.errors import InvalidParameter
 import numpy as np
 
 from . import report
@@ -17,8 +19,6 @@ from .real_maps import section_real_maps
 from .robot_maps import section_robot_maps
 from .scaling import section_scaling
 from .scenes import section_scenes
-from ...engine import compiled
-from ...errors import InvalidParameter
 
 __all__ = ['SECTION_FUNCTIONS', 'run']
 
@@ -52,7 +52,7 @@ def run(sections=SECTIONS, out_dir='docs', quick=False, seed=0, *, config=None, 
         Called with one line of progress text now and then.
     command : str, optional
         The command line to quote in the report (default: the equivalent
-        ``cellmap bench ...`` call).
+        ``python bench/bench_suite.py ...`` call).
 
     Returns
     -------
@@ -82,7 +82,7 @@ def run(sections=SECTIONS, out_dir='docs', quick=False, seed=0, *, config=None, 
     started = datetime.datetime.now(datetime.timezone.utc)
     warm = compiled.warmup()
     desc = machine()
-    stamp = f'{desc}; measured {started:%Y-%m-%d} by cellmap bench'
+    stamp = f'{desc}; measured {started:%Y-%m-%d} by bench/bench_suite.py'
     ctx = Context(out_dir, stamp, log)
     done = []
     for key in chosen:

@@ -9,14 +9,14 @@ that runs :func:`scaling_child` and reads its one JSON line.
 import json
 import statistics
 
+from cellmap_planner.database import build_database
+from cellmap_planner.engine import compiled
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (chart, Checker, cpu_seconds, Figure, fit_power, fmt_cell, fmt_ms, fmt_sec,
                      measure, NAMOA_HEURISTIC, run_package_child, save_chart, Section, Table)
 from .instances import scaling_instance
-from ...database import build_database
-from ...engine import compiled
-from ...namoa import namoa_star
 
 __all__ = ['run_child', 'scaling_child', 'section_scaling']
 
@@ -54,7 +54,7 @@ def scaling_child(n, seed, repeat, namoa):
 
 def run_child(n, seed, repeat, namoa):
     """Run :func:`scaling_child` in a fresh Python of this package; return its result dict."""
-    r = run_package_child('cellmap_planner.tools.bench.scaling', 'scaling_child',
+    r = run_package_child('suite.scaling', 'scaling_child',
                           (int(n), int(seed), int(repeat), bool(namoa)))
     if 'error' in r:
         raise RuntimeError(f'scaling measurement of N={n} failed ({r["error"]}): '

@@ -1,12 +1,12 @@
 """Section ``scenes``: the paper's two scenes, the 117 x 117 terrain and the binary scene."""
 
+from cellmap_planner.database import build_database
+from cellmap_planner.io.demo_world import binary_scene, load_demo_world
+from cellmap_planner.namoa import namoa_star
 import numpy as np
 
 from .common import (chart, Checker, cpu_seconds, Figure, fmt_cell, fmt_count, fmt_ms, front_png,
                      NAMOA_HEURISTIC, routes_png, save_chart, Section, Table)
-from ...database import build_database
-from ...io.demo_world import binary_scene, load_demo_world
-from ...namoa import namoa_star
 
 __all__ = ['section_scenes']
 

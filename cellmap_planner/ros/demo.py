@@ -26,7 +26,7 @@ import subprocess
 import sys
 import time
 
-from ..tools.loopback import claim_domain_id, ros_env
+from .loopback import claim_domain_id, ros_env
 
 __all__ = ['NODE_ARGS', 'main']
 

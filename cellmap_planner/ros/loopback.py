@@ -5,10 +5,12 @@ Every process that starts rclpy runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALH
 and a ``ROS_DOMAIN_ID`` of its own, so that DDS traffic never leaves the machine
 and two runs never hear each other.  A domain id in 1..100 is *claimed* by
 holding an exclusive lock on ``/tmp/cellmap_planner-ros-domain-<id>.lock``: the
-same lock files for the scripts (``run_tests.sh`` and ``run_demo.sh`` through
-:mod:`.run`), the tests and the demo, so they never share a domain; a child
-process given the lock's descriptor (:meth:`DomainClaim.fileno`) holds it too.
-ROS-free: it only prepares environments.
+same lock files for the demo (:mod:`cellmap_planner.ros.demo`), the scripts'
+runner (``tools/run.py`` in the checkout, behind ``run_tests.sh`` and
+``run_demo.sh``) and the tests, so they never share a domain; a child process
+given the lock's descriptor (:meth:`DomainClaim.fileno`) holds it too.
+ROS-free (it imports no ROS package) and without side effects: it only
+returns environments for child processes, it never changes this one's.
 """
 
 import fcntl

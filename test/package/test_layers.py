@@ -5,14 +5,18 @@ Read from the sources (every ``import`` statement, also those inside
 functions), so a late import that closes a circle counts as much as a
 top-level one.  The layers, lowest first:
 
-0. base: ``errors``, ``conventions``, ``geometry``, ``grid``, ``graph``, ``pareto``
+0. base: ``errors``, ``conventions``, ``grid_values``, ``answer``, ``geometry``,
+   ``grid``, ``graph``, ``pareto``
 1. ``engine/``: the build and query kernels
-2. the database and what serves it: ``database``, ``storage``, ``db_cache``,
-   ``namoa``, ``selection``
+2. the database and what serves it: ``database``, ``store/`` (the file format
+   and the cache), ``namoa``, ``selection``
 3. ``io/``: map files, the demo world, pictures
-4. ``service``: the ROS-free planning service
-5. ``ros/`` and ``tools/``: the ROS adapter, the CLI and the benchmarks
-6. the package's ``__init__`` and the old module paths kept as shims
+4. ``service/``: the ROS-free planning service
+5. ``ros/`` and ``cli``: the ROS adapter and the demo, the command line tool
+6. the package's ``__init__``
+
+The drivers outside the package (``tools/``, shared by the tests and the
+benchmarks, and ``bench/``) import nothing from ``test/``.
 """
 
 import ast
@@ -24,15 +28,16 @@ ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = 'cellmap_planner'
 
 LAYERS = {
-    'errors': 0, 'conventions': 0, 'geometry': 0, 'grid': 0, 'graph': 0, 'pareto': 0,
+    'errors': 0, 'conventions': 0, 'grid_values': 0, 'answer': 0, 'geometry': 0, 'grid': 0,
+    'graph': 0, 'pareto': 0,
     'engine': 1,
-    'database': 2, 'storage': 2, 'db_cache': 2, 'namoa': 2, 'selection': 2,
+    'database': 2, 'store': 2, 'namoa': 2, 'selection': 2,
     'io': 3,
     'service': 4,
-    'ros': 5, 'tools': 5,
+    'ros': 5, 'cli': 5,
 }
-# The package itself and the shims of old module paths: nothing may import them.
-TOP = {'', 'compiled', 'planner_node'}
+# The package itself: nothing inside may import it.
+TOP = {''}
 
 
 def module_files():
@@ -172,20 +177,32 @@ def outside_imports(path):
     return names, paths
 
 
-def test_the_benchmarks_import_nothing_from_the_tests():
+# The one sys.path change allowed outside test/: bench_node.py puts the checkout's tools/
+# (the graph harness shared with the ROS tests) on its path, as bench/common.py names it.
+ALLOWED_PATH_CHANGES = {'sys.path.insert(0, TOOLS)'}
+
+
+def test_the_benchmarks_and_tools_import_nothing_from_the_tests():
+    import common       # bench/common.py (bench/ is on the tests' path, see pytest.ini)
+
+    assert Path(common.TOOLS) == ROOT / 'tools'
     test_modules = {p.stem for p in (ROOT / 'test').rglob('*.py')}
-    for path in sorted((ROOT / 'bench').glob('*.py')):
+    drivers = sorted((ROOT / 'bench').rglob('*.py')) + sorted((ROOT / 'tools').rglob('*.py'))
+    assert {p.name for p in drivers} >= {'bench_node.py', 'bench_suite.py', 'runner.py',
+                                         'harness.py', 'run.py'}
+    for path in drivers:
         names, paths = outside_imports(path)
-        assert not names & test_modules, f'{path.name} imports {sorted(names & test_modules)}'
-        assert not paths, f'{path.name} changes sys.path: {paths}'
+        where = path.relative_to(ROOT)
+        assert not names & test_modules, f'{where} imports {sorted(names & test_modules)}'
+        assert set(paths) <= ALLOWED_PATH_CHANGES, f'{where} changes sys.path: {paths}'
 
 
 def test_outside_imports_sees_test_helpers_and_path_changes(tmp_path):
     source = ('import sys\n'
               'sys.path.insert(0, "test/support")\n'
               'from reference import walk_route\n'
-              'import cellmap_planner.ros.harness\n')
+              'import harness\n')
     (tmp_path / 'b.py').write_text(source)
     names, paths = outside_imports(tmp_path / 'b.py')
-    assert names == {'sys', 'reference', 'cellmap_planner'}
+    assert names == {'sys', 'reference', 'harness'}
     assert paths == ["sys.path.insert(0, 'test/support')"]

@@ -10,6 +10,7 @@ produces the layout ``ros2 run`` expects.
 import ast
 import filecmp
 import importlib.metadata
+import json
 import os
 from pathlib import Path
 import shutil
@@ -18,6 +19,7 @@ import sys
 import xml.etree.ElementTree as ET
 
 import pytest
+from ros_available import MISSING
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = 'cellmap_planner'
@@ -145,10 +147,16 @@ def test_package_xml_declares_every_import_of_the_code():
     assert not missing, f'imported by the package but not an exec_depend: {missing}'
 
 
+def driver_files():
+    """Return the test and benchmark drivers outside the package: ``tools/`` and ``bench/``."""
+    return sorted((ROOT / 'tools').rglob('*.py')) + sorted((ROOT / 'bench').rglob('*.py'))
+
+
 @pytest.mark.linter
 def test_package_xml_declares_every_import_of_the_tests():
-    tests = sorted((ROOT / 'test').rglob('*.py'))
-    local = {p.stem for p in tests}
+    # The tests, and the drivers they import from the checkout (tools/, bench/).
+    tests = sorted((ROOT / 'test').rglob('*.py')) + driver_files()
+    local = {p.stem for p in tests} | {p.parent.name for p in tests if p.name == '__init__.py'}
     imports = third_party(imported_modules(tests), local) - TOOL_IMPORTS
     declared = depends('test_depend') | depends('exec_depend') | depends('depend')
     missing = sorted(f'{name} (key {rosdep_key(name)})' for name in imports
@@ -253,6 +261,122 @@ def test_installed_share_directory_is_found_by_the_ament_index():
         assert filecmp.cmp(target, ROOT / path, shallow=False), f'{target} is stale'
     for path in sorted((ROOT / 'launch').glob('*.launch.py')):
         assert (share / 'launch' / path.name).is_file()
+
+
+# --- what ships: the product only, no side effects at import --------------------------------
+
+#: What a graph harness or a test runner defines (tools/harness.py, tools/run.py): no installed
+#: module may define any of these.
+DRIVER_NAMES = {'GraphClient', 'PlannerProcess', 'check_answer', 'run_fuzz', 'run_storm',
+                'run_bounded', 'worker_args', 'shm_cleanup'}
+#: File names of drivers and tests, never installed.
+DRIVER_FILES = ('harness.py', 'run.py', 'conftest.py', 'test_*.py')
+
+
+def installed_modules(dist):
+    """
+    Return ``{dotted name: path}`` of every module the installed distribution holds.
+
+    Its ``.py`` files in site-packages (the pip RECORD); data files such as
+    ``share/cellmap_planner/launch/*.launch.py`` lie outside (``../``) and are
+    no modules.
+    """
+    modules = {}
+    for f in dist.files or ():
+        if f.suffix != '.py' or f.parts[0] == '..':
+            continue
+        parts = list(f.with_suffix('').parts)
+        if parts[-1] == '__init__':
+            parts = parts[:-1]
+        modules['.'.join(parts)] = Path(f.locate())
+    return modules
+
+
+def defined_names(path):
+    """Return the names of the top-level functions and classes of ``path``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return {n.name for n in tree.body
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))}
+
+
+def test_the_installed_package_is_the_product_only():
+    """The installed file list holds the library, the node, the CLI and the demo, no driver."""
+    modules = installed_modules(installed_distribution())
+    assert modules, f'{PACKAGE} is installed without its file list (RECORD)'
+    tops = sorted({name.split('.')[0] for name in modules})
+    assert tops == [PACKAGE], f'installed top-level modules besides {PACKAGE}: {tops}'
+    checkout = {'.'.join(p.relative_to(ROOT).with_suffix('').parts).replace('.__init__', '')
+                for p in (ROOT / PACKAGE).rglob('*.py')}
+    assert set(modules) == checkout, \
+        'the installed package is not the one of this checkout (reinstall: ./run_tests.sh ' \
+        f'does): only installed {sorted(set(modules) - checkout)}, ' \
+        f'only here {sorted(checkout - set(modules))}'
+    for name, path in sorted(modules.items()):
+        assert not any(path.match(pattern) for pattern in DRIVER_FILES), f'{name} is a driver'
+        assert not {'bench', 'tools', 'test'} & set(name.split('.')[1:]), name
+        imports = imported_modules([path])
+        assert not imports & {'pytest', 'hypothesis', '_pytest'}, \
+            f'{name} imports {sorted(imports & {"pytest", "hypothesis", "_pytest"})}'
+        assert not defined_names(path) & DRIVER_NAMES, \
+            f'{name} defines {sorted(defined_names(path) & DRIVER_NAMES)} (a harness or runner)'
+    # The markers do name the drivers (else the check above would prove nothing).
+    drivers = set().union(*(defined_names(p) for p in driver_files()))
+    assert DRIVER_NAMES <= drivers, sorted(DRIVER_NAMES - drivers)
+    # One home for benchmarks: bench/ (with the section suite bench/suite/).
+    assert (ROOT / 'bench' / 'suite' / '__init__.py').is_file()
+    assert not (ROOT / PACKAGE / 'tools').exists()
+
+
+ENVIRON_CHILD = """
+import importlib
+import importlib.metadata
+import json
+import os
+import sys
+
+dist = importlib.metadata.distribution('cellmap_planner')
+names = sorted(n for n in json.loads(sys.argv[1]))
+# Third-party packages first: what they do at import is theirs; only the package's own
+# module code is measured.
+for third in json.loads(sys.argv[2]):
+    try:
+        importlib.import_module(third)
+    except ImportError:
+        pass
+changes = {}
+for name in names + ['harness', 'run']:
+    if name == 'harness':
+        sys.path.insert(0, sys.argv[3])     # tools/: the drivers, from the checkout
+    environ, path = dict(os.environ), list(sys.path)
+    importlib.import_module(name)
+    diff = sorted(k for k in set(environ) | set(os.environ) if environ.get(k) != os.environ.get(k))
+    if diff or sys.path != path:
+        changes[name] = {'environ': diff, 'sys.path': sys.path != path}
+import cellmap_planner
+print(json.dumps({'changes': changes, 'package': cellmap_planner.__file__}))
+"""
+
+
+@pytest.mark.slow
+def test_importing_any_installed_module_leaves_the_environment_as_it_was(tmp_path):
+    """Every installed module (and the drivers of tools/) imported in a fresh Python."""
+    modules = installed_modules(installed_distribution())
+    third = sorted(third_party(imported_modules(modules.values())))
+    names = sorted(modules)
+    if MISSING:     # no ROS here: the ROS adapter cannot be imported (the rest still is)
+        names = [n for n in names if not n.startswith(f'{PACKAGE}.ros.')
+                 or n == f'{PACKAGE}.ros.loopback']
+    # -I and a folder of its own: the installed package, not the checkout's sources.
+    proc = subprocess.run(
+        [sys.executable, '-I', '-c', ENVIRON_CHILD, json.dumps(names),
+         json.dumps(third), str(ROOT / 'tools')],
+        cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert Path(report['package']).resolve().parent == modules[PACKAGE].resolve().parent \
+        != ROOT / PACKAGE, report['package']
+    assert report['changes'] == {}, \
+        f'importing these changed os.environ or sys.path: {report["changes"]}'
 
 
 # --- colcon build --------------------------------------------------------------------------

@@ -27,19 +27,24 @@ The planner node in a robot's graph (issue 11), each case on a node process of i
 * a failed start-up check of the hand-written CDR: answers as message objects.
 """
 
+from functools import partial
 import os
 from pathlib import Path
 import signal
 import time
 
+from cellmap_planner.answer import exact_decimal
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.ros.convert import path_to_cells
-from cellmap_planner.ros.harness import (blocked_imports_dir, check_answer, GraphClient,
-                                         PlannerProcess, publish_world, terrain_world, World)
-from cellmap_planner.service import exact_decimal
+import harness
+from harness import (blocked_imports_dir, GraphClient, PlannerProcess, publish_world,
+                     terrain_world, World)
 import numpy as np
 import pytest
 from reference import walk_route
+
+# The harness re-walks every answer's routes with the tests' own reference.
+check_answer = partial(harness.check_answer, walk=walk_route)
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -9,7 +9,7 @@ Reliability of the planner node, in the reduced sizes CI runs (issue 6).
   library's database);
 * a goal storm: the goal changes 30 times in 3 s while requests keep coming;
   builds in progress are cancelled, no answer comes from a superseded
-  database (:class:`cellmap_planner.ros.harness.StaleAnswerCheck`), the last goal wins, the
+  database (:class:`harness.StaleAnswerCheck`, ``tools/harness.py``), the last goal wins, the
   node's thread count is the same after the storm and its RSS about the same;
 * the memory guard: a build over ``max_labels`` stops at ``max_labels + 1``
   labels with DatabaseTooLarge, is reported, and the previous database keeps
@@ -28,6 +28,7 @@ bench/bench_node.py runs the full sizes and the sustained load, and prints
 the figures.  Every node runs on loopback DDS in a ROS domain of this module.
 """
 
+from functools import partial
 import math
 import os
 import platform
@@ -36,17 +37,16 @@ import subprocess
 import sys
 
 from cellmap_planner import ParetoDatabase
-from cellmap_planner.db_cache import cache_file_name, estimate_file_bytes
+from cellmap_planner.answer import database_tag, markers_tag, parse_database_tag
 from cellmap_planner.errors import GoalOutsideMap, StartOutsideMap
-from cellmap_planner.ros import harness
-from cellmap_planner.ros.convert import (database_tag, goal_cells, GridGeometry,
-                                         parse_database_tag, pose_to_cell, route_markers,
-                                         route_to_path)
+from cellmap_planner.geometry import GridGeometry
+from cellmap_planner.ros.convert import goal_cells, pose_to_cell, route_markers, route_to_path
 from cellmap_planner.ros.fast_cdr import serialize_markers, serialize_path
-from cellmap_planner.ros.harness import (Answer, check_answer, GraphClient, LibraryDatabases,
-                                         PlannerProcess, publish_world, run_fuzz, run_storm,
-                                         SentRequest, StaleAnswerCheck, terrain_world, World)
+from cellmap_planner.store.db_cache import cache_file_name, estimate_file_bytes
 from geometry_msgs.msg import Pose
+import harness
+from harness import (Answer, GraphClient, LibraryDatabases, PlannerProcess, publish_world,
+                     run_fuzz, run_storm, SentRequest, StaleAnswerCheck, terrain_world, World)
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -54,6 +54,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from reference import walk_route
 from std_msgs.msg import Header
 
+# The harness re-walks every answer's routes with the tests' own reference.
+check_answer = partial(harness.check_answer, walk=walk_route)
 # Every test here needs ROS; the ones that start a node process are also slow.
 pytestmark = pytest.mark.ros
 
@@ -67,17 +69,30 @@ def stopped(proc):
 
 # --------------------------------------------------------------------------- ROS-free parts
 
-def test_the_harness_rewalks_with_the_walker_it_is_given(monkeypatch):
-    free = np.ones((2, 3), dtype=bool)
-    cost = np.array([[1, 2, 3], [4, 5, 6]])
-    route = np.array([[0, 0], [0, 1], [1, 2]])
-    monkeypatch.setattr(harness, '_walk_route', None)
-    with pytest.raises(RuntimeError, match='no route re-walker'):
-        harness.walk_route(free, cost, [(1, 2)], route, start=(0, 0))
-    harness.use_walker(walk_route)
-    assert harness.walk_route(free, cost, [(1, 2)], route, start=(0, 0)) == (24, 9)
-    with pytest.raises(AssertionError, match='is not a move to an 8-neighbour'):
-        harness.walk_route(free, cost, [(1, 2)], route[[0, 2]], start=(0, 0))
+def test_the_harness_rewalks_with_the_walker_it_is_given():
+    world = World(np.zeros((2, 3), dtype=np.int8), np.array([[1, 2, 3], [4, 5, 6]]), 0.5,
+                  (0.0, 0.0))
+    goals, start = [(1, 2)], (0, 0)
+    db = world.database(goals)
+    stamp = Header().stamp
+    stamp.sec = 7
+    routes = db.routes(start)
+    paths = [route_to_path(r, world.geometry, stamp) for r in routes]
+    markers = route_markers(routes, db.front(start), db.path_counts(start), world.geometry, 10,
+                            stamp, database=database_tag(db.fingerprint, 1))
+    answer = Answer((7, 0), None, None, paths, markers, None)
+    walked = []
+
+    def recording(*args, **kwargs):
+        walked.append(args[3].tolist())
+        return walk_route(*args, **kwargs)
+    harness.check_answer(world, goals, start, answer, db, walk=recording)
+    assert walked == [r.tolist() for r in routes] and len(walked) >= 1
+    with pytest.raises(AssertionError, match='walked'):
+        harness.check_answer(world, goals, start, answer, db,
+                             walk=lambda *a, **k: (0,) * db.num_objectives)
+    with pytest.raises(TypeError, match='walk'):
+        harness.check_answer(world, goals, start, answer, db)   # no walker of its own
 
 
 def test_database_tag_names_fingerprint_and_generation():
@@ -86,9 +101,13 @@ def test_database_tag_names_fingerprint_and_generation():
     g = GridGeometry(3, 2, 0.5, 0.0, 0.0, 0.0, 'map')
     markers = route_markers([np.array([[0, 0], [0, 1]])], np.array([[10, 3]]), [1], g, 10,
                             database=tag)
-    assert parse_database_tag(markers) == (fp, 17)
-    assert markers.markers[0].text == tag
-    assert parse_database_tag(route_markers([], np.zeros((0, 2)), [], g, 10)) is None
+    assert parse_database_tag(markers_tag(markers)) == (fp, 17)
+    assert markers.markers[0].text == markers_tag(markers) == tag
+    assert parse_database_tag(markers_tag(route_markers([], np.zeros((0, 2)), [], g, 10))) \
+        is None
+    assert parse_database_tag(tag + ' map 1.000000000 goal 2.000000000') == (fp, 17)
+    for other in ('', 'database', 'database x generation', 'database x generation 1.5'):
+        assert parse_database_tag(other) is None
 
 
 @pytest.mark.parametrize('frame', ['map', 'ab', 'odom_x', '', 'a' * 13, 'kört'])
@@ -118,8 +137,7 @@ def test_serialized_answers_are_the_messages_rclpy_would_send(frame, yaw):
         # Through rclpy both ways: the colours are float32 on the wire.
         assert deserialize_message(data, MarkerArray) == \
             deserialize_message(serialize_message(expected), MarkerArray)
-        assert parse_database_tag(deserialize_message(data, MarkerArray)) == \
-            parse_database_tag(expected)
+        assert markers_tag(deserialize_message(data, MarkerArray)) == markers_tag(expected)
 
 
 def _pose(x, y):
@@ -255,7 +273,7 @@ def test_hostile_input_is_reported_and_good_requests_are_answered(domain, tmp_pa
             c.wait_for_planner(proc)
             publish_world(c, proc, world, goal)
             result = run_fuzz(c, proc, world, goal, np.random.default_rng(602), hostile=300,
-                              unreachable=(1, 1))
+                              unreachable=(1, 1), walk=walk_route)
             assert proc.alive()
     finally:
         stopped(proc)
@@ -299,7 +317,7 @@ def test_goal_storm_cancels_builds_and_never_answers_from_a_superseded_database(
                 check_answer(world, [first], start, c.request(*world.centre(start),
                                                               process=proc), db0)
             result = run_storm(c, proc, world, first, goals, starts, duration=3.0,
-                               request_rate=10.0, rng=rng, library=library)
+                               request_rate=10.0, rng=rng, library=library, walk=walk_route)
     finally:
         stopped(proc)
     print(f'storm: {result.goals} goals in {result.seconds:.1f} s, {result.requests} requests: '
@@ -477,9 +495,9 @@ def _flip(path):
 
 def test_the_mmap_threshold_is_fixed_on_glibc():
     """The node keeps large arrays in pages of their own (its RSS follows its databases)."""
-    from cellmap_planner.ros.node import fix_mmap_threshold, HEAP_MMAP_THRESHOLD
+    from cellmap_planner.ros.executor import fix_mmap_threshold, HEAP_MMAP_THRESHOLD
     glibc = platform.system() == 'Linux' and platform.libc_ver()[0] == 'glibc'
-    code = ('import sys; from cellmap_planner.ros.node import fix_mmap_threshold as f; '
+    code = ('import sys; from cellmap_planner.ros.executor import fix_mmap_threshold as f; '
             'import numpy as np; ok = f(); a = np.ones(20 * 2 ** 20 // 8); del a; '
             'sys.exit(0 if ok else 3)')
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)

@@ -1,7 +1,7 @@
 """
 The planner node on a real ROS graph (loopback DDS, a ROS domain per module).
 
-The installed ``planner_node`` runs as a child process (see cellmap_planner.ros.harness);
+The installed ``planner_node`` runs as a child process (see tools/harness.py);
 a test node publishes maps, cost grids and goals, sends requests and checks
 what comes back against the library run in this process:
 
@@ -27,6 +27,7 @@ Several tests start a node of their own, in a second ROS domain of this
 module, so that two nodes named ``cellmap_planner`` never share a graph.
 """
 
+from functools import partial
 import itertools
 import math
 import os
@@ -37,14 +38,18 @@ import sys
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.ros.convert import path_to_cells
-from cellmap_planner.ros.harness import (check_answer, claim_domain_id, GraphClient,
-                                         PlannerProcess, publish_world, terrain_world, World)
 from cellmap_planner.selection import select_route
 from diagnostic_msgs.msg import DiagnosticStatus
+import harness
+from harness import (claim_domain_id, GraphClient, PlannerProcess, publish_world,
+                     terrain_world, World)
 import numpy as np
 import pytest
 from reference import walk_route
 import yaml
+
+# The harness re-walks every answer's routes with the tests' own reference.
+check_answer = partial(harness.check_answer, walk=walk_route)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -353,7 +358,7 @@ def _yaml_parameters(path):
 
 
 def test_config_file_lists_every_parameter_with_its_default():
-    from cellmap_planner.planner_node import PARAMETERS
+    from cellmap_planner.ros.params import PARAMETERS
 
     params = _yaml_parameters(ROOT / 'config' / 'planner.yaml')
     declared = {name: default for name, default, _ in PARAMETERS}

@@ -358,7 +358,7 @@ def test_save_load_round_trip_with_epsilon_in_the_fingerprint(tmp_path):
 
 
 def test_damaged_approximate_file_is_refused(tmp_path):
-    from cellmap_planner import storage
+    from cellmap_planner.store import storage
     free = np.ones((6, 6), dtype=bool)
     cost = np.arange(36).reshape(6, 6) % 5
     db = build_database(free, cost, [(0, 0)], epsilon=0.1, kernel='numpy')
@@ -384,7 +384,7 @@ def test_damaged_approximate_file_is_refused(tmp_path):
 def test_cli_plan_with_epsilon(tmp_path, capsys):
     import json
     from cellmap_planner.io.demo_world import load_demo_world
-    from cellmap_planner.tools import cli
+    from cellmap_planner import cli
     world = load_demo_world()
     code = cli.main(['plan', '--epsilon', '0.05', '--out', str(tmp_path), '--no-plots'])
     out = capsys.readouterr().out
@@ -418,7 +418,7 @@ def brute_least_cover(front, epsilon):
 
 
 def test_least_labels_is_the_least_cover_and_bounds_every_build():
-    from cellmap_planner.tools.bench.approx import least_labels
+    from suite.approx import least_labels
     checked = 0
     for _, free, costs, goals in instances(41, 9):
         exact = build_database(free, costs, goals, kernel='numpy')

@@ -6,9 +6,9 @@ import os
 import subprocess
 import sys
 
+from cellmap_planner import cli
 from cellmap_planner.io.demo_world import load_demo_world, smooth_terrain
 from cellmap_planner.io.maps import GridMap, load_movingai, save_map
-from cellmap_planner.tools import cli
 import numpy as np
 from PIL import Image
 import pytest
@@ -63,7 +63,7 @@ def check_png(path):
 def test_plan_with_no_arguments_runs_on_the_demo_world(tmp_path):
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join([REPO] + [p for p in [env.get('PYTHONPATH')] if p])
-    proc = subprocess.run([sys.executable, '-m', 'cellmap_planner.tools.cli', 'plan'],
+    proc = subprocess.run([sys.executable, '-m', 'cellmap_planner.cli', 'plan'],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr
     assert 'Pareto front:' in proc.stdout

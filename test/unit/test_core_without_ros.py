@@ -40,8 +40,8 @@ import textwrap
 ROOT = Path(__file__).resolve().parents[2]
 
 # The modules that are allowed to need ROS.
-ROS_SIDE_MODULES = {'planner_node', 'ros', 'ros.convert', 'ros.demo', 'ros.demo_client',
-                    'ros.fast_cdr', 'ros.harness', 'ros.node', 'ros.params'}
+ROS_SIDE_MODULES = {'ros.convert', 'ros.demo', 'ros.demo_client', 'ros.executor',
+                    'ros.fast_cdr', 'ros.node', 'ros.params'}
 
 EXPECTED_FRONT = [[42, 20], [48, 13], [54, 6]]
 EXPECTED_COUNTS = [1, 2, 2]

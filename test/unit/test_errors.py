@@ -10,10 +10,9 @@ import pickle
 import pkgutil
 
 import cellmap_planner
-from cellmap_planner import errors
+from cellmap_planner import cli, errors
 from cellmap_planner.grid import as_cells
 from cellmap_planner.io import maps
-from cellmap_planner.tools import cli
 import numpy as np
 import pytest
 
@@ -69,7 +68,7 @@ def test_errors_about_inputs_are_value_errors_and_timeouts_are_not_ready():
 def test_no_error_class_is_defined_outside_errors():
     # The ROS-free modules here; test/ros checks the ROS side the same way.
     for info in pkgutil.walk_packages(cellmap_planner.__path__, 'cellmap_planner.'):
-        if info.name.split('.')[1] in ('ros', 'planner_node'):
+        if info.name.split('.')[1] == 'ros':
             continue
         module = importlib.import_module(info.name)
         for name, cls in error_classes(module).items():

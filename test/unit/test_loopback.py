@@ -1,5 +1,5 @@
 """
-DDS on loopback (``cellmap_planner.tools.loopback``): domain claims and child environments.
+DDS on loopback (``cellmap_planner.ros.loopback``): domain claims and child environments.
 
 The claims are real lock files in /tmp (the ones the scripts and the tests
 use), held for a moment; no ROS is started.
@@ -10,7 +10,7 @@ import subprocess
 import sys
 import time
 
-from cellmap_planner.tools.loopback import claim_domain_id, lock_path, ros_env
+from cellmap_planner.ros.loopback import claim_domain_id, lock_path, ros_env
 import pytest
 
 
@@ -66,3 +66,17 @@ def test_ros_env_is_loopback_in_its_domain_without_static_peers(tmp_path):
     assert env['PYTHONUNBUFFERED'] == '1'
     assert env['NUMBA_CACHE_DIR'] == '/x' and env['KEEP'] == 'me'
     assert base['ROS_DOMAIN_ID'] == '3' and 'ROS_STATIC_PEERS' in base
+
+
+def test_the_harness_puts_this_process_on_loopback_only_when_asked(tmp_path):
+    # Importing the harness (tools/harness.py) changes nothing; use_loopback does, on the
+    # environment it is given, before a process's first rclpy.init.
+    import harness
+
+    env = {'ROS_STATIC_PEERS': '10.0.0.7', 'ROS_LOCALHOST_ONLY': '1',
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_LOG_DIR': str(tmp_path)}
+    harness.use_loopback(env)
+    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_LOG_DIR': str(tmp_path)}
+    env = {}
+    harness.use_loopback(env)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST' and env['ROS_LOG_DIR']

@@ -1,5 +1,5 @@
 """
-The scripts' runner (``cellmap_planner.tools.run``): environment, timeout, process group.
+The scripts' runner (``tools/run.py``, not installed): environment, timeout, process group.
 
 Tiny shell and Python children stand in for pytest: they exit with a code,
 sleep, ignore SIGTERM or leave a grandchild behind.  Every wait is bounded;
@@ -14,12 +14,11 @@ import subprocess
 import sys
 import time
 
-from cellmap_planner.tools import run
-from cellmap_planner.tools.run import (group_members, messages, MODES, Outcome,
-                                       parse_domain_id, parse_timeout, run_bounded,
-                                       run_foreground, script_env, shm_cleanup, shm_snapshot,
-                                       UsageError, worker_args)
 import pytest
+import run
+from run import (group_members, messages, MODES, Outcome, parse_domain_id, parse_timeout,
+                 run_bounded, run_foreground, script_env, shm_cleanup, shm_snapshot,
+                 UsageError, worker_args)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -183,7 +182,8 @@ def test_sigint_to_the_runner_reaches_the_whole_group(tmp_path):
     ready, got = tmp_path / 'ready', tmp_path / 'got'
     child = (f"trap 'echo INT > {got}; exit 5' INT; echo $$ > {ready}; "
              'while :; do sleep 0.05; done')
-    runner = ('import sys; from cellmap_planner.tools.run import run_bounded; '
+    runner = (f'import sys; sys.path.insert(0, {str(ROOT / "tools")!r}); '
+              'from run import run_bounded; '
               f'print(run_bounded(["sh", "-c", {child!r}], 60).returncode)')
     proc = subprocess.Popen([sys.executable, '-c', runner], cwd=ROOT, stdout=subprocess.PIPE,
                             text=True)
@@ -305,3 +305,14 @@ def test_main_refuses_bad_settings(runner_env, monkeypatch, capsys):
     assert 'error: CELLMAP_TEST_WORKERS must be a whole number' in capsys.readouterr().err
     assert run.main(['nonsense']) == 2
     assert 'usage:' in capsys.readouterr().err
+
+
+def test_the_scripts_run_it_as_a_script_in_isolated_mode():
+    # run_tests.sh and run_demo.sh: `python -I tools/run.py MODE -- ARGS`; the runner must
+    # need nothing but the installed package and the standard library.
+    env = {k: v for k, v in os.environ.items() if not k.startswith('PYTHON')}
+    proc = subprocess.run([sys.executable, '-I', str(ROOT / 'tools' / 'run.py'), 'nonsense'],
+                          cwd='/', env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert 'usage: python tools/run.py {tests,demo}' in proc.stderr
+    assert '-I "$CELLMAP_ROOT/tools/run.py"' in (ROOT / 'run_tests.sh').read_text()
