@@ -6,7 +6,7 @@ functions), so a late import that closes a circle counts as much as a
 top-level one.  The layers, lowest first:
 
 0. base: ``errors``, ``conventions``, ``grid_values``, ``answer``, ``geometry``,
-   ``grid``, ``graph``, ``pareto``
+   ``grid``, ``graph``, ``pareto``, ``memory``
 1. ``engine/``: the build and query kernels
 2. the database and what serves it: ``database``, ``store/`` (the file format
    and the cache), ``namoa``, ``selection``
@@ -29,7 +29,7 @@ PACKAGE = 'cellmap_planner'
 
 LAYERS = {
     'errors': 0, 'conventions': 0, 'grid_values': 0, 'answer': 0, 'geometry': 0, 'grid': 0,
-    'graph': 0, 'pareto': 0,
+    'graph': 0, 'pareto': 0, 'memory': 0,
     'engine': 1,
     'database': 2, 'store': 2, 'namoa': 2, 'selection': 2,
     'io': 3,
