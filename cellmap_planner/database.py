@@ -30,18 +30,19 @@ import time
 import numpy as np
 
 from .engine import approx, get_engine, iterative, METHODS
-from .engine.common import Watch
-from .errors import CountsUnavailable, DatabaseTooLarge, InvalidParameter
+from .engine.common import LabelEstimate, Watch
+from .errors import BuildCancelled, CountsUnavailable, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
+from .memory import give_back
 from .pareto import front_rows
 from .store import storage
 
 __all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'available_cores',
            'build_database', 'database_fingerprint']
 
-#: Default limit on the number of stored labels: about 1.6 GB of database and
-#: a few GB at the peak of a build, comfortable on a machine with 8 GB or more.
+#: Default limit on the number of stored labels of a build without ``max_bytes``:
+#: about 0.8 GB of two-objective database (int32), 1.6 GB with int64 values.
 DEFAULT_MAX_LABELS = 100_000_000
 
 
@@ -91,7 +92,7 @@ def database_fingerprint(free, costs, goals, straight=10, diagonal=14, epsilon=0
 
 
 def build_database(free, costs, goals, *, straight=10, diagonal=14, method='label_setting',
-                   max_labels=DEFAULT_MAX_LABELS, cancel=None, progress=None, kernel='auto',
+                   max_labels=None, cancel=None, progress=None, kernel='auto',
                    threads=None, max_bytes=None, epsilon=0.0):
     """
     Build the global Pareto database of a grid map for a goal set.
@@ -112,9 +113,10 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         ``'label_setting'``: the fast exact search from the goal set;
         ``'iterative'``: the paper's stratified update.  Both give the
         same database.
-    max_labels : int
+    max_labels : int, optional
         Stop with :class:`~cellmap_planner.errors.DatabaseTooLarge` once the
-        database holds more labels than this.
+        database holds more labels than this (default: :data:`DEFAULT_MAX_LABELS`
+        without ``max_bytes``, no limit with it: the budget decides).
     cancel : callable, optional
         Polled during the build; when it returns True the build stops with
         :class:`~cellmap_planner.errors.BuildCancelled`.
@@ -130,15 +132,21 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         the other builds, and small maps, use one.  The database is the same
         for any number of threads.
     max_bytes : int, optional
-        Memory budget of the database [bytes]: labels plus index, as
-        :attr:`ParetoDatabase.nbytes` counts them (default: no budget; the
-        build itself peaks at about 1.2 times that with the compiled
-        two-objective build).  A build that would pass it stops with
-        :class:`~cellmap_planner.errors.DatabaseTooLarge` before it
-        allocates the database, saying how large it would be.  A refused
-        build then tries approximate databases within the same limits
-        (epsilon 0.2, 0.05, 0.01) and its message names the least epsilon
-        that fits.
+        Memory budget of the build [bytes]: its peak, working memory
+        included (default: no budget).  The build counts what it allocates
+        (the validated inputs and the graph over them, its working arrays,
+        its labels, the database) and stops with
+        :class:`~cellmap_planner.errors.DatabaseTooLarge` before that would
+        pass ``max_bytes``; its resident size grows by at most about that
+        much (``1.25 * max_bytes`` and some MB of allocator slack, as the
+        tests check).  It also stops early, seconds into a build that would
+        take far more, when its peak estimated from the labels per cell it
+        has reached passes the budget 1.25 times.  The message says how
+        large the build would be, and names the least epsilon (of 0.01,
+        0.05, 0.2) whose approximate build fits the same budget (each tried
+        under the same rules; the first that fits is built).  A refused
+        build gives its memory back.  :attr:`ParetoDatabase.build_bytes` is
+        the peak a build counted, about the least budget that builds it.
     epsilon : float
         ``0``: the exact database.  ``> 0``: an approximate one, for every
         free cell and every exact Pareto-optimal vector ``v`` holding the
@@ -155,9 +163,12 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     problem = validate_problem(free, costs, goals, straight, diagonal)
     if not isinstance(method, str) or method not in METHODS:
         raise InvalidParameter(f'method: expected one of {sorted(METHODS)}, got {method!r}')
-    if isinstance(max_labels, bool) or not isinstance(max_labels, (int, np.integer)) \
+    if max_labels is None:
+        max_labels = DEFAULT_MAX_LABELS if max_bytes is None else 2 ** 62
+    elif isinstance(max_labels, bool) or not isinstance(max_labels, (int, np.integer)) \
             or max_labels < 1:
-        raise InvalidParameter(f'max_labels: expected a positive integer, got {max_labels!r}')
+        raise InvalidParameter(f'max_labels: expected a positive integer or None, got '
+                               f'{max_labels!r}')
     if threads is None:
         threads = available_cores()
     elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
@@ -173,13 +184,16 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     epsilon = approx.validate_epsilon(epsilon, method)
     engine = get_engine(kernel)
     t0 = time.perf_counter()
-    h, w = problem.shape
     watch = Watch(int(max_labels), cancel, progress,
-                  max_bytes=None if max_bytes is None else int(max_bytes),
-                  label_bytes=4 * problem.num_objectives, fixed_bytes=8 * (h * w + 1))
-    # Refused before anything is allocated when the index and the goals' labels pass it.
+                  max_bytes=None if max_bytes is None else int(max_bytes))
+    # The validated copies of the inputs, the graph over them and the index of the
+    # database: refused before the build allocates anything when those pass the budget.
+    watch.hold('inputs', _inputs_bytes(problem) + GridGraph.footprint(problem))
+    watch.hold('index', 8 * (problem.shape[0] * problem.shape[1] + 1))
     watch.check(len(problem.goals))
     graph = GridGraph(problem)
+    if max_bytes is not None:
+        watch.estimator = LabelEstimate(graph, engine.reachable)
     try:
         if epsilon > 0:
             store = approx.build(graph, watch, epsilon, engine.name)
@@ -187,36 +201,73 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
                 progress(int(store.visible.sum()))
             return ParetoDatabase(problem, store.offsets, store.columns, method=method,
                                   build_seconds=time.perf_counter() - t0, kernel=engine.name,
-                                  epsilon=epsilon, visible=store.visible, moves=store.moves)
+                                  epsilon=epsilon, visible=store.visible, moves=store.moves,
+                                  build_bytes=watch.peak)
         if method == 'label_setting':
             offsets, columns = engine.build(graph, watch, threads=int(threads))
         else:
             offsets, columns = iterative(graph, watch)
     except DatabaseTooLarge as exc:
-        raise _with_epsilon_hint(exc, epsilon, graph, watch, engine) from None
+        # Without its traceback, which holds the frames of the build and their arrays:
+        # the probes and the caller get that memory back.
+        refused = exc.with_traceback(None)
+        refused.__context__ = None
+    else:
+        refused = None
+    finally:
+        # A build's test of reached cells holds its arrays (and may hold the watch).
+        watch.reached = None
+        give_back()
+    if refused is not None:
+        error = _with_epsilon_hint(refused, epsilon, graph, watch, engine)
+        # The traceback holds this frame: not the build's inputs and graph, and not the
+        # error itself (a cycle that only the garbage collector would free).
+        del graph, watch, problem, refused
+        give_back()
+        try:
+            raise error from None
+        finally:
+            del error
     if progress is not None:
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
-                          build_seconds=time.perf_counter() - t0, kernel=engine.name)
+                          build_seconds=time.perf_counter() - t0, kernel=engine.name,
+                          build_bytes=watch.peak)
+
+
+def _inputs_bytes(problem):
+    """Return the bytes of the validated copies of a problem's arrays."""
+    return problem.free.nbytes + problem.costs.nbytes + problem.goals.nbytes
 
 
 def _with_epsilon_hint(exc, epsilon, graph, watch, engine):
-    """Return ``exc`` (a refused build) with the least probed epsilon whose database fits."""
+    """Return ``exc`` (a refused build) with the least probed epsilon whose build fits."""
     def fits(eps):
         probe = Watch(watch.max_labels, watch.cancel, None, max_bytes=watch.max_bytes,
-                      label_bytes=watch.label_bytes, fixed_bytes=watch.fixed_bytes)
+                      estimator=watch.estimator)
+        for what in ('inputs', 'index'):
+            probe.hold(what, watch.held[what])
         try:
-            return int(approx.build(graph, probe, eps, engine.name).visible.sum())
-        except (DatabaseTooLarge, MemoryError):
-            return None
+            return True, int(approx.build(graph, probe, eps, engine.name).visible.sum()), \
+                probe.peak
+        except DatabaseTooLarge as exc:
+            return False, None, exc.estimated_bytes
+        except MemoryError:
+            return False, None, None
+        finally:
+            probe.reached = None
+            give_back()
 
     try:
         hint = approx.suggest_epsilon(fits, epsilon)
+    except BuildCancelled:
+        raise
     except Exception:  # the hint is a courtesy: a probe that fails never hides the refusal
         hint = ''
     return DatabaseTooLarge(str(exc) + hint, labels=exc.labels,
                             max_labels=exc.max_labels, max_bytes=exc.max_bytes,
-                            estimated_bytes=exc.estimated_bytes)
+                            estimated_bytes=exc.estimated_bytes,
+                            estimated_labels=exc.estimated_labels)
 
 
 class ParetoDatabase:
@@ -237,7 +288,7 @@ class ParetoDatabase:
     """
 
     def __init__(self, problem, offsets, columns, *, method, build_seconds, kernel='auto',
-                 epsilon=0.0, visible=None, moves=None):
+                 epsilon=0.0, visible=None, moves=None, build_bytes=None):
         self._problem = problem
         self._engine = get_engine(kernel)
         self._offsets = offsets
@@ -249,6 +300,9 @@ class ParetoDatabase:
         self.method = method
         #: Wall-clock seconds the build took.
         self.build_seconds = float(build_seconds)
+        #: The peak memory of the build as its memory model counted it [bytes]: the
+        #: least ``max_bytes`` that builds it again (None for a database read from a file).
+        self.build_bytes = None if build_bytes is None else int(build_bytes)
         self._graph = None
         self._graph_lock = threading.Lock()
         self._fingerprint = None

@@ -177,15 +177,23 @@ class NoValidPath(PlannerError):
 
 
 class DatabaseTooLarge(PlannerError):
-    """A build stopped because it reached its ``max_labels`` or ``max_bytes`` limit."""
+    """
+    A build stopped because it would pass its ``max_labels`` or ``max_bytes`` limit.
+
+    ``labels``: the labels settled when it stopped; ``estimated_bytes``: its
+    peak memory as estimated then (at least that much when
+    ``estimated_labels`` is None, else about that much, for about
+    ``estimated_labels`` labels in the end).
+    """
 
     def __init__(self, message, labels=None, max_labels=None, max_bytes=None,
-                 estimated_bytes=None):
+                 estimated_bytes=None, estimated_labels=None):
         super().__init__(message)
         self.labels = labels
         self.max_labels = max_labels
         self.max_bytes = max_bytes
         self.estimated_bytes = estimated_bytes
+        self.estimated_labels = estimated_labels
 
 
 class CountsUnavailable(PlannerError, ValueError):

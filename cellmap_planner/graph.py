@@ -65,17 +65,31 @@ class GridGraph:
     def flat_of_padded(self):
         """Return the table padded index -> public flat index (-1 on the padding), int32."""
         if self._flat_of_padded is None:
-            table = np.full((self.height + 2, self.padded_width), -1, dtype=np.int64)
-            table[1:-1, 1:-1] = np.arange(self.height * self.width).reshape(self.height,
-                                                                            self.width)
-            self._flat_of_padded = table.ravel().astype(np.int32 if self.size < 2 ** 31
-                                                        else np.int64)
+            # Written row by row in its own dtype: no temporary as large as the table.
+            dtype = np.int32 if self.size < 2 ** 31 else np.int64
+            table = np.full((self.height + 2, self.padded_width), -1, dtype=dtype)
+            row = np.arange(self.width, dtype=dtype)
+            for r in range(self.height):
+                table[r + 1, 1:-1] = row + r * self.width
+            self._flat_of_padded = table.ravel()
         return self._flat_of_padded
 
     def to_padded(self, flat):
         """Map public flat indices ``row * W + col`` to padded flat indices."""
         flat = np.asarray(flat, dtype=np.int64)
         return (flat // self.width + 1) * self.padded_width + flat % self.width + 1
+
+    @staticmethod
+    def footprint(problem):
+        """
+        Return the bytes the graph of ``problem`` holds, its flat index table included.
+
+        Padded cells times: free, goal and receiving flags, the int64 cost
+        layers and the int32 (int64 on huge grids) flat index.
+        """
+        h, w = problem.shape
+        size = (h + 2) * (w + 2)
+        return size * (3 + 8 * problem.costs.shape[0] + (4 if size < 2 ** 31 else 8))
 
     def to_flat(self, padded):
         """Map padded flat indices back to public flat indices."""

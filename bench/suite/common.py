@@ -388,6 +388,10 @@ def measure(fn):
     after = status_kb('VmHWM')
     if not reset:
         before = hwm_before
+    elif after is not None and before is not None:
+        # The mark is updated lazily, and a build gives freed memory back at its end:
+        # below the size at the reset it only means the build added nothing.
+        after = max(after, before)
     if after is None or before is None:
         import resource
         reset = False

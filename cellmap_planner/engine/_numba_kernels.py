@@ -519,6 +519,30 @@ def _move_block(pool, f_start, f_cap, pool_used, c, size):
 
 
 @numba.njit(cache=True, nogil=True)
+def reach(free, offset, goals, seen, stack):
+    """
+    Set ``seen`` on every free cell that a path leads from to one of ``goals`` (a flood).
+
+    ``stack`` has room for every free cell.
+    """
+    top = 0
+    for g in goals:
+        if not seen[g]:
+            seen[g] = True
+            stack[top] = g
+            top += 1
+    while top > 0:
+        top -= 1
+        c = stack[top]
+        for d in offset:
+            p = c + d
+            if free[p] and not seen[p]:
+                seen[p] = True
+                stack[top] = p
+                top += 1
+
+
+@numba.njit(cache=True, nogil=True)
 def count_cells(out_cell, flat_of_padded, counts):
     """Add to ``counts[c + 1]`` the labels of flat cell ``c`` in one output chunk."""
     for i in range(out_cell.shape[0]):

@@ -92,6 +92,7 @@ import numpy as np
 
 from .common import index_dtype, lex_less, storage_dtype
 from ..errors import InvalidParameter
+from ..memory import mapped_empty
 from ..pareto import nondominated_sorted_groups
 
 try:
@@ -144,32 +145,39 @@ def epsilon_ratio(graph, epsilon):
     return num, den
 
 
-#: Epsilons a refused build tries, largest (cheapest) first (see :func:`suggest_epsilon`).
-PROBE_EPSILONS = (0.2, 0.05, 0.01)
+#: Epsilons a refused build tries, least first (see :func:`suggest_epsilon`).
+PROBE_EPSILONS = (0.01, 0.05, 0.2)
 
 
 def suggest_epsilon(fits, epsilon=0.0):
     """
-    Return a sentence naming the least probed epsilon whose database fits.
+    Return a sentence naming the least probed epsilon whose build fits.
 
     ``fits(eps)`` builds the approximate database within the refused build's
-    limits and returns its labels, or None when it is refused too.  Epsilons
-    of :data:`PROBE_EPSILONS` above ``epsilon`` are tried from the largest
-    down, until one does not fit.
+    limits and returns ``(True, labels, peak bytes)``, or ``(False, None,
+    peak bytes or None)`` when it is refused too (with its estimated peak,
+    when it was refused for its memory).  Epsilons of
+    :data:`PROBE_EPSILONS` above ``epsilon`` are tried from the least up,
+    until one fits: a smaller epsilon keeps more labels, so the probes before
+    it are refused (most of them early, from their estimate), and only the
+    one that fits is built to its end.
     """
-    best = None
+    last = None
     for eps in PROBE_EPSILONS:
         if eps <= epsilon:
-            break
-        labels = fits(eps)
-        if labels is None:
-            break
-        best = (eps, labels)
-    if best is None:
-        return (f'; no approximate database with epsilon up to {PROBE_EPSILONS[0]:g} fits '
-                'either: make the problem smaller (a coarser map, fewer cost layers)')
-    return (f'; an approximate database fits: epsilon={best[0]:g} (checked: {best[1]} labels; '
-            f'every exact Pareto vector within a factor {1 + best[0]:g})')
+            continue
+        ok, labels, peak = fits(eps)
+        if ok:
+            return (f'; an approximate database fits: epsilon={eps:g} (checked: {labels} '
+                    f'labels, a build peak of {peak / 2 ** 20:.1f} MB; every exact Pareto '
+                    f'vector within a factor {1 + eps:g})')
+        last = (eps, peak)
+    need = ''
+    if last is not None and last[1] is not None:
+        need = f' (epsilon={last[0]:g} would take about {last[1] / 2 ** 20:.1f} MB or more)'
+    return (f'; no approximate database with epsilon up to {PROBE_EPSILONS[-1]:g} fits '
+            f'either{need}: allow more memory or make the problem smaller (a coarser map, '
+            'fewer cost layers)')
 
 
 def _opposite(graph):
@@ -228,6 +236,10 @@ def build(graph, watch, epsilon, kernel='numpy'):
         els = _bi_objective(graph, watch, num, den)
     else:
         els = _multi_objective(graph, watch, num, den)
+    # The finish reads neither the chains of older elements nor their heads.
+    els.head = els.older = None
+    watch.end()
+    watch.check(els.n)
     return _finish(graph, els)
 
 
@@ -239,6 +251,8 @@ class _Ring:
     def __init__(self):
         self._layers = {}
         self._pending = []
+        #: Bytes of the pending candidates.
+        self.nbytes = 0
 
     def push(self, f1, batch):
         layer = self._layers.get(f1)
@@ -246,12 +260,14 @@ class _Ring:
             self._layers[f1] = layer = []
             heapq.heappush(self._pending, f1)
         layer.append(batch)
+        self.nbytes += _nbytes(batch)
 
     def pop(self):
         """Return ``(f1, batch)`` of the lowest pending layer, or None."""
         while self._pending:
             f1 = heapq.heappop(self._pending)
             batch = _concat(self._layers.pop(f1))
+            self.nbytes -= _nbytes(batch)
             if batch[0].shape[0]:
                 return f1, batch
         return None
@@ -266,7 +282,12 @@ class _Ring:
         return batch
 
     def put(self, f1, batch):
+        self.nbytes += _nbytes(batch) - _nbytes(self.get(f1))
         self._layers[f1] = [batch]
+
+
+def _nbytes(batch):
+    return sum(col.nbytes for col in batch)
 
 
 def _concat(batches):
@@ -282,8 +303,9 @@ def _take(batch, idx):
 class _Elements:
     """Elements in creation order: cell, vector (1 + K rows), parent element, move."""
 
-    def __init__(self, graph, nobj):
+    def __init__(self, graph, nobj, watch):
         self.n = 0
+        self.watch = watch
         cap = 1024
         self.cell = np.empty(cap, dtype=np.int64)
         self.vec = np.empty((nobj, cap), dtype=np.int64)
@@ -293,19 +315,33 @@ class _Elements:
         self.head = np.full(graph.size, -1, dtype=np.int64)
         self.older = np.empty(cap, dtype=np.int64)
 
+    @staticmethod
+    def plan(watch, graph, nobj):
+        """Declare to ``watch`` what the elements and :func:`_finish` take."""
+        item = 8 * (4 + nobj)
+        watch.hold('elements per cell', 8 * graph.size)
+        watch.label_bytes = item
+        # The finish keeps cell, vector, parent and move of every element and adds its
+        # flat cell, order and sorted copy, two flags and (at most) its stored copy.
+        watch.plan_end(item - 8 + 8 + 8 + 8 * nobj + 2 + 8 + 12 * nobj + 2,
+                       16 * (graph.height * graph.width + 1))
+
     def add(self, cells, vecs, parents, moves):
         """Append elements (cells distinct, or in creation order); return their ids."""
         m = len(cells)
         while self.n + m > len(self.cell):
             cap = 2 * len(self.cell)
+            copied = self.n * 8 * (4 + self.vec.shape[0])
+            self.watch.grow('copy of the elements', copied, copied, 1)
             for name in ('cell', 'parent', 'move', 'older'):
                 old = getattr(self, name)
-                new = np.empty(cap, dtype=old.dtype)
+                new = mapped_empty(cap, old.dtype)
                 new[:self.n] = old[:self.n]
                 setattr(self, name, new)
-            vec = np.empty((self.vec.shape[0], cap), dtype=np.int64)
+            vec = mapped_empty((self.vec.shape[0], cap), np.int64)
             vec[:, :self.n] = self.vec[:, :self.n]
             self.vec = vec
+            self.watch.release('copy of the elements')
         ids = np.arange(self.n, self.n + m)
         self.cell[ids] = cells
         self.vec[:, ids] = vecs
@@ -359,8 +395,12 @@ def _bi_objective(graph, watch, num, den):
     opp = _opposite(graph)
     smax = int(step.max())
     top = np.iinfo(np.int64).max
-    g2min = np.where(graph.receives, top, -1).astype(np.int64)
-    els = _Elements(graph, 2)
+    # Per padded cell: g2min, slot and emin2 (int64).
+    watch.hold('working arrays', 3 * 8 * graph.size)
+    _Elements.plan(watch, graph, 2)
+    g2min = np.full(graph.size, -1, dtype=np.int64)
+    g2min[graph.receives] = top
+    els = _Elements(graph, 2, watch)
     goals = graph.goals
     els.add(goals, np.vstack([np.zeros(len(goals), np.int64), cost[goals]]),
             np.full(len(goals), -1), np.full(len(goals), GOAL_MOVE))
@@ -371,6 +411,7 @@ def _bi_objective(graph, watch, num, den):
     # The least f2 of the elements of each cell: an element weakly below a
     # representative can only exist where it is not above the representative's f2.
     emin2 = np.full(graph.size, top, dtype=np.int64)
+    watch.reached = lambda cells: els.head[cells] >= 0
 
     def expand(f1, cells, a2, eids):
         nb = cells[:, None] + offset
@@ -432,7 +473,9 @@ def _bi_objective(graph, watch, num, den):
         np.minimum.at(emin2, els.cell[eids], els.vec[1, eids])
         settled += len(cells)
         expand(f1, cells, a2, eids)
+        watch.held['candidates'] = ring.nbytes
         watch.check(els.n)
+    watch.reached = None
     return els
 
 
@@ -479,12 +522,16 @@ class _Front:
     ``fill[r]`` vectors of the cell ``cell_of_row[r]``.
     """
 
-    def __init__(self, graph, ncost):
+    def __init__(self, graph, ncost, watch, name):
+        self.watch, self.name = watch, name
+        self.cap = 4
+        self.ncost = ncost
+        rows = int(np.count_nonzero(graph.receives))
+        # Per receiving cell: its cell, its fill and its slab.
+        watch.hold(name, rows * (16 + self.cap * ncost * 8))
         self.cell_of_row = np.flatnonzero(graph.receives)
         self.row_of = np.full(graph.size, -1, dtype=np.int64)
         self.row_of[self.cell_of_row] = np.arange(len(self.cell_of_row))
-        self.cap = 4
-        self.ncost = ncost
         self.slab = np.zeros((len(self.cell_of_row), self.cap, ncost), dtype=np.int64)
         self.fill = np.zeros(len(self.cell_of_row), dtype=np.int64)
 
@@ -518,6 +565,10 @@ class _Front:
         sizes = np.diff(np.r_[first, len(all_rows)])
         if sizes.max() > self.cap:
             cap = 1 << int(sizes.max() - 1).bit_length()
+            rows = self.slab.shape[0]
+            self.watch.grow(self.name, cap, cap, rows * self.ncost * 8,
+                            copied=self.slab.nbytes + 16 * rows)
+            self.watch.held[self.name] += 16 * rows
             wider = np.zeros((self.slab.shape[0], cap, self.ncost), dtype=np.int64)
             wider[:, :self.cap] = self.slab
             self.slab, self.cap = wider, cap
@@ -556,17 +607,21 @@ def _multi_objective(graph, watch, num, den):
     cost, offset, step, receives = graph.cost, graph.offset, graph.step, graph.receives
     opp = _opposite(graph)
     smax = int(step.max())
-    front = _Front(graph, ncost)
+    # Per padded cell: group_of and the two fronts' row_of (int64).
+    watch.hold('working arrays', 3 * 8 * graph.size)
+    _Elements.plan(watch, graph, nobj)
+    front = _Front(graph, ncost, watch, 'fronts')
     # The cost parts of the elements: an element weakly below a representative can
     # only exist where one of them is (then the elements are searched).
-    efront = _Front(graph, ncost)
-    els = _Elements(graph, nobj)
+    efront = _Front(graph, ncost, watch, 'fronts of the elements')
+    els = _Elements(graph, nobj, watch)
     goals = graph.goals
     gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
     els.add(goals, gvec, np.full(len(goals), -1), np.full(len(goals), GOAL_MOVE))
     watch.check(els.n)
     ring = _Ring()
     group_of = np.full(graph.size, -1, dtype=np.int64)
+    watch.reached = lambda cells: els.head[cells] >= 0
 
     def expand(f1, cells, acost, eids):
         for d in range(8):
@@ -688,7 +743,9 @@ def _multi_objective(graph, watch, num, den):
             lab_e[sel] = eid
             front.insert(c, lab_a[:, sel])
         expand(f1, lead[lab_g], lab_a, lab_e)
+        watch.held['candidates'] = ring.nbytes
         watch.check(els.n)
+    watch.reached = None
     return els
 
 
@@ -703,7 +760,8 @@ class _Pool:
 
     def __init__(self, fields, cap):
         self.fields = fields
-        self.arrays = {name: np.empty(cap if rows is None else (rows, cap), dtype=dtype)
+        # Only the items written take memory: pages of their own.
+        self.arrays = {name: mapped_empty(cap if rows is None else (rows, cap), dtype)
                        for name, (dtype, rows) in fields.items()}
 
     @property
@@ -711,14 +769,30 @@ class _Pool:
         name = next(iter(self.fields))
         return self.arrays[name].shape[-1]
 
-    def grow(self, need):
+    @property
+    def item_bytes(self):
+        """Return the bytes of one item over every field it holds."""
+        return sum(a.dtype.itemsize * (a.shape[0] if a.ndim == 2 else 1)
+                   for a in self.arrays.values())
+
+    def grow(self, need, used, watch):
+        """
+        Give the pool room for ``need`` items (1.5 times as many, or ``need``).
+
+        Only the ``used`` items are copied, and only items written take memory
+        (the rest of the arrays is never touched); ``watch`` sees the copy,
+        which briefly holds the used items twice.
+        """
         if need <= self.cap:
             return
         cap = max(self.cap + self.cap // 2, int(need))
+        copied = int(used) * self.item_bytes
+        watch.grow('copy of the elements', copied, copied, 1)
         for name, old in self.arrays.items():
-            new = np.empty(old.shape[:-1] + (cap,), dtype=old.dtype)
-            new[..., :old.shape[-1]] = old
+            new = mapped_empty(old.shape[:-1] + (cap,), old.dtype)
+            new[..., :used] = old[..., :used]
             self.arrays[name] = new
+        watch.release('copy of the elements')
 
     def __getitem__(self, name):
         return self.arrays[name]
@@ -754,13 +828,35 @@ def _value_dtype(graph):
     return np.int32 if top * (n_free + 2) < np.iinfo(np.int32).max else np.int64
 
 
+def _plan_elements(watch, graph, nobj, vt, held):
+    """
+    Declare the memory of a compiled approximate build to ``watch``; return its element bytes.
+
+    ``held``: the bytes of its working arrays.  Each element it creates
+    takes its pool fields; :func:`_numba_finish` keeps them but the chain of
+    older elements (8 B) and adds, per element, its place in the cell order
+    (8 B), two flags (2 B) and at most its stored vector, flag and move, and
+    per cell the start and fill counters.
+    """
+    item = np.dtype(index_dtype(graph)).itemsize + nobj * np.dtype(vt).itemsize + 8 + 1 + 8
+    watch.hold('working arrays', held)
+    watch.label_bytes = item
+    watch.plan_end(item - 8 + 8 + 2 + nobj * 4 + 2, 16 * (graph.height * graph.width + 1))
+    return item
+
+
 def _numba_bi(graph, watch, num, den):
     vt = _value_dtype(graph)
     it = index_dtype(graph)
+    g, nslot = _slots(graph)
+    vi = np.dtype(vt).itemsize
+    # Per padded cell: cost, g2min, emin2 (vt), the element head (int64) and the pending
+    # table (nslot entries of 4 values and a move); the slot lists start at 1024 cells.
+    _plan_elements(watch, graph, 2, vt, graph.size * (3 * vi + 8 + nslot * (4 * vi + 1))
+                   + nslot * 1024 * np.dtype(it).itemsize)
     cost = graph.cost[0].astype(vt)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     opp = _opposite(graph).astype(np.uint8)
-    g, nslot = _slots(graph)
     top = np.iinfo(vt).max
     g2min = np.where(graph.receives, top, -1).astype(vt)
     goals = graph.goals.astype(np.int64)
@@ -776,6 +872,7 @@ def _numba_bi(graph, watch, num, den):
     s_n = np.zeros(nslot, dtype=np.int64)
     _nk.bi_seed(goals, cost, offset, step, opp, g, g2min, top, tv, tmv, s_f1, s_n, s_cells)
     st = np.array([len(goals), 0, 0], dtype=np.int64)
+    watch.reached = lambda cells: el_head[cells] >= 0
     watch.check(int(st[_nk.N_EL]))
     while True:
         pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
@@ -786,36 +883,48 @@ def _numba_bi(graph, watch, num, den):
         if code == _nk.GROW:
             need = int(st[_nk.NEED_E])
             if need > s_cells.shape[1]:
-                bigger = np.empty((nslot, max(2 * s_cells.shape[1], need)), dtype=it)
+                cap = watch.grow('slot lists', need, max(2 * s_cells.shape[1], need),
+                                 nslot * np.dtype(it).itemsize, copied=s_cells.nbytes)
+                bigger = np.empty((nslot, cap), dtype=it)
                 bigger[:, :s_cells.shape[1]] = s_cells
                 s_cells = bigger
-            els.grow(int(st[_nk.NEED_EL]))
+            els.grow(int(st[_nk.NEED_EL]), int(st[_nk.N_EL]), watch)
             continue
         watch.check(int(st[_nk.N_EL]))
         if code == _nk.DONE:
             break
-    del tv, tmv, s_cells, g2min
-    return _numba_finish(graph, els, int(st[_nk.N_EL]))
+    watch.reached = None
+    del tv, tmv, s_cells, g2min, emin2, cost
+    el_head = None
+    return _numba_finish(graph, els, int(st[_nk.N_EL]), watch)
 
 
 def _numba_multi(graph, watch, num, den):
     ncost = graph.cost.shape[0]
+    g, nslot = _slots(graph)
+    n_free = int(graph.free.sum())
+    cap = 1024
+    rows = max(1 << 16, 8 * n_free)
+    # Per padded cell: costs, the pending table (nslot), the element head, two fronts'
+    # start, size and capacity, a scratch word (int64); the entries of the slots; the two
+    # pools of front rows (touched as they fill).
+    _plan_elements(watch, graph, 1 + ncost, np.int64,
+                   graph.size * 8 * (ncost + nslot + 1 + 6 + 1)
+                   + nslot * cap * 8 * (2 * ncost + 5))
     cost = graph.cost.astype(np.int64)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     opp = _opposite(graph).astype(np.uint8)
-    g, nslot = _slots(graph)
     goals = graph.goals.astype(np.int64)
     gvec = np.vstack([np.zeros((1, len(goals)), np.int64), cost[:, goals]])
     els, el_head = _element_pool(graph, 1 + ncost, goals, gvec)
-    cap = max(1024, 8 * len(goals))
+    cap = max(cap, 8 * len(goals))
     ent_a = np.empty((nslot, cap, ncost), dtype=np.int64)
     ent_r = np.empty((nslot, cap, 1 + ncost), dtype=np.int64)
     ent_i = np.empty((nslot, cap, 4), dtype=np.int64)
     s_f1 = np.full(nslot, -1, dtype=np.int64)
     s_n = np.zeros(nslot, dtype=np.int64)
     tbl = np.full((graph.size, nslot), -1, dtype=np.int64)
-    n_free = int(graph.free.sum())
-    fr_pool = np.empty((max(1 << 16, 8 * n_free), ncost), dtype=np.int64)
+    fr_pool = np.empty((rows, ncost), dtype=np.int64)
     fr_start = np.zeros(graph.size, dtype=np.int64)
     fr_size = np.zeros(graph.size, dtype=np.int64)
     fr_cap = np.zeros(graph.size, dtype=np.int64)
@@ -830,6 +939,12 @@ def _numba_multi(graph, watch, num, den):
     _nk.multi_seed(goals, cost, offset, step, opp, g, receives, tbl, s_f1, s_n, ent_a, ent_r,
                    ent_i)
     st = np.array([len(goals), 0, 0], dtype=np.int64)
+    row_bytes = 8 * ncost
+
+    def pools():
+        watch.held['front rows'] = (int(fr_used[0]) + int(ef_used[0])) * row_bytes
+
+    watch.reached = lambda cells: el_head[cells] >= 0
     watch.check(int(st[_nk.N_EL]))
     while True:
         pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
@@ -838,41 +953,53 @@ def _numba_multi(graph, watch, num, den):
                              fr_used, ef_pool, ef_start, ef_size, ef_cap, ef_used, scratch,
                              *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')),
                              el_head, els['el_older'], pause)
+        pools()
         if code == _nk.GROW:
             need = int(st[_nk.NEED_E])
             if need > ent_a.shape[1]:
-                new_cap = max(2 * ent_a.shape[1], need)
+                entry = nslot * 8 * (2 * ncost + 5)
+                new_cap = watch.grow('slot entries', need, max(2 * ent_a.shape[1], need),
+                                     entry, copied=ent_a.shape[1] * entry)
                 grown = []
                 for old in (ent_a, ent_r, ent_i):
                     new = np.empty((nslot, new_cap, old.shape[2]), dtype=np.int64)
                     new[:, :old.shape[1]] = old
                     grown.append(new)
                 ent_a, ent_r, ent_i = grown
-            els.grow(int(st[_nk.NEED_EL]))
+            els.grow(int(st[_nk.NEED_EL]), int(st[_nk.N_EL]), watch)
             continue
         if code == _nk.GROW_FRONT:
-            pools = []
+            grown = []
             for pool, used, need in ((fr_pool, fr_used, _nk.NEED_E),
                                      (ef_pool, ef_used, _nk.NEED_EL)):
                 if int(st[need]) > len(pool):
+                    copied = int(used[0]) * row_bytes
+                    watch.grow('copy of the front rows', copied, copied, 1)
                     bigger = np.empty((max(2 * len(pool), int(st[need])), ncost),
                                       dtype=np.int64)
                     bigger[:int(used[0])] = pool[:int(used[0])]
                     pool = bigger
-                pools.append(pool)
-            fr_pool, ef_pool = pools
+                    watch.release('copy of the front rows')
+                grown.append(pool)
+            fr_pool, ef_pool = grown
             continue
         watch.check(int(st[_nk.N_EL]))
         if code == _nk.DONE:
             break
-    del tbl, ent_a, ent_r, ent_i, fr_pool, ef_pool
-    return _numba_finish(graph, els, int(st[_nk.N_EL]))
+    watch.reached = None
+    del tbl, ent_a, ent_r, ent_i, fr_pool, ef_pool, scratch, cost
+    el_head = None
+    return _numba_finish(graph, els, int(st[_nk.N_EL]), watch)
 
 
-def _numba_finish(graph, els, n):
+def _numba_finish(graph, els, n, watch):
     vec = els['el_vec']
     top = int(vec[:, :n].max()) if n else 0
     dtype = storage_dtype(top)
+    # The finish reads neither the chain of older elements nor the pool's spare room.
+    del els.arrays['el_older']
+    watch.end(els.item_bytes + 8 + 2 + vec.shape[0] * np.dtype(dtype).itemsize + 2)
+    watch.check(n)
     offsets, columns, visible, moves = _nk.finish(
         n, els['el_cell'], vec, els['el_par'], els['el_mv'], graph.flat_of_padded,
         graph.height * graph.width, np.zeros(0, dtype=dtype))

@@ -1,7 +1,9 @@
 """
 Rules and helpers shared by every engine: one home each.
 
-- :class:`Watch`: cancel, progress and ``max_labels`` during a build;
+- :class:`Watch`: cancel, progress, ``max_labels`` and the memory model of
+  a build (:class:`LabelEstimate`: its final labels estimated from its
+  progress; :func:`reachable`: the cells a path leads from);
 - :func:`working_dtype`: the one narrowing rule of the working values of a
   build (int32 or int64), :func:`index_dtype` the one of cell indices,
   :func:`storage_dtype` the one of the stored labels;
@@ -23,58 +25,270 @@ import numpy as np
 from ..conventions import label_dtype
 from ..errors import BuildCancelled, DatabaseTooLarge
 
-__all__ = ['Answer', 'BITS_STEP', 'Dag', 'Watch', 'count_bits', 'index_dtype', 'lex_less',
-           'limbs_to_int', 'storage_dtype', 'working_dtype']
+__all__ = ['Answer', 'BITS_STEP', 'Dag', 'EARLY_FACTOR', 'LabelEstimate', 'Watch', 'count_bits',
+           'index_dtype', 'lex_less', 'limbs_to_int', 'reachable', 'storage_dtype',
+           'working_dtype']
 
 # Seconds between two calls of the progress callback.
 PROGRESS_PERIOD = 0.25
 _INT32_MAX = int(np.iinfo(np.int32).max)
+_MB = 2 ** 20
+
+#: A build is refused before its end when its peak, estimated from the labels per
+#: reached cell, passes the budget by this factor: the estimate has stayed below the
+#: final count on every map measured (far cells hold larger fronts than near ones,
+#: and the fronts of reached cells are not complete yet), and the factor covers
+#: maps where it might not.
+EARLY_FACTOR = 1.25
+#: Receiving cells sampled to tell which part of the map a build has reached (all
+#: of them on smaller maps), and the sampled cells it must have reached before its
+#: estimate counts.
+SAMPLE_CELLS = 1 << 16
+MIN_SAMPLE_HITS = 64
 
 
 class Watch:
     """
-    Polls the cancel callback, reports progress and enforces ``max_labels`` and ``max_bytes``.
+    Polls the cancel callback, reports progress and holds a build to its limits.
+
+    The limits: ``max_labels`` and the memory budget ``max_bytes``.
 
     Every build calls :meth:`check` with the number of labels settled so
-    far, between two slices of its work, and before it allocates the
-    database.  The size of the database is estimated as ``labels *
-    label_bytes + fixed_bytes`` (the index); a build raises ``label_bytes``
-    when its values need int64, so the estimate never exceeds the real size.
+    far, between two slices of its work.  The memory model: the build's peak
+    is ``held + labels * label_bytes``, where ``held`` sums what it holds
+    whatever its labels (its inputs, working arrays per cell, the index of
+    the database; :meth:`hold` records each before it is allocated) and
+    ``label_bytes`` is what one label takes at the build's peak (its working
+    form and, where both live at once, its place in the database).  Growing
+    arrays ask :meth:`grow` for their capacity, which counts the copy.  With
+    ``max_bytes`` set, a build whose peak would pass it stops with
+    :class:`DatabaseTooLarge`:
+
+    - as soon as what it holds and has settled passes it, or
+    - early, when :attr:`estimator` (set by the caller) and :attr:`reached`
+      (set by the build: which padded cells hold a label) tell that its final
+      labels, estimated from the labels per reached cell
+      (:class:`LabelEstimate`), would pass it ``EARLY_FACTOR`` times.
+
+    ``peak`` is the largest estimate of the peak that the build reached.
     """
 
     def __init__(self, max_labels, cancel=None, progress=None, *, max_bytes=None,
-                 label_bytes=8, fixed_bytes=0):
+                 estimator=None):
         self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
-        self.max_bytes, self.label_bytes, self.fixed_bytes = max_bytes, label_bytes, fixed_bytes
+        self.max_bytes = max_bytes
+        self.estimator = estimator
+        self.reached = None
+        self.label_bytes = 8
+        self.held = {}
+        self._end = None
+        self.labels = 0
+        self.peak = 0
         self.next_report = time.monotonic() + PROGRESS_PERIOD
 
-    def database_bytes(self, labels):
-        """Return the size of a database of ``labels`` labels as estimated now [bytes]."""
-        return int(labels) * self.label_bytes + self.fixed_bytes
+    def peak_bytes(self, labels=None):
+        """
+        Return the peak of the build with ``labels`` labels (default: so far) [bytes].
+
+        The larger of what it holds now and what its last step will hold (see
+        :meth:`plan_end`).
+        """
+        labels = self.labels if labels is None else labels
+        peak = sum(self.held.values()) + int(labels * self.label_bytes)
+        if self._end is not None:
+            label_bytes, extra, keep = self._end
+            peak = max(peak, sum(self.held.get(k, 0) for k in keep) + extra
+                       + int(labels * label_bytes))
+        return peak
+
+    def hold(self, what, nbytes):
+        """Record that the build holds ``nbytes`` for ``what`` (replacing the last figure)."""
+        self.held[what] = int(nbytes)
+        self._check_bytes(self.labels)
+
+    def release(self, what):
+        """Record that the build no longer holds anything for ``what``."""
+        self.held.pop(what, None)
+
+    def plan_end(self, label_bytes, extra=0, keep=('inputs', 'index')):
+        """
+        Declare the last step of the build (the database assembled from its labels).
+
+        It will hold only ``keep`` of what is held now, ``extra`` bytes more,
+        and ``label_bytes`` per label (their working form and their place in
+        the database, where both live at once); from now on the peak is the
+        larger of now and then, so that a build stops as soon as its last
+        step could not fit.  :meth:`end` enters it.
+        """
+        self._end = (int(label_bytes), int(extra), tuple(keep))
+
+    def end(self, label_bytes=None, extra=None):
+        """Enter the last step of :meth:`plan_end` (with the figures known by now, if given)."""
+        planned, planned_extra, keep = self._end
+        self.held = {k: v for k, v in self.held.items() if k in keep}
+        self.held['assembly'] = int(planned_extra if extra is None else extra)
+        self.label_bytes = planned if label_bytes is None else label_bytes
+        self._end = None
+        self._check_bytes(self.labels)
+
+    def grow(self, what, need, want, item_bytes, copied=0):
+        """
+        Return the capacity (items) a growing array ``what`` gets, and hold it.
+
+        ``want`` items, or fewer when only fewer fit the budget next to the
+        ``copied`` bytes of the old array (alive during the copy), but at least
+        ``need``: refused when even that does not fit.
+        """
+        cap = int(want)
+        others = (sum(self.held.values()) - self.held.get(what, 0)
+                  + int(self.labels * self.label_bytes) + int(copied))
+        if self.max_bytes is not None:
+            room = (self.max_bytes - others) // max(1, int(item_bytes))
+            cap = max(int(need), min(cap, room))
+        during = others + cap * int(item_bytes)
+        self.peak = max(self.peak, during)
+        if self.max_bytes is not None and during > self.max_bytes:
+            self.held[what] = int(copied) + cap * int(item_bytes)
+            self._refuse(self.labels)
+        self.held[what] = cap * int(item_bytes)
+        return cap
+
+    def room_labels(self):
+        """Return how many labels more fit the budget (None without one)."""
+        if self.max_bytes is None:
+            return None
+        return max(0, (self.max_bytes - self.peak_bytes()) // max(1, int(self.label_bytes)))
 
     def check(self, labels):
         """Raise DatabaseTooLarge or BuildCancelled, or report progress now and then."""
+        self.labels = labels
         if labels > self.max_labels:
             raise DatabaseTooLarge(
                 f'build stopped at {labels} labels, over max_labels={self.max_labels}; '
                 'the Pareto sets of this map, cost grid and goal are too large to store',
                 labels=labels, max_labels=self.max_labels)
-        size = self.database_bytes(labels)
-        if self.max_bytes is not None and size > self.max_bytes:
-            raise DatabaseTooLarge(
-                f'the database would take {size / 2 ** 20:.1f} MB or more ({labels} labels '
-                f'of {self.label_bytes} B so far and an index of {self.fixed_bytes} B), over '
-                f'max_bytes={self.max_bytes} ({self.max_bytes / 2 ** 20:.1f} MB); allow more '
-                'memory (max_bytes; the node parameter max_database_mb) or make the problem '
-                'smaller: '
-                'a smaller or coarser map, fewer cost layers, costs with fewer distinct values',
-                labels=labels, max_labels=self.max_labels, max_bytes=self.max_bytes,
-                estimated_bytes=size)
+        self._check_bytes(labels)
+        if self.max_bytes is not None and self.estimator is not None \
+                and self.reached is not None:
+            self._check_estimate(labels)
         if self.cancel is not None and self.cancel():
             raise BuildCancelled(f'build cancelled after {labels} labels')
         if self.progress is not None and time.monotonic() >= self.next_report:
             self.progress(labels)
             self.next_report = time.monotonic() + PROGRESS_PERIOD
+
+    def _check_bytes(self, labels):
+        size = self.peak_bytes(labels)
+        self.peak = max(self.peak, size)
+        if self.max_bytes is not None and size > self.max_bytes:
+            self._refuse(labels)
+
+    def _check_estimate(self, labels):
+        guess = self.estimator.labels(labels, self.reached, self._fits)
+        if guess is not None and not self._fits(guess):
+            self._refuse(labels, guess)
+
+    def _fits(self, labels):
+        return self.peak_bytes(labels / EARLY_FACTOR) <= self.max_bytes
+
+    def _parts(self):
+        parts = ', '.join(f'{what} {_size(nbytes)}' for what, nbytes in self.held.items()
+                          if nbytes)
+        return f'{_size(sum(self.held.values()))} held ({parts})'
+
+    def _refuse(self, labels, guess=None):
+        budget = f'max_bytes={self.max_bytes} ({_size(self.max_bytes)})'
+        held = self._parts()
+        if guess is None:
+            size = self.peak_bytes(labels)
+            what = (f'the build would take {_size(size)} or more at its peak ('
+                    + (f'{labels} labels of {self.label_bytes:g} B so far and ' if labels else
+                       'before its labels: ') + held + ')')
+        else:
+            size = self.peak_bytes(guess)
+            what = (f'the build would take about {_size(size)} at its peak (estimated '
+                    f'after {labels} labels on {self.estimator.reached_share:.0%} of the '
+                    f'reachable cells: about {int(guess)} labels of {self.label_bytes:g} B and '
+                    f'{held})')
+        raise DatabaseTooLarge(
+            f'{what}, over {budget}; allow more memory (max_bytes; the node parameter '
+            'max_database_mb) or make the problem smaller: a smaller or coarser map, fewer '
+            'cost layers, costs with fewer distinct values',
+            labels=labels, max_labels=self.max_labels, max_bytes=self.max_bytes,
+            estimated_bytes=size, estimated_labels=None if guess is None else int(guess))
+
+
+def _size(nbytes):
+    """Return ``nbytes`` as text: MB (2 ** 20 bytes) from a tenth of one, else kB."""
+    if nbytes >= _MB // 10:
+        return f'{nbytes / _MB:.1f} MB'
+    return f'{nbytes / 1024:.1f} kB'
+
+
+class LabelEstimate:
+    """
+    The labels a build will end with, estimated from its labels per reached cell.
+
+    ``labels * reachable / reached`` over a fixed sample of the cells that
+    may receive labels (every stride-th padded cell, so that about
+    :data:`SAMPLE_CELLS` are sampled, every one on smaller maps): the labels
+    settled so far per cell reached, times
+    the cells the build will reach.  Which of the sampled cells the goals
+    reach is worked out by ``reachable(graph)`` (bool per padded cell), only
+    once the estimate with every sampled cell counted as reachable (an upper
+    bound) would refuse the build.
+    """
+
+    def __init__(self, graph, reachable):
+        # Every stride-th padded cell, of those that receive labels.
+        lattice = np.arange(0, graph.size, max(1, graph.size // SAMPLE_CELLS), dtype=np.int64)
+        self.cells = lattice[graph.receives[lattice]]
+        self._graph, self._reachable = graph, reachable
+        self._total = None
+        self.reached_share = 0.0
+
+    def labels(self, labels, reached, fits):
+        """
+        Return the estimated final labels, or None before there is an estimate.
+
+        ``reached(cells)`` tells which padded cells hold a label; ``fits(n)``
+        whether ``n`` final labels would fit (the reachable cells are only
+        worked out when the cheaper upper bound does not).
+        """
+        if not len(self.cells):
+            return None
+        hits = int(np.count_nonzero(reached(self.cells)))
+        total = len(self.cells) if self._total is None else self._total
+        if hits < min(MIN_SAMPLE_HITS, total) or hits == 0:
+            return None
+        guess = labels * total / hits
+        if self._total is None and not fits(guess):
+            self._total = max(1, int(np.count_nonzero(
+                self._reachable(self._graph)[self.cells])))
+            total = self._total
+            guess = labels * total / max(hits, 1)
+        self.reached_share = min(1.0, hits / total)
+        return guess
+
+
+def reachable(graph):
+    """
+    Return, per padded cell, whether some path leads from it to the goal set (numpy).
+
+    A breadth-first search from the goals over the free cells, one numpy
+    batch per ring of cells.
+    """
+    seen = np.zeros(graph.size, dtype=bool)
+    ring = np.unique(graph.goals.astype(np.int64))
+    seen[ring] = True
+    offset = graph.offset.astype(np.int64)
+    free = graph.free
+    while len(ring):
+        nb = (ring[:, None] + offset).ravel()
+        nb = nb[free[nb] & ~seen[nb]]
+        ring = np.unique(nb)
+        seen[ring] = True
+    return seen
 
 
 def working_dtype(graph):

@@ -21,6 +21,7 @@ from .interface import Engine
 from ..conventions import motion_steps
 from ..graph import GridGraph
 from ..grid import validate_problem
+from ..memory import mapped_empty
 
 try:
     from . import _numba_kernels as _k
@@ -50,6 +51,13 @@ class CompiledEngine(Engine):
         if graph.cost.shape[0] == 1:
             return _build_bi(graph, watch, threads)
         return _build_multi(graph, watch)
+
+    def reachable(self, graph):
+        seen = np.zeros(graph.size, dtype=bool)
+        stack = np.empty(max(1, int(np.count_nonzero(graph.free))), dtype=index_dtype(graph))
+        _k.reach(graph.free, graph.offset.astype(np.int64), graph.goals.astype(np.int64), seen,
+                 stack)
+        return seen
 
     def explore(self, offsets, columns, graph, root_ids, root_cells):
         return explore(offsets, columns, graph, root_ids, root_cells)
@@ -84,8 +92,10 @@ class _Buffers:
         self.layer_end = np.empty(1024, dtype=np.int64)
 
     def _new_chunk(self, size):
-        self.cell = np.empty(size, dtype=self.ct)
-        self.vec = np.empty((self.ncost, size), dtype=self.vt)
+        # A chunk is rarely filled (a new one starts where the next layer might not fit):
+        # pages of its own, taken as they are written.
+        self.cell = mapped_empty(size, self.ct)
+        self.vec = mapped_empty((self.ncost, size), self.vt)
 
     def grow(self, st):
         """Start a new chunk (the next layer needs ``st[NEED]`` slots) or grow the layers."""
@@ -326,11 +336,11 @@ class _Arena:
             pass
 
 
-def _arena_chunks(watch, receiving, streams):
+def _arena_chunks(watch, receiving, streams, word_bytes):
     """Return the chunks to reserve: room for the most labels ``watch`` allows, and markers."""
     labels = watch.max_labels
     if watch.max_bytes is not None:
-        labels = min(labels, max(0, watch.max_bytes - watch.fixed_bytes) // watch.label_bytes)
+        labels = min(labels, max(0, watch.max_bytes - watch.peak_bytes()) // word_bytes)
     # One layer past the limit, a marker per label at worst, a part-filled chunk per stream.
     words = 2 * (labels + receiving)
     chunks = words // _CHUNK_WORDS + 2 * streams + 2
@@ -421,31 +431,44 @@ def _build_bi(graph, watch, threads=1):
     Build a two-objective database with ``bi_layers`` on ``threads`` threads.
 
     The working arrays are a few per cell and the rings of recent layers; the
-    labels go to the stripes' streams, then stripe by stripe into the CSR,
-    each stream's memory given back once it is moved: the peak stays close to
-    the size of the database.
+    labels go to the stripes' streams (one word per label, and a marker per
+    stripe and layer), then stripe by stripe into the CSR, each stream's
+    memory given back once it is moved: the peak stays close to the size of
+    the database.  ``watch`` counts all of it (see :class:`Watch`): the
+    working arrays, the rings as they grow, the arena's words as it fills.
     """
     vt = working_dtype(graph)
     ct = index_dtype(graph)
     h, w = graph.height, graph.width
     stripes = _Stripes(h, w, threads)
     nthr, ns = stripes.threads, stripes.count
-    # Working arrays (s), released before the CSR is assembled.
-    s = {'info': np.zeros((graph.size, 4), dtype=vt)}
-    info = s['info']
-    info[:, _k.I_COST] = graph.cost[0]
-    info[:, _k.I_G2] = np.where(graph.receives, np.iinfo(vt).max, -1)
     codes = stripes.codes()
-    info.reshape(h + 2, w + 2, 4)[1:-1, 1:-1, _k.I_CODE] = codes[:, None]
     # Receiving cells per thread and ring kind: a layer settles at most that many there.
     recv_rows = graph.receives.reshape(h + 2, w + 2)[1:-1].sum(axis=1)
     ncells = np.zeros((nthr, 3), dtype=np.int64)
     np.add.at(ncells, ((codes >> 2) % nthr, codes & 3), recv_rows)
     nrecv = int(recv_rows.sum())
+    touched = max(1, int(ncells.sum(axis=1).max()))
+    wt = np.promote_types(ct, vt)
+    word = 2 * wt.itemsize
+    ci, vi = np.dtype(ct).itemsize, np.dtype(vt).itemsize
+    ring_bytes = nthr * 3 * (ci + vi)
+    watch.hold('working arrays', graph.size * 4 * vi + nthr * touched * ci)
+    watch.hold('rings', ring_bytes * _RING_ENTRIES + (2 + 3 * nthr) * 8 * _LAYERS)
+    watch.label_bytes = word
+    # The assembly gives the arena's chunks back stripe by stripe as the columns fill.
+    watch.plan_end(max(word, 8), keep=('inputs', 'index', 'arena markers'))
+    # Working arrays (s), released before the CSR is assembled.
+    s = {'info': np.zeros((graph.size, 4), dtype=vt)}
+    info = s['info']
+    info[:, _k.I_COST] = graph.cost[0]
+    untouched = np.iinfo(vt).max
+    info[:, _k.I_G2] = -1
+    info[graph.receives, _k.I_G2] = untouched
+    info.reshape(h + 2, w + 2, 4)[1:-1, 1:-1, _k.I_CODE] = codes[:, None]
     qstep = np.unique(graph.step).astype(np.int64)
     offs, nmoves = _move_tables(graph, qstep)
-    wt = np.promote_types(ct, vt)
-    arena = _Arena(_arena_chunks(watch, nrecv, ns), wt)
+    arena = _Arena(_arena_chunks(watch, nrecv, ns, word), wt)
     s.update({
         'ctrl': _line_aligned_zeros(16),
         'bar': _line_aligned_zeros(24),
@@ -456,7 +479,7 @@ def _build_bi(graph, watch, threads=1):
         'ring_f2': np.empty((nthr, 3, _RING_ENTRIES), dtype=vt),
         'rtail': np.zeros((nthr, 3), dtype=np.int64),
         'ring_end': np.zeros((nthr, 3, _LAYERS), dtype=np.int64),
-        'touched': np.empty((nthr, max(1, int(ncells.sum(axis=1).max()))), dtype=ct),
+        'touched': np.empty((nthr, touched), dtype=ct),
         'chunk_next': np.empty(arena.chunks, dtype=np.int64),
         'bstate': _line_aligned_zeros((ns, 8)),
         'alloc': _line_aligned_zeros(8),
@@ -477,6 +500,11 @@ def _build_bi(graph, watch, threads=1):
                s['alloc'])
     plan()
 
+    def arena_words():
+        # The arena's pages in use beyond one word per label: markers, part-filled chunks.
+        used = int(s['alloc'][0]) * _CHUNK_WORDS - int(ctrl[_k.C_LABELS])
+        watch.held['arena markers'] = max(0, used) * word
+
     def args_of(t):
         return (t, s['info'], offs, nmoves, qstep, ctrl, s['bar'], s['layer_f1'], s['layer_n'],
                 s['status'], s['ring_cell'], s['ring_f2'], s['rtail'], s['ring_end'], ncells,
@@ -489,6 +517,7 @@ def _build_bi(graph, watch, threads=1):
             ctrl[_k.C_STOP_AT] = ctrl[_k.C_LABELS] + pause
             ctrl[_k.C_STOP] = _k.RUNNING
             _run_threads(_k.bi_layers, nthr, args_of, s['bar'])
+        arena_words()
         return int(ctrl[_k.C_STOP])
 
     def grow(code):
@@ -501,28 +530,37 @@ def _build_bi(graph, watch, threads=1):
         elif code == _k.GROW_RING:
             cap = s['ring_cell'].shape[2]
             new_cap = max(2 * cap, 1 << (int(ctrl[_k.C_NEED]) - 1).bit_length())
+            watch.grow('rings', new_cap, new_cap, ring_bytes, copied=cap * ring_bytes)
             for key in ('ring_cell', 'ring_f2'):
                 s[key] = _regrown_ring(s[key], s['rtail'], new_cap)
         else:
             used = int(s['alloc'][0])
-            arena = arena.grown(max(2 * arena.chunks, int(ctrl[_k.C_NEED])), used)
+            chunks = max(2 * arena.chunks, int(ctrl[_k.C_NEED]))
+            # The copy holds the used chunks twice.
+            watch.grow('arena copy', used * arena.chunk_bytes, used * arena.chunk_bytes, 1)
+            arena = arena.grown(chunks, used)
+            watch.release('arena copy')
             chunk_next = np.empty(arena.chunks, dtype=np.int64)
             chunk_next[:used] = s['chunk_next'][:used]
             s['chunk_next'] = chunk_next
         ctrl[_k.C_STOP] = _k.RUNNING
 
+    watch.reached = lambda cells: info[cells, _k.I_G2] != untouched
     try:
         _drive(run, ctrl, watch, grow)
         n, nl = int(ctrl[_k.C_LABELS]), int(ctrl[_k.C_NL])
         top = max(int(s['layer_f1'][nl - 1]), int(s['status'][:, _k.S_MAXF2].max()))
         dtype = storage_dtype(top)
-        # The one big allocation: refused here when it passes the memory budget.
-        watch.label_bytes = 2 * np.dtype(dtype).itemsize
-        watch.check(n)
         kept = (s['chunk_next'], s['bstate'], s['layer_f1'][:nl], int(s['alloc'][0]))
+        watch.reached = None
+        info = None
         s.clear()
+        # Each thread holds one stripe in both forms.
+        col = 2 * np.dtype(dtype).itemsize
+        watch.end(max(word, col), stripes.threads * int(kept[1][:, _k.B_COUNT].max()) * col)
         return _assemble(stripes, graph, arena, *kept, n, dtype)
     finally:
+        watch.reached = None
         arena.close()
 
 
@@ -567,12 +605,28 @@ _POOL_ROWS = 1 << 16
 
 
 def _build_multi(graph, watch):
+    """
+    Build a database of three or more objectives with ``multi_run`` (one thread).
+
+    ``watch`` counts the per-cell arrays and the working store, the pool of
+    fronts as it fills, and per label its output (cell and cost values) and,
+    in the last step, its place in the database beside it.
+    """
     ncost = graph.cost.shape[0]
     n_free = int(graph.free.sum())
     vt = working_dtype(graph)
     ct = index_dtype(graph)
-    cost = graph.cost.astype(vt)
+    vi, ci = np.dtype(vt).itemsize, np.dtype(ct).itemsize
     goals = graph.goals
+    store = max(_STORE_LABELS, len(goals))
+    # Per padded cell: the costs (vt), slot and the fronts' start, size and capacity.
+    watch.hold('working arrays', graph.size * (ncost * vi + 4 * 8)
+               + store * (ci + ncost * vi))
+    watch.label_bytes = ci + ncost * vi
+    # The last step writes every label's place in the database while the output lives,
+    # with a count and a fill position per cell.
+    watch.plan_end(ci + ncost * vi + (1 + ncost) * 4, 16 * (graph.height * graph.width + 1))
+    cost = graph.cost.astype(vt)
     buffers = _Buffers(graph, ncost, vt, len(goals))
     buffers.cell[:len(goals)] = goals
     buffers.vec[:, :len(goals)] = cost[:, goals]
@@ -580,7 +634,6 @@ def _build_multi(graph, watch):
     # Moves by step length (as _Queues); the goals' labels are layer 0 of the working store.
     qstep = np.unique(graph.step).astype(np.int64)
     qof = np.searchsorted(qstep, graph.step).astype(np.int64)
-    store = max(_STORE_LABELS, len(goals))
     w = {
         'src_head': np.zeros(len(qstep), dtype=np.int64),
         'w_cell': np.empty(store, dtype=ct),
@@ -589,26 +642,33 @@ def _build_multi(graph, watch):
         'f_start': np.zeros(graph.size, dtype=np.int64),
         'f_size': np.zeros(graph.size, dtype=np.int64),
         'f_cap': np.zeros(graph.size, dtype=np.int64),
-        'pool': np.empty((max(_POOL_ROWS, 16 * n_free), ncost), dtype=vt),
+        # Only the rows the fronts use are touched.
+        'pool': mapped_empty((max(_POOL_ROWS, 16 * n_free), ncost), vt),
         'pool_used': np.zeros(1, dtype=np.int64),
     }
     w['w_cell'][:len(goals)] = goals
     w['w_vec'][:, :len(goals)] = cost[:, goals]
     st = np.array([len(goals), 1, 0, 0, 0], dtype=np.int64)
     offset = graph.offset.astype(np.int64)
+    row_bytes = ncost * vi
 
     def run(pause):
         b = buffers
-        return _k.multi_run(st, cost, offset, qof, qstep, graph.receives, w['src_head'],
+        code = _k.multi_run(st, cost, offset, qof, qstep, graph.receives, w['src_head'],
                             w['w_cell'], w['w_vec'], w['slot'], w['f_start'], w['f_size'],
                             w['f_cap'], w['pool'], w['pool_used'], b.cell, b.vec, b.base,
                             b.layer_f1, b.layer_end, pause)
+        watch.held['fronts'] = int(w['pool_used'][0]) * row_bytes
+        return code
 
     def grow(code):
         if code == _k.GROW_RING:
             # The working store of recent layers: keep its first n - WBASE labels.
             used = int(st[_k.LABELS] - st[_k.WBASE])
-            size = max(2 * len(w['w_cell']), int(st[_k.NEED]))
+            old_size = len(w['w_cell'])
+            size = watch.grow('working store', int(st[_k.NEED]),
+                              max(2 * old_size, int(st[_k.NEED])), ci + ncost * vi,
+                              copied=old_size * (ci + ncost * vi))
             for key in ('w_cell', 'w_vec'):
                 old = w[key]
                 w[key] = np.empty(old.shape[:-1] + (size,), dtype=old.dtype)
@@ -618,13 +678,21 @@ def _build_multi(graph, watch):
             buffers.grow(st)
             return
         pool = w['pool']
-        bigger = np.empty((max(2 * len(pool), int(st[_k.NEED])), ncost), dtype=vt)
         used = int(w['pool_used'][0])
+        watch.grow('copy of the fronts', used * row_bytes, used * row_bytes, 1)
+        bigger = mapped_empty((max(2 * len(pool), int(st[_k.NEED])), ncost), vt)
         bigger[:used] = pool[:used]
         w['pool'] = bigger
+        watch.release('copy of the fronts')
 
-    _drive(run, st, watch, grow)
+    watch.reached = lambda cells: w['f_size'][cells] > 0
+    try:
+        _drive(run, st, watch, grow)
+    finally:
+        watch.reached = None
     w.clear()
+    watch.end()
+    watch.check(int(st[_k.LABELS]))
     return buffers.to_csr(graph, st)
 
 
@@ -803,6 +871,7 @@ def warmup():
         # Both working dtypes (int32, int64) and both storage dtypes.
         for big in (1, 2 ** 33):
             graph = GridGraph(validate_problem(free, costs * big, [(0, 4)]))
+            engine.reachable(graph)
             offsets, columns = engine.build(graph, Watch(10 ** 6))
             starts = np.array([3 * 5, 2 * 5])
             ids = np.concatenate([np.arange(offsets[s], offsets[s + 1]) for s in starts])

@@ -13,7 +13,7 @@ import abc
 
 import numpy as np
 
-from .common import Answer
+from .common import Answer, reachable
 
 __all__ = ['Engine']
 
@@ -41,6 +41,10 @@ class Engine(abc.ABC):
         sorted lexicographically.  ``watch.check(labels)`` is called between
         slices of the work.
         """
+
+    def reachable(self, graph):
+        """Return, per padded cell, whether a path leads from it to the goal set."""
+        return reachable(graph)
 
     @abc.abstractmethod
     def explore(self, offsets, columns, graph, root_ids, root_cells):

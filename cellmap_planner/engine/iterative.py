@@ -30,6 +30,12 @@ def iterative(g, watch):
     (the tests require identical databases); it always runs in numpy.
     """
     num_obj = 1 + g.cost.shape[0]
+    # Each round makes the label arrays anew beside the old ones; the last step sorts
+    # them (flat cell, order and sorted copies) and writes the database beside them.
+    item = 8 + 8 * num_obj
+    watch.hold('working arrays', g.size)
+    watch.label_bytes = 2 * item
+    watch.plan_end(item + 24 + 12 * num_obj)
     cells = g.goals.copy()
     vals = np.zeros((len(cells), num_obj), dtype=np.int64)
     vals[:, 1:] = g.cost[:, cells].T
@@ -58,7 +64,13 @@ def iterative(g, watch):
         vals = np.concatenate([vals[~old], m_vals[keep]])
         fresh = keep & is_new
         new_cells, new_vals = m_cells[fresh], m_vals[fresh]
+        # The next round's candidates and merge take about as much as this one's.
+        watch.held['round'] = 2 * (cand_vals.nbytes + m_vals.nbytes + m_cells.nbytes
+                                   + cand_cells.nbytes)
         watch.check(len(cells))
+    del m_cells, m_vals, cand_cells, cand_vals
+    watch.end()
+    watch.check(len(cells))
     return _to_csr(g, cells, vals)
 
 

@@ -34,13 +34,20 @@ class _Settled:
     database; :meth:`to_csr` moves them batch by batch, dropping each one.
     """
 
-    def __init__(self, graph, num_objectives):
+    def __init__(self, graph, num_objectives, label_bytes, watch):
         self.graph = graph
         self.num_objectives = num_objectives
+        #: Bytes of a settled label (its cell and cost values).
+        self.label_bytes = label_bytes
         self.count = 0
         self.top = 0
         self.per_cell = np.zeros(graph.size, dtype=np.int32)
         self._batches = []
+        # The last step (to_csr) writes every label's place in the database, in the order
+        # the labels were settled (all over the columns), while the batches live; it
+        # holds the labels per cell and the next place of each (int64).
+        watch.label_bytes = label_bytes
+        watch.plan_end(label_bytes + num_objectives * 4, graph.size * (4 + 8))
 
     def add(self, f1, cells, costs, distinct=False):
         """
@@ -62,15 +69,16 @@ class _Settled:
         """
         Return ``(offsets, columns)``: per cell, labels sorted lexicographically.
 
-        ``watch`` sees the exact size of the database before it is allocated.
+        ``watch`` sees the size of the database and of the step before it is allocated.
         """
         g = self.graph
+        dtype = storage_dtype(self.top)
+        watch.end(self.label_bytes + self.num_objectives * np.dtype(dtype).itemsize,
+                  self.graph.size * (4 + 8))
+        watch.check(self.count)
         flat_counts = self.per_cell[g.flat_of_padded >= 0]
         offsets = np.zeros(g.height * g.width + 1, dtype=np.int64)
         np.cumsum(flat_counts, out=offsets[1:])
-        dtype = storage_dtype(self.top)
-        watch.label_bytes = self.num_objectives * np.dtype(dtype).itemsize
-        watch.check(self.count)
         columns = np.empty((self.num_objectives, self.count), dtype=dtype)
         # Next free slot of every padded cell, in padded order (as offsets, flat order).
         fill = np.zeros(g.size, dtype=np.int64)
@@ -115,6 +123,8 @@ class _Ring:
     def __init__(self):
         self._layers = {}
         self._pending = []
+        #: Bytes of the pending candidates.
+        self.nbytes = 0
 
     def push(self, f1, cells, values):
         """Add candidates of path length ``f1``: padded cells and their cost values."""
@@ -123,12 +133,14 @@ class _Ring:
             self._layers[f1] = layer = []
             heapq.heappush(self._pending, f1)
         layer.append((cells, values))
+        self.nbytes += cells.nbytes + values.nbytes
 
     def layers(self):
         """Yield ``(f1, cells, values)`` per layer, f1 increasing (pushes included)."""
         while self._pending:
             f1 = heapq.heappop(self._pending)
             bucket = self._layers.pop(f1)
+            self.nbytes -= sum(c.nbytes + v.nbytes for c, v in bucket)
             if len(bucket) == 1:
                 yield (f1,) + bucket[0]
             else:
@@ -148,16 +160,23 @@ def _step_groups(graph):
 
 def _bi_objective(graph, watch):
     vt = working_dtype(graph)
+    ct = index_dtype(graph)
+    vi = np.dtype(vt).itemsize
+    # Per padded cell: the cost and g2min (vt), the labels per cell (int32).
+    watch.hold('working arrays', graph.size * (2 * vi + 4))
     cost = graph.cost[0].astype(vt)
-    offset = graph.offset.astype(index_dtype(graph))
+    offset = graph.offset.astype(ct)
     # One sort of (cell << 32) | f2 keys when both fit 31 bits.
     packed = vt is np.int32 and offset.dtype == np.int32
     # g2min: smallest f2 settled at each cell; -1 where a cell may never receive a label
     # (obstacles, padding, goal cells), so that one comparison prunes all of those.
-    g2min = np.where(graph.receives, np.iinfo(vt).max, -1).astype(vt)
+    untouched = np.iinfo(vt).max
+    g2min = np.full(graph.size, -1, dtype=vt)
+    g2min[graph.receives] = untouched
     groups = _step_groups(graph)
     ring = _Ring()
-    settled = _Settled(graph, 2)
+    settled = _Settled(graph, 2, np.dtype(ct).itemsize + vi, watch)
+    watch.reached = lambda cells: g2min[cells] != untouched
 
     def expand(f1, cells, f2):
         nb = cells[:, None] + offset
@@ -197,7 +216,9 @@ def _bi_objective(graph, watch):
         g2min[cells] = f2
         settled.add(f1, cells, f2, distinct=True)
         expand(f1, cells, f2)
+        watch.held['candidates'] = ring.nbytes
         watch.check(settled.count)
+    watch.reached = None
     return settled
 
 
@@ -206,7 +227,7 @@ def _multi_objective(graph, watch):
     receives, offset, cost = graph.receives, graph.offset, graph.cost
     groups = _step_groups(graph)
     ring = _Ring()
-    settled = _Settled(graph, 1 + num_costs)
+    settled = _Settled(graph, 1 + num_costs, 8 + 8 * num_costs, watch)
     # The truncated front (cost components) of the labels settled at each cell that may
     # receive labels, minus the vectors weakly dominated by a later one (those can prune
     # nothing more): row r of the slab holds fill[r] vectors of cell cell_of_row[r].
@@ -214,8 +235,15 @@ def _multi_objective(graph, watch):
     row_of = np.full(graph.size, -1, dtype=np.int64)
     row_of[cell_of_row] = np.arange(len(cell_of_row))
     cap = 8
-    slab = np.zeros((len(cell_of_row) * cap, num_costs), dtype=np.int64)
-    fill = np.zeros(len(cell_of_row), dtype=np.int64)
+    row_bytes = 8 * num_costs
+    nrows = len(cell_of_row)
+    # Per padded cell: row_of and the labels per cell; per receiving cell: its row, its
+    # fill and its slab of fronts (cap vectors).
+    watch.hold('working arrays', graph.size * (8 + 4) + nrows * 16)
+    watch.hold('fronts', nrows * cap * row_bytes)
+    slab = np.zeros((nrows * cap, num_costs), dtype=np.int64)
+    fill = np.zeros(nrows, dtype=np.int64)
+    watch.reached = lambda cells: fill[row_of[cells]] > 0
 
     def expand(f1, cells, vecs):
         nb = cells[:, None] + offset
@@ -253,6 +281,7 @@ def _multi_objective(graph, watch):
         sizes = np.diff(np.r_[first, len(k_rows)])
         if sizes.max() > cap:
             grown = 1 << int(sizes.max() - 1).bit_length()
+            watch.grow('fronts', grown, grown, nrows * row_bytes, copied=slab.nbytes)
             wider = np.zeros((len(cell_of_row), grown, num_costs), dtype=np.int64)
             wider[:, :cap] = slab.reshape(len(cell_of_row), cap, num_costs)
             slab, cap = wider.reshape(-1, num_costs), grown
@@ -266,5 +295,7 @@ def _multi_objective(graph, watch):
         vecs = all_vecs[new]
         settled.add(f1, cells, vecs.T.copy())
         expand(f1, cells, vecs)
+        watch.held['candidates'] = ring.nbytes
         watch.check(settled.count)
+    watch.reached = None
     return settled

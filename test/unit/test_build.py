@@ -5,8 +5,9 @@ The compiled build splits every layer over threads by stripes of rows; the
 database must not depend on how many, nor on the sizes its buffers start
 at (tiny ones make every growth path run).  It is compared with the numpy
 build (an independent kernel) and, on tiny maps, with brute force; routes
-are re-walked.  ``max_bytes`` refuses a build that would pass it with
-DatabaseTooLarge before the database is allocated.  No timing here.
+are re-walked.  ``max_bytes`` refuses a build whose peak would pass it with
+DatabaseTooLarge (the memory model itself: ``test_memory.py``).  No timing
+here.
 """
 
 from cellmap_planner import build_database
@@ -96,29 +97,33 @@ def test_threaded_build_matches_brute_force_and_routes_rewalk():
 
 
 @pytest.mark.parametrize('kernel', [pytest.param('numba', marks=needs_numba), 'numpy'])
-def test_max_bytes_refuses_a_database_that_would_pass_it(kernel):
+def test_max_bytes_refuses_a_build_whose_peak_would_pass_it(kernel):
     free = np.ones((40, 40), bool)
     cost = reference.smooth_terrain(np.random.default_rng(3), 40, 40)
     db = build_database(free, cost, [(20, 35)], kernel=kernel)
-    # Enough: the exact size is accepted; one byte less is refused, with the estimate.
-    same = build_database(free, cost, [(20, 35)], kernel=kernel, max_bytes=db.nbytes)
-    assert same.same_labels(db)
+    # The peak holds the database and what the build works with.
+    assert db.build_bytes > db.nbytes
+    # Enough: the counted peak is accepted; one byte less is refused, with the estimate.
+    same = build_database(free, cost, [(20, 35)], kernel=kernel, max_bytes=db.build_bytes)
+    assert same.same_labels(db) and same.build_bytes == db.build_bytes
     with pytest.raises(DatabaseTooLarge, match='max_bytes') as info:
-        build_database(free, cost, [(20, 35)], kernel=kernel, max_bytes=db.nbytes - 1)
+        build_database(free, cost, [(20, 35)], kernel=kernel, max_bytes=db.build_bytes - 1)
     err = info.value
-    assert err.max_bytes == db.nbytes - 1 and err.estimated_bytes > err.max_bytes
+    assert err.max_bytes == db.build_bytes - 1 and err.estimated_bytes > err.max_bytes
     assert 'MB' in str(err) and 'max_database_mb' in str(err)
-    # A budget below the index alone is refused before the build starts.
+    # A budget below the inputs and the index alone is refused before the build starts.
     calls = []
-    with pytest.raises(DatabaseTooLarge, match='index'):
+    with pytest.raises(DatabaseTooLarge, match='before its labels: .* held .inputs'):
         build_database(free, cost, [(20, 35)], kernel=kernel, max_bytes=1000,
                        progress=calls.append)
     assert calls == []
 
 
 def test_max_bytes_counts_int64_labels_at_their_size():
-    watch = Watch(10 ** 6, max_bytes=10 ** 6, label_bytes=8, fixed_bytes=800)
-    assert watch.database_bytes(100) == 1600
+    watch = Watch(10 ** 6, max_bytes=10 ** 6)
+    watch.hold('index', 800)
+    watch.label_bytes = 8
+    assert watch.peak_bytes(100) == 1600
     watch.check(124_900)
     watch.label_bytes = 16
     with pytest.raises(DatabaseTooLarge):
