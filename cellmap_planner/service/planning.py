@@ -60,6 +60,8 @@ __all__ = [
 
 _GRID_MIN, _GRID_MAX = -1, 100
 _MAX_GOALS_SHOWN = 4
+# The reason of a kept goal's track whose latest inputs were not composed yet.
+_STALE = 'not composed since the inputs changed'
 
 
 # --------------------------------------------------------------------------- plain data
@@ -136,11 +138,12 @@ class Request:
     service's ``request_timeout``).  ``payload`` is the caller's (the node
     keeps its message stamp and the get_plan future there).  A request given
     a goal in :meth:`PlanningService.submit` is answered only from a
-    database of that goal.  ``routes_only`` (get_plan: one route of the
-    front) answers with a query without counts and coverage (None).
+    database of that goal (and leaves the goal of the other requests alone).
+    ``routes_only`` (get_plan: one route of the front) answers with a query
+    without counts and coverage (None).
     """
 
-    __slots__ = ('start', 'source', 'stamp', 'timeout', 'payload', 'goal_version', 'deadline',
+    __slots__ = ('start', 'source', 'stamp', 'timeout', 'payload', 'track', 'deadline',
                  'outcome', 'routes_only')
 
     def __init__(self, start, source='path_request', stamp=_ZERO, timeout=None, payload=None,
@@ -151,7 +154,7 @@ class Request:
         self.timeout = timeout
         self.payload = payload
         self.routes_only = bool(routes_only)
-        self.goal_version = None
+        self.track = None       # the goal of its own (submit), else the service's goal
         self.deadline = None
         self.outcome = None     # the Outcome, once delivered
 
@@ -214,6 +217,14 @@ class ServiceConfig:
         ``'occupancy'`` (``'nav2_costmap'``: a Nav2 costmap); kept as a
         sorted tuple of pairs.  The layer named ``'map'`` is the map's own
         values (``map_costs``).
+    goal_databases : int
+        Databases of other goals than the service's (the goals of requests
+        that bring their own, get_plan's) kept once their requests are
+        answered, the least recently used evicted first.
+    goal_databases_bytes : int or None
+        Bytes those databases may take together (None: no bound); the least
+        recently used are evicted until they fit.  A database that requests
+        still wait for is never evicted.
 
     What the values mean is :mod:`cellmap_planner.grid_values`:
     ``occupancy_to_free`` turns a map into free cells, ``cost_layer`` a
@@ -231,6 +242,8 @@ class ServiceConfig:
     allow_unknown: bool = False
     unknown_cost: int = DEFAULT_UNKNOWN_COST
     cost_formats: tuple = ()
+    goal_databases: int = 2
+    goal_databases_bytes: int = None
 
     def __post_init__(self):
         names = tuple(self.cost_layers)
@@ -245,6 +258,12 @@ class ServiceConfig:
             if int(getattr(self, name)) < 1:
                 raise InvalidParameter(f'{name}: expected a positive integer, got '
                                        f'{getattr(self, name)!r}')
+        if int(self.goal_databases) < 0:
+            raise InvalidParameter(f'goal_databases: expected an integer >= 0, got '
+                                   f'{self.goal_databases!r}')
+        if self.goal_databases_bytes is not None and int(self.goal_databases_bytes) < 0:
+            raise InvalidParameter(f'goal_databases_bytes: expected bytes >= 0 or None, got '
+                                   f'{self.goal_databases_bytes!r}')
         if not (self.request_timeout >= 0.0):
             raise InvalidParameter(f'request_timeout: expected seconds >= 0, got '
                                    f'{self.request_timeout!r}')
@@ -293,6 +312,37 @@ class _GoalSlot:
     version: int
 
 
+@dataclass(eq=False)
+class _Track:
+    """
+    One goal and what the service holds for it.
+
+    The track of the service's goal (``set_goal``) answers the requests
+    without a goal of their own; the track of a request's goal (get_plan's)
+    answers those of that goal.  ``latest`` is the composition of the latest
+    inputs with this goal (None: ``reason`` says what is missing),
+    ``served`` the database that answers it, ``pending`` the job waiting to
+    be built, ``failed`` ``(composition key, error)`` of its last failed
+    build, ``invalid`` the error of a request goal that does not resolve in
+    the current inputs, ``warned`` the input versions the service goal was
+    last reported invalid in.
+    """
+
+    goal: _GoalSlot
+    latest: object = None
+    reason: str = 'waiting for a map'
+    served: object = None
+    pending: object = None
+    failed: tuple = None
+    invalid: BaseException = None
+    warned: tuple = None
+
+    @property
+    def key(self):
+        """Return the goal's key (:attr:`Goal.key`)."""
+        return self.goal.goal.key
+
+
 @dataclass(frozen=True, eq=False)
 class Composition:
     """
@@ -321,10 +371,11 @@ class Composition:
 class Job:
     """A composition handed to a builder; ``cancelled()`` turns True once it is superseded."""
 
-    def __init__(self, service, composition, generation):
+    def __init__(self, service, composition, generation, track=None):
         self._service = service
         self.composition = composition
         self.generation = generation
+        self.track = track          # the goal it is built for
         self.labels = 0             # progress: labels settled so far
         self._cancel = False
 
@@ -413,6 +464,8 @@ class ServiceStatus:
     queued: int                 # requests waiting for a database
     ready: int                  # requests waiting for an answer thread
     counters: dict              # answered, failed_requests, builds, ...
+    goal_databases: int = 0     # databases of request goals held
+    goal_databases_bytes: int = 0  # their size (ParetoDatabase.nbytes)
 
 
 def _goal_text(cells):
@@ -483,6 +536,22 @@ class PlanningService:
     Every method is thread-safe.  Input methods raise :class:`PlannerError`
     for a refused message (and nothing changes).
 
+    Databases per goal: the service's goal (:meth:`set_goal`, the node's
+    ``goal_pose``) answers the requests without a goal of their own; a
+    request that brings its goal (:meth:`submit` with ``goal``, the node's
+    ``get_plan``) is answered from a database of that goal, built for it or
+    kept from before, and changes nothing for the others.  Each goal is a
+    *track* (:class:`_Track`).  The databases of request goals are kept
+    after their requests are answered, at most ``config.goal_databases``
+    of them and ``config.goal_databases_bytes`` together, the least
+    recently used evicted first; a new map drops them all (they belong to
+    the old one).  A kept database of the current map answers its goal's
+    next request at once, also when newer cost grids came meanwhile, and
+    that request queues a build of the latest inputs (as the service's goal
+    is answered from the newest complete database while a newer cost grid
+    is built).  When the service's goal changes, the old goal's database
+    joins the kept ones, and a goal that was kept becomes the service's
+    with its database.  One build runs at a time, the service goal's first.
     """
 
     def __init__(self, config, deliver=None, notify=None, clock=time.monotonic):
@@ -494,15 +563,11 @@ class PlanningService:
         self._versions = itertools.count(1)
         self._map = None
         self._layers = dict.fromkeys(config.cost_layers)
-        self._goal = None
+        self._topic = None          # the _Track of the service's goal (None before one)
+        self._others = collections.OrderedDict()   # goal key -> _Track, least recent first
         self._generation = 0
-        self._latest = None         # the newest Composition (None while inputs are missing)
-        self._reason = 'waiting for a map'
-        self._served = None
         self._building = None
-        self._pending = None
-        self._failed = None         # (composition key, error) of the last failed build
-        self._goal_warned = None    # the input versions a kept goal was reported invalid in
+        self._stack = None          # ((map, layer versions), free, costs) of the latest inputs
         self._waiting = collections.deque()
         self._ready = collections.deque()
         self._counters = collections.Counter()
@@ -581,36 +646,61 @@ class PlanningService:
 
     def set_goal(self, goal):
         """
-        Take a goal (:class:`Goal`); return its version (the current one if unchanged).
+        Take the service's goal (:class:`Goal`); return its version (the current one if unchanged).
 
         With a map, the goal must resolve in it (InvalidGoal and subclasses
         otherwise: refused, nothing changes); before any map it is kept as it
-        is.  The same goal cells again change nothing.
+        is.  The same goal cells again change nothing.  A goal whose database
+        is kept (a request goal) becomes the service's with it.
         """
         with self._cond:
             cells = None
             if self._map is not None:
-                geometry, free = self._map.grid.geometry, self._goal_free()
-                cells = tuple(tuple(int(v) for v in c) for c in goal.resolve(geometry, free))
+                cells = self._resolve(goal)
                 if not cells:
                     raise InvalidGoal(f'{goal.source}: no goal cell')
-                cur = self._goal
-                if cur is not None:
-                    try:
-                        now = tuple(tuple(int(v) for v in c)
-                                    for c in cur.goal.resolve(geometry, free))
-                    except PlannerError:
-                        now = None
-                    if now == cells:
-                        self._goal = _GoalSlot(replace(cur.goal, stamp=goal.stamp), cur.version)
-                        return cur.version
-            elif self._goal is not None and self._goal.goal.key == goal.key:
-                self._goal = _GoalSlot(replace(self._goal.goal, stamp=goal.stamp),
-                                       self._goal.version)
-                return self._goal.version
-            self._goal = _GoalSlot(goal, next(self._versions))
+            cur = self._topic
+            if cur is not None and (cur.key == goal.key if cells is None
+                                    else self._cells(cur) == cells):
+                cur.goal = _GoalSlot(replace(cur.goal.goal, stamp=goal.stamp), cur.goal.version)
+                return cur.goal.version
+            track = self._kept_track(goal, cells)
+            if track is not None:
+                del self._others[track.key]
+                track.goal = _GoalSlot(replace(track.goal.goal, stamp=goal.stamp),
+                                       track.goal.version)
+            else:
+                track = _Track(_GoalSlot(goal, next(self._versions)))
+            self._topic = track
+            if cur is not None:
+                self._others[cur.key] = cur     # kept while it holds a database or requests
             self._refresh()
-            return self._goal.version
+            return track.goal.version
+
+    def _resolve(self, goal):
+        """Return the goal cells of ``goal`` in the current map (raises InvalidGoal...)."""
+        geometry, free = self._map.grid.geometry, self._goal_free()
+        return tuple(sorted({tuple(int(v) for v in c) for c in goal.resolve(geometry, free)}))
+
+    def _cells(self, track):
+        """Return the goal cells of ``track`` in the current map, or None if it has none."""
+        if self._map is None:
+            return None
+        try:
+            return self._resolve(track.goal.goal)
+        except PlannerError:
+            return None
+
+    def _kept_track(self, goal, cells):
+        """Return the track of request goals with ``goal``'s key or cells, or None."""
+        for track in self._others.values():
+            if track.key == goal.key or (cells is not None and self._cells(track) == cells):
+                return track
+        return None
+
+    def _tracks(self):
+        """Return every track: the service goal's first, then the kept ones."""
+        return ([self._topic] if self._topic is not None else []) + list(self._others.values())
 
     def _relabel(self, slot, grid):
         """Note a re-delivery of the content ``slot`` holds (new stamp); return True if so."""
@@ -629,9 +719,12 @@ class PlanningService:
 
     def _compositions(self):
         out = []
-        for holder in (self._served, self._building, self._pending):
-            if holder is not None:
-                out.append(holder.composition)
+        for track in self._tracks():
+            for holder in (track.served, track.pending):
+                if holder is not None:
+                    out.append(holder.composition)
+        if self._building is not None:
+            out.append(self._building.composition)
         return out
 
     def _goal_free(self):
@@ -647,9 +740,10 @@ class PlanningService:
 
     # -- composition -----------------------------------------------------------------
 
-    def _compose(self):
-        """Return the Composition of the latest inputs, or a text saying what is missing."""
+    def _compose(self, track):
+        """Return the Composition of the latest inputs with ``track``'s goal, or why not (text)."""
         m = self._map
+        track.invalid = None
         if m is None:
             return 'waiting for a map'
         geometry = m.grid.geometry
@@ -663,37 +757,47 @@ class PlanningService:
                 return (f'waiting for grids of one geometry: {name} is '
                         f'{slot.grid.geometry.describe()}, the map {geometry.describe()}')
             layers.append((name, slot))
-        if self._goal is None:
-            return 'waiting for a goal'
-        free = m.free.copy()
-        for _, slot in layers:
-            free &= ~slot.blocked
+        free, costs = self._arrays(m, layers)
+        goal = track.goal.goal
         try:
             goals = tuple(sorted({tuple(int(v) for v in c)
-                                  for c in self._goal.goal.resolve(geometry, free)}))
+                                  for c in goal.resolve(geometry, free)}))
+            if not goals:
+                raise InvalidGoal(f'{goal.source}: no goal cell')
         except PlannerError as exc:
-            text = f'{self._goal.goal.source}: {type(exc).__name__}: {exc}'
-            seen = (m.version, tuple(s.version for _, s in layers), self._goal.version)
-            if self._goal_warned != seen:   # once per input set, not at every re-delivery
-                self._goal_warned = seen
+            text = f'{goal.source}: {type(exc).__name__}: {exc}'
+            if track is not self._topic:
+                track.invalid = exc     # its requests fail with it
+                return f'goal not valid in these inputs: {text}'
+            seen = (m.version, tuple(s.version for _, s in layers), track.goal.version)
+            if track.warned != seen:    # once per input set, not at every re-delivery
+                track.warned = seen
                 self._notify(Event('goal', f'{text} (the goal is kept; waiting for a goal '
                                    'valid in these inputs)', 'warn', exc))
             return f'waiting for a goal: {text}'
-        if not goals:
-            return 'waiting for a goal: no goal cell'
-        free.setflags(write=False)
-        costs = np.stack([slot.costs for _, slot in layers])
-        costs.setflags(write=False)
-        key = (m.version, tuple(s.version for _, s in layers), self._goal.version)
+        key = (m.version, tuple(s.version for _, s in layers), track.goal.version)
         return Composition(free, costs, goals, geometry, key,
-                           dict([('map', m)] + [(n, s) for n, s in layers]), self._goal)
+                           dict([('map', m)] + [(n, s) for n, s in layers]), track.goal)
+
+    def _arrays(self, m, layers):
+        """Return the free cells and the cost stack of these inputs (shared by every goal)."""
+        versions = (m.version, tuple(s.version for _, s in layers))
+        if self._stack is None or self._stack[0] != versions:
+            free = m.free.copy()
+            for _, slot in layers:
+                free &= ~slot.blocked
+            free.setflags(write=False)
+            costs = np.stack([slot.costs for _, slot in layers])
+            costs.setflags(write=False)
+            self._stack = (versions, free, costs)
+        return self._stack[1], self._stack[2]
 
     def _provenance(self, comp):
         """
         Return what ``comp`` was built from.
 
         The stamp of each input is that of the latest message of the same content
-        (a re-delivery of a grid in use updates it).
+        (a re-delivery of a grid in use updates it), and so is the goal's.
         """
         now = {'map': self._map, **self._layers}
 
@@ -701,55 +805,115 @@ class PlanningService:
             cur = now.get(name)
             return (cur if cur is not None and cur.version == slot.version else slot).grid.stamp
         names = (['map'] if self.config.map_costs else []) + list(self._layers)
-        goal = self._goal if self._goal is not None and \
-            self._goal.version == comp.goal.version else comp.goal
+        goal = next((t.goal for t in self._tracks() if t.goal.version == comp.goal.version),
+                    comp.goal)
         return Provenance(stamp('map', comp.slots['map']),
                           tuple((n, stamp(n, comp.slots[n])) for n in names), goal.goal.stamp)
 
-    def _world(self):
+    def _world(self, track):
+        """Return ``(map version, goal version)``: what a database of ``track`` must have."""
         return (self._map.version if self._map is not None else None,
-                self._goal.version if self._goal is not None else None)
+                track.goal.version if track is not None else None)
+
+    def _live(self, track):
+        return track is not None and (track is self._topic
+                                      or self._others.get(track.key) is track)
+
+    def _wanted(self, track):
+        """Return True when ``track``'s latest inputs should be built."""
+        return track is self._topic or any(
+            r.track is track for q in (self._waiting, self._ready) for r in q)
+
+    def _update(self, track):
+        """Compose ``track``'s latest inputs (or say what is missing)."""
+        comp = self._compose(track)
+        if isinstance(comp, str):
+            track.latest, track.reason = None, comp
+        else:
+            track.latest, track.reason = comp, ''
 
     def _refresh(self):
-        """React to an input change: supersede, queue the newest build, serve requests."""
-        world = self._world()
-        comp = self._compose()
-        if isinstance(comp, str):
-            self._latest, self._reason = None, comp
-        else:
-            self._latest, self._reason = comp, ''
+        """React to an input change: supersede, queue the newest builds, serve requests."""
+        map_version = self._map.version if self._map is not None else None
+        for track in self._tracks():
+            if self._wanted(track):
+                self._update(track)
+            else:   # composed again when a request asks for it
+                track.latest, track.reason = None, _STALE
+            if track.pending is not None and \
+                    track.pending.composition.world != self._world(track):
+                track.pending = None
+            if track.served is not None and track is not self._topic \
+                    and track.served.composition.world[0] != map_version:
+                # Of an older map: it answers nothing more.  (The service goal's stays
+                # until the new map's replaces it: a map that comes back reuses it.)
+                track.served = None
+        self._drop_unused()
         building = self._building
-        if building is not None and building.composition.world != world \
-                and not building._cancel:
-            building._cancel = True     # a map or goal change supersedes its build
-        if self._pending is not None and self._pending.composition.world != world:
-            self._pending = None
-        self._queue_latest()
+        if building is not None and not building._cancel and (
+                not self._live(building.track) or not self._wanted(building.track)
+                or building.composition.world != self._world(building.track)):
+            # A map or goal change supersedes its build (no request waits for its goal).
+            building._cancel = True
+        for track in self._tracks():
+            self._queue_latest(track)
         self._dispatch()
         self._cond.notify_all()
 
-    def _queue_latest(self):
+    def _queue_latest(self, track):
         """
-        Make the pending job the one of the latest inputs, unless one has them.
+        Make the pending job of ``track`` the one of its latest inputs, unless one has them.
 
-        A pending job of other inputs of the same map and goal is dropped (a
-        cost grid came back to the content of the database that answers, say).
-        A running build of other costs goes on (a cost-only update never
-        cancels one, or a costmap that keeps changing would starve the builds);
+        Only for the service's goal and goals requests wait for.  A pending job
+        of other inputs of the same map and goal is dropped (a cost grid came
+        back to the content of the database that answers, say).  A running
+        build of other costs goes on (a cost-only update never cancels one, or
+        a costmap that keeps changing would starve the builds);
         :meth:`finish_job` serves its database only if the served one does not
         have the latest inputs by then.
         """
-        if self._latest is None:
+        if track.latest is None or not self._wanted(track):
             return
-        key = self._latest.key
-        if self._pending is not None and self._pending.composition.key != key:
-            self._pending = None
-        known = [h.composition.key for h in (self._served, self._building, self._pending)
-                 if h is not None and not (h is self._building and h._cancel)]
-        failed = self._failed is not None and self._failed[0] == key
+        key = track.latest.key
+        if track.pending is not None and track.pending.composition.key != key:
+            track.pending = None
+        building = self._building
+        known = [h.composition.key for h in (track.served, track.pending) if h is not None]
+        if building is not None and building.track is track and not building._cancel:
+            known.append(building.composition.key)
+        failed = track.failed is not None and track.failed[0] == key
         if key not in known and not failed:
             self._generation += 1
-            self._pending = Job(self, self._latest, self._generation)
+            track.pending = Job(self, track.latest, self._generation, track)
+
+    def _drop_unused(self):
+        """
+        Forget kept tracks that hold neither a database nor requests.
+
+        Their pending job goes, and a build of theirs is cancelled (the old
+        goal's build when the service's goal changes, say).
+        """
+        for key, track in list(self._others.items()):
+            if track.served is None and not self._wanted(track):
+                del self._others[key]
+                track.pending = None
+                if self._building is not None and self._building.track is track:
+                    self._building._cancel = True
+
+    def _evict(self):
+        """Keep the databases of request goals within their bounds (least recent first)."""
+        limit, budget = int(self.config.goal_databases), self.config.goal_databases_bytes
+        while True:
+            held = [t for t in self._others.values() if t.served is not None]
+            size = sum(int(t.served.db.nbytes) for t in held)
+            if len(held) <= limit and (budget is None or size <= budget):
+                break
+            spare = [t for t in held if not self._wanted(t)]
+            if not spare:
+                break
+            spare[0].served = None
+            self._counters['evicted_goal_databases'] += 1
+        self._drop_unused()
 
     # -- requests --------------------------------------------------------------------
 
@@ -757,9 +921,9 @@ class PlanningService:
         """
         Take a request; it is answered (or fails) through ``deliver``.
 
-        With ``goal`` (a :class:`Goal`), the goal is taken first and the
-        request answered only from a database of it; a goal refused fails
-        the request with the goal's error.
+        With ``goal`` (a :class:`Goal`), the request is answered only from a
+        database of that goal, and the service's goal stays as it is; a goal
+        refused fails the request with the goal's error.
         """
         with self._cond:
             if self._stopped:
@@ -768,7 +932,7 @@ class PlanningService:
                 return
             if goal is not None:
                 try:
-                    request.goal_version = self.set_goal(goal)
+                    request.track = self._goal_track(goal)
                 except PlannerError as exc:
                     self._finish(Outcome(request, error=exc))
                     return
@@ -781,7 +945,30 @@ class PlanningService:
                     f'{old.source}: dropped from the full request queue (max_queued_requests '
                     f'{self.config.max_queued})')))
             self._waiting.append(request)
+            track = request.track
+            if track is not None:
+                if track.latest is None and track.reason == _STALE:
+                    self._update(track)
+                self._queue_latest(track)
             self._dispatch()
+
+    def _goal_track(self, goal):
+        """Return the track of a request's goal: the service goal's if the same, else kept or new."""
+        cells = None
+        if self._map is not None:
+            cells = self._resolve(goal)
+            if not cells:
+                raise InvalidGoal(f'{goal.source}: no goal cell')
+        topic = self._topic
+        if topic is not None and (topic.key == goal.key if cells is None
+                                  else self._cells(topic) == cells):
+            return topic
+        track = self._kept_track(goal, cells)
+        if track is None:
+            track = _Track(_GoalSlot(goal, next(self._versions)), reason=_STALE)
+            self._others[goal.key] = track
+        self._others.move_to_end(track.key)
+        return track
 
     def withdraw(self, request, error):
         """Fail ``request`` with ``error`` if it still waits (get_plan's own timeout)."""
@@ -790,47 +977,57 @@ class PlanningService:
                 if request in queue:
                     queue.remove(request)
                     self._finish(Outcome(request, error=error))
+                    self._evict()
                     return True
             return False
 
-    def _answers(self, served, request=None):
-        """Return True when ``served`` may answer now (current map and goal; the request's)."""
-        if served is None or self._stopped:
+    def _track_of(self, request):
+        return request.track if request.track is not None else self._topic
+
+    def _answers(self, track, served=None):
+        """Return True when ``served`` (default: ``track``'s) may answer ``track`` now."""
+        served = track.served if served is None and track is not None else served
+        if served is None or self._stopped or not self._live(track):
             return False
-        world = served.composition.world
-        if world != self._world():
-            return False
-        return request is None or request.goal_version in (None, world[1])
+        return served.composition.world == self._world(track)
+
+    def _hopeless(self, track):
+        """Return why ``track``'s requests cannot be answered, or None while they may."""
+        if track.invalid is not None:
+            return track.invalid
+        if self._answers(track):
+            return None
+        world = self._world(track)
+        building = self._building
+        if any(h is not None and h.composition.world == world and not h._cancel
+               and h.track is track for h in (building, track.pending)):
+            return None
+        if track.failed is not None and track.latest is not None \
+                and track.failed[0] == track.latest.key:
+            err = track.failed[1]
+            return NotReady(f'no database (the build of the current inputs failed: '
+                            f'{type(err).__name__}: {err})')
+        return None
 
     def _dispatch(self):
         """Move answerable requests to the answer threads, fail hopeless ones."""
         if not self._waiting:
             return
-        served = self._served
-        world = self._world()
-        hopeless = None
-        if not self._answers(served) and not any(
-                h is not None and h.composition.world == world and not h._cancel
-                for h in (self._building, self._pending)):
-            if self._failed is not None and self._latest is not None \
-                    and self._failed[0] == self._latest.key:
-                err = self._failed[1]
-                hopeless = f'the build of the current inputs failed: {type(err).__name__}: {err}'
         keep = collections.deque()
         while self._waiting:
             req = self._waiting.popleft()
-            if req.goal_version is not None and req.goal_version != world[1]:
-                self._finish(Outcome(req, error=NotReady(
-                    f'{req.source}: its goal was replaced by a newer one before a database '
-                    'of it was ready')))
-            elif self._answers(served, req):
+            track = self._track_of(req)
+            hopeless = self._hopeless(track) if track is not None else None
+            if track is not None and self._answers(track):
                 self._to_ready(req)
             elif hopeless is not None:
-                self._finish(Outcome(req, error=NotReady(f'{req.source}: no database '
-                                                         f'({hopeless})')))
+                if isinstance(hopeless, NotReady):
+                    hopeless = NotReady(f'{req.source}: {hopeless}')
+                self._finish(Outcome(req, error=hopeless))
             else:
                 keep.append(req)
         self._waiting = keep
+        self._evict()
         self._cond.notify_all()
 
     def _to_ready(self, req):
@@ -848,12 +1045,20 @@ class PlanningService:
             late = [r for r in self._waiting if r.deadline is not None and r.deadline <= now]
             for req in late:
                 self._waiting.remove(req)
-                why = self._reason or ('building' if self._pending or self._building
-                                       else 'no database')
+                track = self._track_of(req)
+                building = track is not None and (
+                    track.pending is not None
+                    or (self._building is not None and self._building.track is track))
+                if track is None:
+                    why = 'waiting for a map' if self._map is None else 'waiting for a goal'
+                else:
+                    why = track.reason or ('building' if building else 'no database')
                 self._finish(Outcome(req, error=PlannerTimedOut(
                     f'{req.source}: no database of the current map and goal within '
                     f'{req.timeout if req.timeout is not None else self.config.request_timeout:g}'
                     f' s ({why})')))
+            if late:
+                self._evict()
             return len(late)
 
     def serve_next(self, render=None, timeout=0.0):
@@ -864,7 +1069,7 @@ class PlanningService:
         meanwhile).  The query (and ``render(request, served, result)``, the
         owner's conversion of the answer) runs without the lock; the outcome
         is delivered only if the database still answers the current map and
-        goal, else the request waits for the next database.
+        the request's goal, else the request waits for the next database.
         """
         end = self._clock() + timeout if timeout else None
         with self._cond:
@@ -879,15 +1084,17 @@ class PlanningService:
             if self._stopped or not self._ready:
                 return False
             req = self._ready.popleft()
-            served = self._served
-            if not self._answers(served, req):
+            track = self._track_of(req)
+            if not self._answers(track):
                 self._requeue(req)
                 self._dispatch()
                 return True
+            served = track.served
         outcome = self._compute(req, served, render)
         with self._cond:
-            if self._answers(served, req):
+            if self._answers(track, served):
                 self._finish(outcome)
+                self._evict()
             elif not self._stopped:
                 self._requeue(req)      # the inputs changed meanwhile: the next database
                 self._dispatch()
@@ -932,18 +1139,23 @@ class PlanningService:
         """
         Return the next :class:`Job` to build (it is then building), or None.
 
-        Waits up to ``timeout`` seconds (None: until one comes or the service stops).
+        The service goal's job first, then those of request goals, least
+        recently asked first.  Waits up to ``timeout`` seconds (None: until
+        one comes or the service stops).
         """
         end = None if timeout is None else time.monotonic() + timeout
         with self._cond:
-            while self._pending is None and not self._stopped:
+            while not self._stopped:
+                track = next((t for t in self._tracks() if t.pending is not None), None)
+                if track is not None:
+                    break
                 left = None if end is None else end - time.monotonic()
                 if left is not None and left <= 0.0:
                     return None
                 self._cond.wait(left)
             if self._stopped:
                 return None
-            job, self._pending = self._pending, None
+            job, track.pending = track.pending, None
             self._building = job
             return job
 
@@ -951,53 +1163,58 @@ class PlanningService:
         """
         Take the outcome of a job: its database, or the error that stopped it.
 
-        A database of the current map and goal becomes the one that answers
-        (also when a newer cost grid waits to be built); one of older inputs is
-        dropped.  ``BuildCancelled`` is a supersede, not a failure.
+        A database of the current map and its goal becomes the one that
+        answers that goal (also when a newer cost grid waits to be built); one
+        of older inputs is dropped.  ``BuildCancelled`` is a supersede, not a
+        failure.
         """
         with self._cond:
             if self._building is job:
                 self._building = None
-            world = self._world()
-            current = job.composition.world == world
+            track = job.track
+            current = self._live(track) and job.composition.world == self._world(track)
             if isinstance(error, BuildCancelled):
                 self._counters['cancelled_builds'] += 1
             elif error is not None:
                 self._counters['failed_builds'] += 1
                 if current:
-                    self._failed = (job.composition.key, error)
-                keeps = self._answers(self._served)
+                    track.failed = (job.composition.key, error)
+                keeps = current and self._answers(track)
                 extra = ' (keeping the previous database)' if keeps else ''
                 self._notify(Event('build', f'build: {type(error).__name__}: {error}{extra}',
                                    'error', error))
-            elif current and not self._stopped and not self._has_latest(self._served):
-                self._served = Served(db, job.composition, job.generation, source, seconds)
+            elif current and not self._stopped and not self._has_latest(track):
+                track.served = Served(db, job.composition, job.generation, source, seconds)
                 self._counters['builds' if source == 'build' else 'cache_hits'] += 1
-                if self._failed is not None and self._failed[0] == job.composition.key:
-                    self._failed = None
+                if track.failed is not None and track.failed[0] == job.composition.key:
+                    track.failed = None
                 how = (f'built in {db.build_seconds:.2f} s' if source == 'build' else
                        f'loaded from the cache in {seconds:.3f} s (built in '
                        f'{db.build_seconds:.2f} s)')
+                whose = '' if track is self._topic else ' (a request goal)'
                 self._notify(Event('ready', f'database ready: {db.num_labels} labels {how}, '
-                                   f'goal {_goal_text(job.composition.goals)}, generation '
-                                   f'{job.generation}'))
+                                   f'goal {_goal_text(job.composition.goals)}{whose}, '
+                                   f'generation {job.generation}'))
             else:
                 self._counters['superseded_builds'] += 1
-            self._queue_latest()
+            self._drop_unused()
+            for t in self._tracks():
+                self._queue_latest(t)
             self._dispatch()
             self._cond.notify_all()
 
-    def _has_latest(self, served):
-        """Return True when ``served`` was built from the latest inputs."""
-        return (served is not None and self._latest is not None
-                and served.composition.key == self._latest.key)
+    def _has_latest(self, track):
+        """Return True when ``track``'s database was built from its latest inputs."""
+        return (track.served is not None and track.latest is not None
+                and track.served.composition.key == track.latest.key)
 
     def newest_for(self, job):
-        """Return True when ``job``'s database answers now and no newer build waits."""
+        """Return True when ``job``'s database answers now and no newer build waits for it."""
         with self._cond:
-            s = self._served
-            return (s is not None and s.generation == job.generation and self._answers(s)
-                    and self._pending is None)
+            track = job.track
+            s = track.served if track is not None else None
+            return (s is not None and s.generation == job.generation and self._answers(track)
+                    and track.pending is None)
 
     # -- reporting -------------------------------------------------------------------
 
@@ -1017,32 +1234,37 @@ class PlanningService:
             return self._provenance(served.composition)
 
     def status(self):
-        """Return a :class:`ServiceStatus` snapshot."""
+        """Return a :class:`ServiceStatus` snapshot (of the service's goal)."""
         with self._cond:
-            served = self._served if self._answers(self._served) else None
-            world = self._world()
+            topic = self._topic
+            served = topic.served if self._answers(topic) else None
+            world = self._world(topic)
             building = self._building if self._building is not None \
                 and not self._building._cancel else None
-            current = [h for h in (building, self._pending)
-                       if h is not None and h.composition.world == world]
+            pending = topic.pending if topic is not None else None
+            current = [h for h in (building, pending)
+                       if h is not None and h.track is topic and h.composition.world == world]
+            latest = topic.latest if topic is not None else None
+            failed = topic.failed if topic is not None else None
             if self._stopped:
                 state = 'stopped'
             elif served is not None:
                 state = 'ready'
             elif current:
                 state = 'building'
-            elif self._failed is not None and self._latest is not None \
-                    and self._failed[0] == self._latest.key:
+            elif failed is not None and latest is not None and failed[0] == latest.key:
                 state = 'failed'
             else:
                 state = 'empty'
             if state == 'failed':
-                reason = f'build failed: {type(self._failed[1]).__name__}: {self._failed[1]}'
+                reason = f'build failed: {type(failed[1]).__name__}: {failed[1]}'
             elif state in ('ready', 'stopped'):
                 reason = ''
+            elif topic is None:
+                reason = 'waiting for a map' if self._map is None else 'waiting for a goal'
             else:
-                reason = self._reason or 'building the database'
-            latest = self._latest
+                reason = topic.reason or 'building the database'
+            kept = [t.served for t in self._others.values() if t.served is not None]
             return ServiceStatus(
                 state=state, reason=reason, generation=self._generation,
                 map_text=self._map.grid.geometry.describe() if self._map is not None
@@ -1053,10 +1275,11 @@ class PlanningService:
                 if served is not None else '',
                 inputs=inputs_text(self._provenance(latest)) if latest is not None else '',
                 building=building.generation if building is not None else -1,
-                pending=self._pending.generation if self._pending is not None else -1,
+                pending=pending.generation if pending is not None else -1,
                 labels=building.labels if building is not None else 0,
                 queued=len(self._waiting), ready=len(self._ready),
-                counters=dict(self._counters))
+                counters=dict(self._counters), goal_databases=len(kept),
+                goal_databases_bytes=sum(int(k.db.nbytes) for k in kept))
 
     def describe_goal(self, cells):
         """Return goal cells as the text of log lines and diagnostics."""
@@ -1080,10 +1303,12 @@ class PlanningService:
             if self._stopped:
                 return
             self._stopped = True
-            for job in (self._building, self._pending):
-                if job is not None:
-                    job._cancel = True
-            self._pending = None
+            if self._building is not None:
+                self._building._cancel = True
+            for track in self._tracks():
+                if track.pending is not None:
+                    track.pending._cancel = True
+                    track.pending = None
             pending = list(self._waiting) + list(self._ready)
             self._waiting.clear()
             self._ready.clear()

@@ -402,22 +402,119 @@ def test_the_queue_drops_the_oldest():
     assert [o.request.start for o in rec.outcomes[3:]] == [(2, 3), (2, 0)]
 
 
-def test_a_request_with_its_own_goal_is_answered_only_from_that_goal():
+def test_a_request_with_its_own_goal_never_changes_the_service_goal():
     service, rec, _ = make_service()
     set_world(service)
     build_all(service)
     plan = Request((2, 0), source='get_plan')
     service.submit(plan, goal=Goal.cells([(2, 3)]))
-    service.set_goal(Goal.cells([(0, 0)]))      # replaced before its database was built
-    assert isinstance(plan.outcome.error, NotReady) and 'replaced' in str(plan.outcome.error)
+    topic = Request((2, 0))
+    service.submit(topic)
+    serve_all(service)
+    # The service goal's request is answered at once; the other one waits for its build.
+    assert topic.outcome.ok and topic.outcome.served.composition.goals == ((0, 3),)
+    assert plan.outcome is None and service.status().goal == ((0, 3),)
+    assert build_all(service) == 1
+    serve_all(service)
+    assert plan.outcome.ok and plan.outcome.served.composition.goals == ((2, 3),)
+    after = Request((2, 0))
+    service.submit(after)
+    serve_all(service)
+    assert after.outcome.ok and after.outcome.served.composition.goals == ((0, 3),)
+    assert service.status().goal == ((0, 3),) and service.status().goal_databases == 1
+    # A goal refused fails its request only.
     bad = Request((2, 0), source='get_plan')
     service.submit(bad, goal=Goal.cells([(1, 1)]))
     assert isinstance(bad.outcome.error, GoalOccupied)
-    ok = Request((2, 0), source='get_plan')
-    service.submit(ok, goal=Goal.cells([(2, 3)]))
+    # The kept database answers the next request of its goal without a build.
+    again = Request((2, 1), source='get_plan')
+    service.submit(again, goal=Goal.cells([(2, 3)]))
+    assert build_all(service) == 0
+    serve_all(service)
+    assert again.outcome.ok and again.outcome.served is plan.outcome.served
+    # A request whose goal is the service goal's cells is answered from its database.
+    same = Request((2, 0), source='get_plan')
+    service.submit(same, goal=Goal.cells([(0, 3)]))
+    serve_all(service)
+    assert same.outcome.ok and same.outcome.served is topic.outcome.served
+
+
+def test_the_service_goal_changes_set_goal_only_and_kept_databases_follow():
+    service, rec, _ = make_service()
+    set_world(service)
+    build_all(service)
+    plan = Request((2, 0), source='get_plan')
+    service.submit(plan, goal=Goal.cells([(2, 3)]))
     build_all(service)
     serve_all(service)
-    assert ok.outcome.ok and ok.outcome.served.composition.goals == ((2, 3),)
+    first = service.status().served
+    # The goal of a kept database becomes the service goal: it answers at once, and the
+    # old goal's database is kept in turn.
+    service.set_goal(Goal.cells([(2, 3)]))
+    assert service.status().state == 'ready' and build_all(service) == 0
+    assert service.status().served is plan.outcome.served
+    back = Request((2, 0), source='get_plan')
+    service.submit(back, goal=Goal.cells([(0, 3)]))
+    assert build_all(service) == 0
+    serve_all(service)
+    assert back.outcome.served is first
+
+
+def test_a_kept_database_answers_at_once_after_a_cost_change_and_is_rebuilt():
+    service, rec, _ = make_service()
+    set_world(service)
+    build_all(service)
+    plan = Request((2, 0), source='get_plan')
+    service.submit(plan, goal=Goal.cells([(2, 3)]))
+    build_all(service)
+    serve_all(service)
+    service.set_cost('cost_map', grid(COST * 2, stamp=5))
+    assert build_all(service) == 1          # the service goal only: no one asked for (2, 3)
+    again = Request((2, 0), source='get_plan')
+    service.submit(again, goal=Goal.cells([(2, 3)]))
+    serve_all(service)
+    # Answered from the kept database of the current map (older costs), like the service
+    # goal while a newer cost grid is built; the request queued a build of the new costs.
+    assert again.outcome.served is plan.outcome.served
+    assert build_all(service) == 1
+    fresh = Request((2, 0), source='get_plan')
+    service.submit(fresh, goal=Goal.cells([(2, 3)]))
+    serve_all(service)
+    assert fresh.outcome.ok and fresh.outcome.served is not plan.outcome.served
+    assert service.provenance(fresh.outcome.served).costs[0][1] == Stamp(5, 0)
+    # A new map drops the kept databases (they belong to the old map).
+    changed = MAP.copy()
+    changed[2, 1] = 100
+    service.set_map(grid(changed, stamp=6))
+    assert service.status().goal_databases == 0
+
+
+def test_goal_databases_are_kept_within_their_bounds_least_recent_first():
+    service, rec, _ = make_service(goal_databases=2)
+    set_world(service)
+    build_all(service)
+    for cells in ([(2, 3)], [(2, 2)], [(2, 3)], [(1, 3)]):
+        service.submit(Request((2, 0), source='get_plan'), goal=Goal.cells(cells))
+        build_all(service)
+        serve_all(service)
+    status = service.status()
+    # (2, 3) was used after (2, 2): (2, 2) went first.
+    assert status.goal_databases == 2 and status.counters['evicted_goal_databases'] == 1
+    assert status.counters['builds'] == 4
+    service.submit(Request((2, 0), source='get_plan'), goal=Goal.cells([(2, 3)]))
+    assert build_all(service) == 0
+    service.submit(Request((2, 0), source='get_plan'), goal=Goal.cells([(2, 2)]))
+    assert build_all(service) == 1
+    serve_all(service)
+    # A bound in bytes: none fits, so none is kept once its requests are answered.
+    tight, _, _ = make_service(goal_databases=4, goal_databases_bytes=0)
+    set_world(tight)
+    build_all(tight)
+    req = Request((2, 0), source='get_plan')
+    tight.submit(req, goal=Goal.cells([(2, 3)]))
+    build_all(tight)
+    serve_all(tight)
+    assert req.outcome.ok and tight.status().goal_databases == 0
 
 
 def test_a_failed_build_keeps_the_database_of_the_same_map_and_goal():
@@ -700,12 +797,7 @@ class ServiceMachine(RuleBasedStateMachine):
         return [r for r in self.requests if r.outcome is None]
 
     def take_goal(self, cells):
-        """Set the model's goal; requests bound to another goal see it replaced."""
-        if cells != self.goal:
-            for req in self.outstanding():
-                info = self.requests[req]
-                if info['goal'] is not None and info['goal'] != cells:
-                    info['replaced'] = True
+        """Set the model's goal (the requests with a goal of their own keep theirs)."""
         self.goal = cells
 
     # -- what the service delivers --------------------------------------------------
@@ -728,8 +820,6 @@ class ServiceMachine(RuleBasedStateMachine):
             text = str(err)
             if 'within' in text:
                 assert self.clock.now >= info['submitted'] + TIMEOUT
-            elif 'replaced' in text:
-                assert info['goal'] is not None and info['replaced']
             else:
                 assert 'failed' in text and self.failures > 0, text
         elif isinstance(err, (StartOutsideMap, StartOccupied, NoValidPath)):
@@ -888,14 +978,12 @@ class ServiceMachine(RuleBasedStateMachine):
     def request(self, data, with_goal):
         start = self.draw_cells(data, 1)[0]
         req = Request(start)
-        info = {'submitted': self.clock.now, 'goal': None, 'replaced': False}
+        info = {'submitted': self.clock.now, 'goal': None}
         self.requests[req] = info
         if with_goal and self.map is not None:
             cells = self.draw_cells(data, 1)
             ok = self.goal_ok(cells, self.composed_free())
             info['goal'] = cells
-            if ok:
-                self.take_goal(cells)
             self.service.submit(req, goal=Goal.cells(cells))
             if not ok:
                 assert isinstance(req.outcome.error, (GoalOccupied, GoalOutsideMap))
