@@ -1,8 +1,11 @@
 # Parameters of the cellmap_planner node, with their defaults.
 #   ros2 run cellmap_planner planner_node --ros-args --params-file config/planner.yaml
-# Lists must not mix integers and floats (rclpy refuses [1, 0.5]: write [1.0, 0.5]).
-# An empty list is written [].
-cellmap_planner:
+# Keyed /** so that it applies to the node under any name and namespace (-r __ns:=/robot1,
+# a launch namespace); to give several nodes of one process different values, key a copy by
+# the node's full name (/robot1/cellmap_planner). A key the node does not know is named in
+# one warning at start-up. Lists must not mix integers and floats (rclpy refuses [1, 0.5]:
+# write [1.0, 0.5]); an empty list is written []. An integer is fine for a float (512).
+/**:
   ros__parameters:
     # A managed (lifecycle) node: true = configure and activate at start-up (ros2 run alone
     # gives an active node); false = wait for a lifecycle manager (configure, activate).
@@ -47,10 +50,16 @@ cellmap_planner:
     # Memory guards: labels of a build (a second guard: max_database_mb is the one that
     # matters by default), cells of a received grid.
     max_labels: 1000000000
-    # Memory budget of a database [MiB] (labels and their index, about 8 bytes a label plus
-    # 8 a cell): a build that would pass it is refused before the database is allocated and
-    # the node keeps its previous one; 0 = no budget.
-    max_database_mb: 2048.0
+    # Memory budget of a build [MiB]: its peak, working memory and database included (about
+    # 8 bytes a label plus 60 a cell for one cost layer). A build that would pass it is
+    # refused (within seconds: early, from an estimate, when it would need far more), saying
+    # how large it would be and which epsilon fits, and the node keeps its previous database.
+    # The node holds at most: the database it serves, the kept databases of get_plan goals
+    # (together within max_database_mb) and one build (within max_database_mb). 0 = no budget.
+    max_database_mb: 1024.0
+    # Databases of get_plan goals other than the goal_pose goal kept once their calls are
+    # answered (least recently used evicted first; a new map drops them); 0 = none kept.
+    goal_databases: 2
     # Approximation: 0 = exact (every Pareto-optimal route, exact path counts). > 0: for every
     # cell and every exact Pareto-optimal route a real route at most (1 + epsilon) times it in
     # length and every cost, far fewer labels, no path counts. Try 0.05 when the exact

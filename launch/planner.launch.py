@@ -4,17 +4,20 @@ Launch the cellmap_planner node with its parameters file (a real ROS 2 Jazzy ins
     ros2 launch cellmap_planner planner.launch.py
     ros2 launch cellmap_planner planner.launch.py params_file:=/path/to/my.yaml log_level:=debug
     ros2 launch cellmap_planner planner.launch.py autostart:=false   # for a lifecycle manager
+    ros2 launch cellmap_planner planner.launch.py namespace:=robot1  # /robot1/cellmap_planner
 
 The node is a managed (lifecycle) node: with ``autostart`` true (the default)
 it configures and activates itself; with ``autostart:=false`` it waits in
 *unconfigured* for ``nav2_lifecycle_manager`` (list ``cellmap_planner`` in its
 ``node_names``) or any ``change_state`` client.
 
-The parameters file is keyed by the node name (``cellmap_planner:``), which
-matches the node in the root namespace only; to run it in a namespace, key
-your file ``/**/cellmap_planner:`` (or ``/<namespace>/cellmap_planner:``).
-``launch`` and ``launch_ros`` are not on PyPI, so this file is installed and
-linted here but only runs on a real Jazzy install.
+The shipped parameters file is keyed ``/**:``, so it applies in any namespace
+(``namespace:=robot1``, or a ``PushRosNamespace`` around this launch file); a
+file of your own keyed by the node name (``cellmap_planner:``) applies in the
+root namespace only (key it ``/**/cellmap_planner:`` or
+``/<namespace>/cellmap_planner:``).  Keys the node does not know are named in
+one warning at start-up.  ``launch`` and ``launch_ros`` are not on PyPI, so
+this file is installed and linted here but only runs on a real Jazzy install.
 """
 
 import os
@@ -39,10 +42,13 @@ def generate_launch_description():
         DeclareLaunchArgument('autostart', default_value='true',
                               description='Configure and activate the lifecycle node at once '
                                           '(false: leave it to a lifecycle manager)'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='Namespace of the node and its topics'),
         Node(
             package='cellmap_planner',
             executable='planner_node',
             name='cellmap_planner',
+            namespace=LaunchConfiguration('namespace'),
             parameters=[LaunchConfiguration('params_file'),
                         {'autostart': ParameterValue(LaunchConfiguration('autostart'),
                                                      value_type=bool)}],

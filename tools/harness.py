@@ -71,7 +71,7 @@ __all__ = [
     'PlannerProcess', 'Resources', 'SOURCE_ROOT', 'SentRequest', 'StaleAnswerCheck',
     'StormResult', 'TIMEOUT', 'World', 'blocked_imports_dir', 'check_answer',
     'claim_domain_id', 'hostile_messages', 'max_generation', 'planner_command',
-    'process_resources', 'publish_world', 'ros_env', 'run_fuzz', 'run_storm',
+    'process_resources', 'publish_world', 'reset_peak', 'ros_env', 'run_fuzz', 'run_storm',
     'terrain_world', 'use_loopback',
 ]
 
@@ -157,12 +157,13 @@ class PlannerProcess:
     The planner node as a child process.
 
     ``parameters`` go into a parameters file keyed ``cellmap_planner:
-    ros__parameters:``; ``params_files`` are passed before it (so
-    ``parameters`` override them).
+    ros__parameters:`` (``/**:`` in a ``namespace``); ``params_files`` are
+    passed before it (so ``parameters`` override them).  ``namespace``
+    (``'/robot1'``) remaps the node's namespace (``-r __ns:=``).
     """
 
     def __init__(self, domain_id, workdir, parameters=None, params_files=(), name='planner',
-                 env=None):
+                 env=None, namespace=''):
         self.domain_id = domain_id
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
@@ -173,8 +174,11 @@ class PlannerProcess:
             args += ['--params-file', str(f)]
         if parameters:
             own = self.workdir / f'{name}-params.yaml'
-            own.write_text(yaml.safe_dump({NODE_NAME: {'ros__parameters': dict(parameters)}}))
+            key = '/**' if namespace else NODE_NAME
+            own.write_text(yaml.safe_dump({key: {'ros__parameters': dict(parameters)}}))
             args += ['--params-file', str(own)]
+        if namespace:
+            args += ['-r', f'__ns:={namespace}']
         self.argv = argv + args
         extra = {}
         env = dict(env or {})
@@ -266,11 +270,12 @@ def blocked_imports_dir(folder, names=('numba', 'PIL', 'matplotlib')):
 
 @dataclass(frozen=True)
 class Resources:
-    """What a process holds: its threads, its resident memory [bytes], CPU time used [s]."""
+    """What a process holds: threads, resident memory and its high-water mark [bytes], CPU [s]."""
 
     threads: int
     rss: int
     cpu: float = 0.0
+    peak: int = 0
 
     def __str__(self):
         return f'{self.threads} threads, RSS {self.rss / 2 ** 20:.1f} MiB'
@@ -289,7 +294,18 @@ def process_resources(pid):
     cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
     if 'VmRSS' not in values:
         raise ProcessLookupError(f'process {pid} has exited')   # a zombie: no memory left
-    return Resources(int(values['Threads'][0]), int(values['VmRSS'][0]) * 1024, cpu)
+    return Resources(int(values['Threads'][0]), int(values['VmRSS'][0]) * 1024, cpu,
+                     int(values['VmHWM'][0]) * 1024)
+
+
+def reset_peak(pid):
+    """Start a new high-water mark of process ``pid`` at its resident size; return True if so."""
+    try:
+        with open(f'/proc/{pid}/clear_refs', 'w', encoding='ascii') as stream:
+            stream.write('5')
+        return True
+    except OSError:
+        return False
 
 
 # --------------------------------------------------------------------------- the test side
@@ -340,12 +356,14 @@ class GraphClient:
     A test node in a context of its own, talking to the planner node.
 
     Use as a context manager, or call :meth:`close`: it destroys the node,
-    the executor and the context.
+    the executor and the context.  ``namespace``: the planner's (its topics
+    and services are looked up there).
     """
 
     _stamps = itertools.count(1000)
 
-    def __init__(self, domain_id, name='planner_test_client', raw_answers=False):
+    def __init__(self, domain_id, name='planner_test_client', raw_answers=False,
+                 namespace=''):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -361,7 +379,9 @@ class GraphClient:
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
+        # In the planner's namespace: its relative topic names are this node's too.
+        self.namespace = namespace.rstrip('/')
+        self.node = rclpy.create_node(name, namespace=namespace or None, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -660,7 +680,7 @@ class GraphClient:
     # -- parameters -------------------------------------------------------------------
 
     def _parameter_call(self, srv_type, service, request, timeout, process):
-        client = self.node.create_client(srv_type, f'/{NODE_NAME}/{service}')
+        client = self.node.create_client(srv_type, f'{self.namespace}/{NODE_NAME}/{service}')
         try:
             self.spin_until(client.service_is_ready, timeout, f'the {service} service', process)
             future = client.call_async(request)

@@ -1,10 +1,9 @@
 """
-How the node's process runs: the callback executor and the allocator tuning of ``main``.
+How the node's process runs its callbacks: the executor of ``main``.
 
-* :class:`CallbackPool`: the executor of :func:`cellmap_planner.ros.node.main`,
-  callbacks in a pool of threads that :meth:`CallbackPool.join` waits for;
-* :func:`fix_mmap_threshold`: glibc's mmap threshold kept fixed, so that the
-  arrays of a freed database go back to the system.
+:class:`CallbackPool`: the executor of :func:`cellmap_planner.ros.node.main`,
+callbacks in a pool of threads that :meth:`CallbackPool.join` waits for.  (The
+allocator tuning of ``main`` is :func:`cellmap_planner.memory.fix_mmap_threshold`.)
 """
 
 from concurrent.futures import ThreadPoolExecutor, wait as wait_futures
@@ -15,7 +14,7 @@ import traceback
 from rclpy.executors import (Executor, ExternalShutdownException, ShutdownException,
                              TimeoutException)
 
-__all__ = ['CallbackPool', 'HEAP_MMAP_THRESHOLD', 'fix_mmap_threshold']
+__all__ = ['CallbackPool']
 
 
 class CallbackPool(Executor):
@@ -71,32 +70,3 @@ class CallbackPool(Executor):
         # Idle threads end at once; a callback still running is not waited for again.
         self._pool.shutdown(wait=not late, cancel_futures=True)
         return not late
-
-
-#: glibc's ``mallopt`` parameter of the mmap threshold (``M_MMAP_THRESHOLD``).
-_M_MMAP_THRESHOLD = -3
-#: Allocations from this size on get pages of their own, returned when freed [bytes].
-HEAP_MMAP_THRESHOLD = 128 * 1024
-
-
-def fix_mmap_threshold(threshold=HEAP_MMAP_THRESHOLD):
-    """
-    Keep glibc's mmap threshold fixed; return True when set (glibc), False elsewhere.
-
-    glibc raises the threshold up to 32 MiB each time a large block is freed,
-    and from then on arrays of a database (built in one thread, freed when
-    the next one serves) come from the heap arenas of several threads, which
-    seldom shrink: measured on a 1000 x 1000 Nav2-like costmap republished
-    every second and answered twice a second (``bench_node.py costmap``, 70
-    s), the node held 650 MB without a fixed threshold and 360 MB with it
-    (as ``MALLOC_MMAP_THRESHOLD_`` would).  A fixed threshold keeps every
-    large array in pages of its own.
-    """
-    if not sys.platform.startswith('linux'):
-        return False
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None)
-        return bool(libc.mallopt(_M_MMAP_THRESHOLD, int(threshold)))
-    except (OSError, AttributeError):     # not glibc (musl has no mallopt)
-        return False

@@ -105,12 +105,13 @@ from . import params
 from .convert import (clear_markers, coverage_to_grid, decode_grid, diagnostic_array,
                       front_to_array, goal_cells, grid_from_array, pose_to_cell, route_markers,
                       route_to_path)
-from .executor import CallbackPool, fix_mmap_threshold
+from .executor import CallbackPool
 from .fast_cdr import Writers
 from ..answer import answer_tag, Stamp
 from ..errors import (DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, NotReady,
                       PlannerError, PlannerTimedOut)
 from ..grid_values import occupancy_to_free
+from ..memory import fix_mmap_threshold
 from ..selection import select_route
 from ..service import (BuildWorker, DatabaseBuilder, Goal, GridInput, KernelWarmup,
                        PlanningService, Request, ServiceConfig)
@@ -134,6 +135,8 @@ _SERVICE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 _STATUS_NAME = 'cellmap_planner: database'
 # Seconds the node's own threads and the callback pool get at shutdown.
 _JOIN_SECONDS = 0.5
+# Seconds between two log lines of one repeated report (requests to an inactive node).
+_THROTTLE_SECONDS = 5.0
 # Python packages behind optional features, with what installs them.
 _OPTIONAL = {
     'PIL': ('Pillow', 'pip install pillow', 'python3-pil'),
@@ -148,6 +151,13 @@ _STATE_LABELS = {
     State.PRIMARY_STATE_ACTIVE: 'active',
     State.PRIMARY_STATE_FINALIZED: 'finalized',
 }
+
+
+def _numpy_only(detail):
+    """Return the one line that says the builds run without numba: what it costs, the fix."""
+    return (f'numba kernels unavailable ({detail}): building with the numpy kernels, about 10 '
+            'times slower; install numba (pip install numba, or pip install '
+            "'cellmap_planner[fast]'; rosdep key python3-numba)")
 
 
 def _stamp(header_stamp):
@@ -176,8 +186,24 @@ class PlannerNode(LifecycleNode):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        params.declare(self)
+        try:
+            params.declare(self)
+        except (PlannerError, ParameterException) as exc:
+            # Logged here, under the node's own (namespaced) name.
+            self.get_logger().fatal(f'cannot start: {type(exc).__name__}: {exc}')
+            raise _CannotStart(str(exc), logged=True) from None
+        unknown = params.unknown_parameters(self)
+        if unknown:
+            self.get_logger().warning(
+                f'parameters given to {self.get_fully_qualified_name()} that it does not know, '
+                f'ignored: {", ".join(unknown)} (a misspelt key, or a parameters file keyed for '
+                'another node)')
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # rclpy's change_state raises for a transition the current state has not, and the
+        # call is never answered: check first, answer success=false at once.
+        self._change_state = self._service_change_state.callback
+        self._service_change_state.callback = self._on_change_state
+        self._throttle = {}
         # Every ROS call of the node's own threads (publish, log) is made holding this lock
         # while _io_open is true; closing it is the first step of a stop.
         self._io = threading.Lock()
@@ -208,6 +234,25 @@ class PlannerNode(LifecycleNode):
         return bool(self.get_parameter('autostart').value)
 
     # -- lifecycle -------------------------------------------------------------------
+
+    def _on_change_state(self, request, response):
+        """Answer ``change_state``: ``success=false`` at once for a transition not available."""
+        wanted = request.transition
+        state = self._state_machine.current_state[1]
+        available = [(tid, label) for tid, label, *_ in self._state_machine.available_transitions]
+        if not any((label == wanted.label) if wanted.label else (tid == wanted.id)
+                   for tid, label in available):
+            self._log('warn', f'change_state: no transition '
+                      f'{wanted.label or wanted.id!r} from the {state} state (available: '
+                      f'{", ".join(label for _, label in available) or "none"})', always=True)
+            response.success = False
+            return response
+        try:
+            return self._change_state(request, response)
+        except Exception as exc:  # the state machine refused it after all: still an answer
+            self._log('warn', f'change_state: {type(exc).__name__}: {exc}', always=True)
+            response.success = False
+            return response
 
     def on_configure(self, state):
         """Read the parameters, load ``map_yaml``, subscribe and start building."""
@@ -276,7 +321,8 @@ class PlannerNode(LifecycleNode):
                                request_timeout=p.request_timeout, max_cells=p.max_cells,
                                occupied_threshold=p.occupied_threshold,
                                allow_unknown=p.allow_unknown, unknown_cost=p.unknown_cost,
-                               cost_formats=formats)
+                               cost_formats=formats, goal_databases=p.goal_databases,
+                               goal_databases_bytes=p.max_database_bytes)
         self._service = PlanningService(config, self._deliver, self._on_event)
         # The hand-written CDR of paths and markers, checked against rclpy once: on any
         # difference the answers go out as message objects (slower, always right).
@@ -286,6 +332,8 @@ class PlannerNode(LifecycleNode):
                                       'instead of the hand-written CDR')
         cache = self._open_cache(p)
         self._warmup = KernelWarmup(config.num_costs)
+        if self._warmup.state == 'unavailable':
+            self.get_logger().warning(_numpy_only(self._warmup.detail))
         self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
                                         p.max_labels, 'numpy', cache, p.build_threads,
                                         p.max_database_bytes, p.epsilon)
@@ -515,10 +563,26 @@ class PlannerNode(LifecycleNode):
 
     def _submit(self, pose, header, source):
         if not self._active:
-            self._counters['ignored_requests'] += 1
-            self._debug(lambda: f'{source}: ignored, the node is {self._lifecycle}')
+            self._not_answered(source)
             return
         self._service.submit(self._request(pose, header, source)[0])
+
+    def _not_answered(self, source):
+        """
+        Report a request that comes while the node is not active.
+
+        A topic request gets no answer messages (the answer publishers are
+        lifecycle publishers, inactive too), get_plan an empty path: one WARN
+        line every few seconds with the count, and a diagnostics status with
+        Nav2's code.
+        """
+        self._counters['ignored_requests'] += 1
+        n = self._counters['ignored_requests']
+        exc = NotReady(f'{source}: not answered, the node is {self._lifecycle}')
+        self._fail(source, exc, level='warn',
+                   text=f'{source}: NotReady: not answered, the node is {self._lifecycle} '
+                   f'({n} requests not answered so far; activate it to answer requests)',
+                   throttle='inactive')
 
     def _on_get_plan(self, request, response):
         response.plan = Path()
@@ -528,7 +592,8 @@ class PlannerNode(LifecycleNode):
             return response
         try:
             if not self._active:
-                raise NotReady(f'get_plan: the node is {self._lifecycle} (not answering)')
+                self._not_answered('get_plan')
+                return response
             goal = self._goal((request.goal.pose,), request.goal.header.frame_id,
                               'get_plan goal', _stamp(request.goal.header.stamp))
             req, call = self._request(request.start.pose, request.start.header, 'get_plan',
@@ -701,7 +766,11 @@ class PlannerNode(LifecycleNode):
     def _on_event(self, event):
         """Report what the service, its builder or its cache says (service lock held)."""
         if event.level == 'info':
-            self._log('info', event.message)
+            if event.values.get('repeat'):
+                # A new cost grid of the same map and goal (a live costmap: every second).
+                self._debug(lambda: event.message)
+            else:
+                self._log('info', event.message)
             self._publish_status()
         else:
             self._fail(event.where, event.error, level=event.level, text=event.message,
@@ -713,22 +782,37 @@ class PlannerNode(LifecycleNode):
             self._log('info', f'numba kernels compiled and loaded in {w.seconds:.2f} s: '
                       'building with them from now on')
         else:
-            self._log('warn', f'numba kernels unavailable ({w.detail}): building with the '
-                      'numpy kernels')
+            self._log('warn', _numpy_only(w.detail))
         self._publish_status()
 
-    def _log(self, level, text):
-        with self._io:
-            if not self._io_open:
+    def _log(self, level, text, always=False, throttle=None):
+        """
+        Log one line (unless the node is stopping; ``always``: even then).
+
+        ``throttle``: a key; the lines of one key come at most every
+        ``_THROTTLE_SECONDS``, the others are dropped.
+        """
+        if throttle is not None:
+            now = time.monotonic()
+            if now < self._throttle.get(throttle, -math.inf):
                 return
-            log = self.get_logger()
-            # One call site per severity: rclpy refuses two severities from one line of code.
-            if level == 'warn':
-                log.warning(text)
-            elif level == 'error':
-                log.error(text)
-            else:
-                log.info(text)
+            self._throttle[throttle] = now + _THROTTLE_SECONDS
+        if always:
+            self._emit(level, text)
+            return
+        with self._io:
+            if self._io_open:
+                self._emit(level, text)
+
+    def _emit(self, level, text):
+        log = self.get_logger()
+        # One call site per severity: rclpy refuses two severities from one line of code.
+        if level == 'warn':
+            log.warning(text)
+        elif level == 'error':
+            log.error(text)
+        else:
+            log.info(text)
 
     def _debug(self, message):
         """
@@ -743,10 +827,10 @@ class PlannerNode(LifecycleNode):
                 if self._io_open:
                     logger.debug(message())
 
-    def _fail(self, where, exc, level='error', trace=None, text=None):
-        """Report one failure: one log line and an ERROR/WARN status on diagnostics."""
+    def _fail(self, where, exc, level='error', trace=None, text=None, throttle=None):
+        """Report one failure: one log line (``throttle``: see _log), a status on diagnostics."""
         text = text or f'{where}: {type(exc).__name__}: {exc}'
-        self._log(level, text)
+        self._log(level, text, throttle=throttle)
         if trace:
             self._debug(lambda: trace)
         code = getattr(exc, 'error_code', 200)
@@ -784,6 +868,13 @@ class PlannerNode(LifecycleNode):
             'answers_from': status.answers_from,
             'labels': db.num_labels if db is not None else status.labels,
             'build_seconds': f'{db.build_seconds:.3f}' if db is not None else '',
+            'database_mb': f'{db.nbytes / 2 ** 20:.1f}' if db is not None else '',
+            'build_peak_mb': f'{db.build_bytes / 2 ** 20:.1f}'
+            if db is not None and db.build_bytes is not None else '',
+            'max_database_mb': f'{self._p.max_database_bytes / 2 ** 20:g}'
+            if self._p.max_database_bytes is not None else '0',
+            'goal_databases': status.goal_databases,
+            'goal_databases_mb': f'{status.goal_databases_bytes / 2 ** 20:.1f}',
             'fingerprint': db.fingerprint if db is not None else '',
             'database_source': served.source if served is not None else '',
             'database_seconds': f'{served.seconds:.3f}' if served is not None else '',
@@ -837,6 +928,10 @@ class PlannerNode(LifecycleNode):
                 status.state, DiagnosticStatus.WARN)
             message = 'database ready' if status.state == 'ready' else (
                 status.reason or status.state)
+            if not self._active and self._lifecycle != 'finalized':
+                # A node that does not answer is not OK, whatever its database.
+                level = max(level, DiagnosticStatus.WARN)
+                message = f'{self._lifecycle}: not answering requests ({message})'
         with self._reports:
             if error is not None:
                 self._counters['errors'] += 1
@@ -938,10 +1033,11 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _CannotStart as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
+        if not exc.logged:
+            _logger(node).fatal(f'cannot start: {exc}')
         code = 1
     except (PlannerError, ParameterException, NameValidationException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {type(exc).__name__}: {exc}')
+        _logger(node).fatal(f'cannot start: {type(exc).__name__}: {exc}')
         code = 1
     finally:
         # rclpy's signal handlers run a thread of their own: stop it now, not in the
@@ -972,7 +1068,16 @@ def main(args=None):
 
 
 class _CannotStart(Exception):
-    """The node's configure transition failed at start-up."""
+    """The node could not start (parameters, or configure); ``logged``: it said so already."""
+
+    def __init__(self, text, logged=False):
+        super().__init__(text)
+        self.logged = logged
+
+
+def _logger(node):
+    """Return the node's logger (its namespaced name), or the bare name's without a node."""
+    return node.get_logger() if node is not None else rclpy.logging.get_logger(NODE_NAME)
 
 
 if __name__ == '__main__':

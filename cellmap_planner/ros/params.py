@@ -3,12 +3,15 @@ The parameters of the planner node: the table, their declaration and their valid
 
 :data:`PARAMETERS` lists every parameter with its default and its
 descriptor; ``config/planner.yaml`` lists the same (a test checks it).
-:func:`declare` declares them on a node, :func:`read` checks a set of
-values and returns them as :class:`PlannerParams`.  Bad values raise
+:func:`declare` declares them on a node (a float parameter takes an
+integer too), :func:`read` checks a set of values and returns them as
+:class:`PlannerParams`, :func:`unknown_parameters` names what a node was
+given but does not declare (a misspelt key).  Bad values raise
 :class:`~cellmap_planner.errors.InvalidParameter` naming the parameter.
 """
 
 from dataclasses import dataclass
+import difflib
 import math
 
 import numpy as np
@@ -23,7 +26,7 @@ from ..grid_values import COST_FORMATS, occupancy_to_free, validate_unknown_cost
 from ..selection import SELECTIONS, validate_selection
 
 __all__ = ['COST_SOURCES', 'DEMO_MAP', 'METHODS', 'PARAMETERS', 'PlannerParams', 'declare',
-           'read', 'selection_from', 'selection_text']
+           'read', 'selection_from', 'selection_text', 'unknown_parameters']
 
 #: ``map_yaml`` value that selects the built-in demo world.
 DEMO_MAP = 'demo'
@@ -99,11 +102,17 @@ PARAMETERS = (
         'A build that would store more labels stops with DatabaseTooLarge (a second guard '
         'beside max_database_mb, which is the one that matters by default).',
         int_range=(1, 2 ** 62))),
-    ('max_database_mb', 2048.0, _descriptor(
-        'Memory budget of a database [MiB] (labels and their index): a build that would pass '
-        'it is refused with DatabaseTooLarge before the database is allocated, and the node '
-        'keeps its previous one; 0 = no budget (max_labels still applies).',
-        float_range=(0.0, 1e9))),
+    ('max_database_mb', 1024.0, _descriptor(
+        'Memory budget of a build [MiB]: its peak, working memory and database included.  A '
+        'build that would pass it is refused with DatabaseTooLarge (early, from an estimate, '
+        'when it would need far more), with its estimated size and the least epsilon whose '
+        'build fits, and the node keeps its previous database.  The kept databases of '
+        'get_plan goals together stay within it too.  0 = no budget (max_labels still '
+        'applies).', float_range=(0.0, 1e9))),
+    ('goal_databases', 2, _descriptor(
+        'Databases of get_plan goals other than the goal_pose goal kept once their calls are '
+        'answered (the least recently used is evicted first; together within '
+        'max_database_mb; a new map drops them).  0 = none kept.', int_range=(0, 1000))),
     ('epsilon', 0.0, _descriptor(
         'Approximation of the database: 0 = exact (every Pareto-optimal route, exact path '
         'counts); > 0 = for every cell and every exact Pareto-optimal route a real route no '
@@ -158,6 +167,7 @@ class PlannerParams:
     build_threads: int          # resolved: >= 1
     max_labels: int
     max_database_bytes: object  # None: no budget
+    goal_databases: int
     epsilon: float              # 0: exact
     max_cells: int
     max_queued_requests: int
@@ -187,6 +197,8 @@ def declare(node):
 
 def _declare(node, name, default, descriptor):
     """Declare one parameter; return its value."""
+    if isinstance(default, float):
+        return _declare_float(node, name, default, descriptor)
     if not isinstance(default, list):
         return node.declare_parameter(name, default, descriptor).value
     # rcl reads a YAML `[]` as "not set", which would leave the parameter uninitialized
@@ -197,6 +209,41 @@ def _declare(node, name, default, descriptor):
     node.undeclare_parameter(name)
     value = default if value is None else value
     return node.declare_parameter(name, value, descriptor, ignore_override=True).value
+
+
+def _declare_float(node, name, default, descriptor):
+    """
+    Declare a float parameter that also takes an integer (``max_database_mb: 512``).
+
+    rclpy refuses an integer for a parameter declared with a float default:
+    declare it of any type first, look, then declare it for good with the
+    value as a float.  Anything but a number is refused naming the parameter.
+    """
+    probe = ParameterDescriptor(description=descriptor.description, dynamic_typing=True)
+    value = node.declare_parameter(name, default, probe).value
+    node.undeclare_parameter(name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidParameter(f'{name}: expected a number, got {value!r} '
+                               f'({type(value).__name__})')
+    return node.declare_parameter(name, float(value), descriptor, ignore_override=True).value
+
+
+def unknown_parameters(node):
+    """
+    Return the parameters given to ``node`` (files, ``-p``) that it does not declare.
+
+    Each as ``name`` or ``name (did you mean x?)`` for a close declared name.
+    Names of ROS itself (``qos_overrides.``...) are left out.
+    """
+    given = getattr(node, '_parameter_overrides', {})
+    declared = [name for name, _, _ in PARAMETERS]
+    out = []
+    for name in sorted(given):
+        if node.has_parameter(name) or name.startswith('qos_overrides.'):
+            continue
+        close = difflib.get_close_matches(name, declared, n=1, cutoff=0.75)
+        out.append(f'{name} (did you mean {close[0]}?)' if close else name)
+    return out
 
 
 def _as_numbers(value, name):
@@ -283,6 +330,7 @@ def read(p):
         max_labels=p['max_labels'],
         max_database_bytes=(max(1, int(p['max_database_mb'] * 2 ** 20))
                             if p['max_database_mb'] > 0 else None),
+        goal_databases=int(p['goal_databases']),
         epsilon=epsilon,
         max_cells=p['max_cells'],
         max_queued_requests=p['max_queued_requests'],

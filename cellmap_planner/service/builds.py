@@ -86,7 +86,8 @@ class DatabaseBuilder:
                                            self.diagonal, self.epsilon)
         self.cache.kernel = self.kernel
         try:
-            found = self.cache.load(fingerprint, max_labels=self.max_labels)
+            found = self.cache.load(fingerprint, max_labels=self.max_labels,
+                                    max_bytes=self.max_bytes)
         except DatabaseTooLarge:
             raise       # as a build over max_labels would
         except Exception as exc:  # a cache that fails must not stop the build

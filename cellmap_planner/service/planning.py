@@ -339,7 +339,7 @@ class _Track:
 
     @property
     def key(self):
-        """Return the goal's key (:attr:`Goal.key`)."""
+        """Return the key of its goal (:attr:`Goal.key`)."""
         return self.goal.goal.key
 
 
@@ -443,6 +443,8 @@ class Event:
     message: str
     level: str = 'info'
     error: BaseException = None
+    #: Extra facts: ``repeat`` (a ``ready`` event) is True for a database of the same map
+    #: and goal as the one it replaces (a new cost grid).
     values: dict = field(default_factory=dict)
 
 
@@ -552,6 +554,7 @@ class PlanningService:
     is built).  When the service's goal changes, the old goal's database
     joins the kept ones, and a goal that was kept becomes the service's
     with its database.  One build runs at a time, the service goal's first.
+
     """
 
     def __init__(self, config, deliver=None, notify=None, clock=time.monotonic):
@@ -953,7 +956,7 @@ class PlanningService:
             self._dispatch()
 
     def _goal_track(self, goal):
-        """Return the track of a request's goal: the service goal's if the same, else kept or new."""
+        """Return the track of a request goal: the service goal's if the same, else kept or new."""
         cells = None
         if self._map is not None:
             cells = self._resolve(goal)
@@ -1184,6 +1187,9 @@ class PlanningService:
                 self._notify(Event('build', f'build: {type(error).__name__}: {error}{extra}',
                                    'error', error))
             elif current and not self._stopped and not self._has_latest(track):
+                # A database of the same map and goal as the one it replaces: a new cost grid.
+                repeat = track.served is not None and \
+                    track.served.composition.world == job.composition.world
                 track.served = Served(db, job.composition, job.generation, source, seconds)
                 self._counters['builds' if source == 'build' else 'cache_hits'] += 1
                 if track.failed is not None and track.failed[0] == job.composition.key:
@@ -1194,7 +1200,7 @@ class PlanningService:
                 whose = '' if track is self._topic else ' (a request goal)'
                 self._notify(Event('ready', f'database ready: {db.num_labels} labels {how}, '
                                    f'goal {_goal_text(job.composition.goals)}{whose}, '
-                                   f'generation {job.generation}'))
+                                   f'generation {job.generation}', values={'repeat': repeat}))
             else:
                 self._counters['superseded_builds'] += 1
             self._drop_unused()

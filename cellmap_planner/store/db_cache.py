@@ -157,7 +157,7 @@ class DatabaseCache:
         """Return the path of the file of ``fingerprint``."""
         return os.path.join(self.directory, cache_file_name(fingerprint))
 
-    def load(self, fingerprint, max_labels=None):
+    def load(self, fingerprint, max_labels=None, max_bytes=None):
         """
         Return a :class:`CacheLookup` for the database of ``fingerprint``.
 
@@ -168,14 +168,22 @@ class DatabaseCache:
         Raises
         ------
         DatabaseTooLarge
-            If the file's database holds more than ``max_labels`` labels (the
-            file is kept: a process with a higher limit may use it).
+            If the file's database holds more than ``max_labels`` labels, or
+            the file is larger than ``max_bytes`` (a memory budget: it is not
+            read then).  The file is kept: a process with a higher limit may
+            use it.
 
         """
         path = self.path(fingerprint)
         t0 = time.perf_counter()
         if not os.path.isfile(path):
             return CacheLookup(None, path, time.perf_counter() - t0)
+        size = os.path.getsize(path)
+        if max_bytes is not None and size > max_bytes:
+            raise DatabaseTooLarge(f'{path}: the saved database takes {size / 2 ** 20:.1f} MB, '
+                                   f'over max_bytes={max_bytes} ({max_bytes / 2 ** 20:.1f} MB)',
+                                   max_labels=max_labels, max_bytes=max_bytes,
+                                   estimated_bytes=size)
         try:
             db = ParetoDatabase.load(path, fingerprint=fingerprint, kernel=self.kernel)
         except DatabaseFileError as exc:

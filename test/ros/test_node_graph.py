@@ -35,7 +35,9 @@ import time
 
 from cellmap_planner.answer import exact_decimal
 from cellmap_planner.database import build_database, database_fingerprint
+from cellmap_planner.errors import NotReady
 from cellmap_planner.ros.convert import path_to_cells
+from diagnostic_msgs.msg import DiagnosticStatus
 import harness
 from harness import (blocked_imports_dir, GraphClient, PlannerProcess, publish_world,
                      terrain_world, World)
@@ -282,6 +284,9 @@ def test_a_cost_grid_republished_every_half_second_never_starves_the_answers(dom
     assert all(answer.received < end for answer, _, t in answers if t < end - 3.0)
     assert values['cancelled_builds'] == '0'
     assert int(values['builds']) >= 3 and len(used) >= 3
+    # Issue 18: one INFO line for the map and goal's first database, not one per cost grid.
+    ready = [line for line in proc.log().splitlines() if 'database ready' in line]
+    assert len(ready) == 1, ready
 
 
 # --------------------------------------------------------------------------- Nav2 costmap
@@ -355,22 +360,38 @@ def test_the_lifecycle_from_a_client(domain, tmp_path):
         with GraphClient(domain) as c:
             # The first call also waits for the node to start (seconds on a loaded machine).
             assert c.lifecycle_state(timeout=120, process=proc) == 'unconfigured'
+            # Issue 18: a transition the state has not is refused at once, and the node
+            # goes on as if it had not been asked (rclpy alone never answers it).
+            for wrong in ('activate', 'deactivate', 'cleanup'):
+                t0 = time.monotonic()
+                assert not c.change_state(wrong, timeout=10, process=proc)
+                assert time.monotonic() - t0 < 5.0
+            assert c.lifecycle_state(process=proc) == 'unconfigured'
             c.publish_grid('map', w.map_msg())
             c.publish_grid('cost_map', w.cost_msg())
             assert c.change_state('configure', process=proc)
             assert c.lifecycle_state(process=proc) == 'inactive'
+            assert not c.change_state('configure', timeout=10, process=proc)
             c.wait_for_planner(proc)
             c.wait_map(w.geometry, 0, process=proc)
             c.publish_goal(*w.centre(goal))
-            # Inactive: inputs are taken and built, requests are not answered.
+            # Inactive: inputs are taken and built, requests are not answered, and the
+            # status says so (WARN, not "database ready").
             _, values = c.wait_ready(w.fingerprint([goal]), 0, process=proc)
             assert values['lifecycle'] == 'inactive'
+            status = c.statuses[-1]
+            assert status.level == DiagnosticStatus.WARN and 'inactive' in status.message
             stamp, _ = c.send_request(*w.centre(start))
             plan = c.call_get_plan(w.centre(start), w.centre(goal), process=proc)
             assert plan.plan.poses == []
             c.spin_for(1.5)
             assert markers_for(c, stamp) == [] and c.paths == []
-            assert int(c.last_values()['ignored_requests']) >= 1
+            assert int(c.last_values()['ignored_requests']) >= 2
+            # Said in the log (at most one line every few seconds), with Nav2's code on
+            # diagnostics.
+            assert 'not answered, the node is inactive' in proc.log()
+            assert any(int({v.key: v.value for v in st.values}.get('error_code', -1))
+                       == NotReady.error_code for st in c.statuses)
             assert c.change_state('activate', process=proc)
             assert c.lifecycle_state(process=proc) == 'active'
             answer = c.request(*w.centre(start), process=proc)
@@ -392,6 +413,7 @@ def test_the_lifecycle_from_a_client(domain, tmp_path):
     finally:
         code = proc.stop()
     assert code == 0, proc.log()
+    assert 'Traceback' not in proc.log() and 'RCLError' not in proc.log()
 
 
 # --------------------------------------------------------------------------- stops
@@ -491,7 +513,8 @@ def test_the_node_runs_with_only_the_cards_dependencies(domain, tmp_path):
             check_answer(w, [goal], start, c.request(*w.centre(start), process=proc))
     finally:
         stopped(proc)
-    assert 'building with the numpy kernels' in proc.log()
+    lines = [line for line in proc.log().splitlines() if 'building with the numpy' in line]
+    assert len(lines) == 1 and '10 times slower' in lines[0] and 'pip install numba' in lines[0]
     # A map image without Pillow: the node stops at start-up, one line names the package.
     image = PlannerProcess(domain, tmp_path / 'b', parameters=dict(
         BASE, map_yaml=str(ROOT / 'config' / 'demo_world' / 'demo_world.yaml')),

@@ -495,9 +495,9 @@ def _flip(path):
 
 def test_the_mmap_threshold_is_fixed_on_glibc():
     """The node keeps large arrays in pages of their own (its RSS follows its databases)."""
-    from cellmap_planner.ros.executor import fix_mmap_threshold, HEAP_MMAP_THRESHOLD
+    from cellmap_planner.memory import fix_mmap_threshold, HEAP_MMAP_THRESHOLD
     glibc = platform.system() == 'Linux' and platform.libc_ver()[0] == 'glibc'
-    code = ('import sys; from cellmap_planner.ros.executor import fix_mmap_threshold as f; '
+    code = ('import sys; from cellmap_planner.memory import fix_mmap_threshold as f; '
             'import numpy as np; ok = f(); a = np.ones(20 * 2 ** 20 // 8); del a; '
             'sys.exit(0 if ok else 3)')
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)

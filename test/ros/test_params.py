@@ -18,11 +18,11 @@ def defaults(**changes):
 
 
 def test_memory_budget_is_read_in_bytes_and_zero_means_none():
-    assert params.read(defaults()).max_database_bytes == 2048 * 2 ** 20
+    assert params.read(defaults()).max_database_bytes == 1024 * 2 ** 20
     assert params.read(defaults(max_database_mb=0.5)).max_database_bytes == 2 ** 19
     assert params.read(defaults(max_database_mb=0.0)).max_database_bytes is None
     # The label count is a second guard, well above what the default budget holds.
-    assert params.read(defaults()).max_labels * 8 > 2048 * 2 ** 20
+    assert params.read(defaults()).max_labels * 8 > 1024 * 2 ** 20
 
 
 class _Job:

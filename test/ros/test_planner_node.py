@@ -353,8 +353,8 @@ def test_database_too_large_keeps_the_previous_database(tmp_path):
 
 def _yaml_parameters(path):
     doc = yaml.safe_load(path.read_text())
-    assert list(doc) == ['cellmap_planner']
-    return doc['cellmap_planner']['ros__parameters']
+    assert list(doc) == ['/**']
+    return doc['/**']['ros__parameters']
 
 
 def test_config_file_lists_every_parameter_with_its_default():
@@ -487,6 +487,130 @@ def test_parameters_come_from_a_params_file(own_domain, tmp_path):
             cells = [path_to_cells(p, w.geometry) for p in answer.paths]
             assert [walk_route(w.free(50), w.cost, area, r, start=start) for r in cells] == \
                 [tuple(int(v) for v in row) for row in front]
+    finally:
+        code = proc.stop()
+    assert code == 0, proc.log()
+
+
+@pytest.mark.slow
+def test_the_shipped_parameters_file_applies_in_a_namespace(own_domain, tmp_path):
+    """
+    Issue 18, case 4: the shipped file, edited, takes effect for /robot1/cellmap_planner.
+
+    Its ``/**`` key matches the node in any namespace; integers are taken for floats
+    (``max_database_mb: 512``, ``epsilon: 1``); a misspelt key is named in the log.
+    """
+    doc = yaml.safe_load((ROOT / 'config' / 'planner.yaml').read_text())
+    edited = doc['/**']['ros__parameters']
+    edited.update(max_database_mb=512, epsilon=1, selection='shortest', goal_radius=0)
+    edited['epsilom'] = 0.05
+    edited['max_databse_mb'] = 100
+    config = tmp_path / 'planner.yaml'
+    config.write_text(yaml.safe_dump(doc))
+    proc = PlannerProcess(own_domain, tmp_path, params_files=[config],
+                          namespace='/robot1').start()
+    try:
+        with GraphClient(own_domain, namespace='/robot1') as c:
+            c.wait_for_planner(proc)
+            values = c.get_parameters(['max_database_mb', 'epsilon', 'selection',
+                                       'goal_radius'], process=proc)
+            assert values == {'max_database_mb': 512.0, 'epsilon': 1.0, 'selection': 'shortest',
+                              'goal_radius': 0.0}
+            log = proc.log()
+            assert 'epsilom (did you mean epsilon?)' in log
+            assert 'max_databse_mb (did you mean max_database_mb?)' in log
+            assert len([line for line in log.splitlines() if 'does not know' in line]) == 1
+            # The node answers in its namespace, from an approximate database (epsilon 1).
+            w = make_world(52)
+            goal = free_cells(w)[-1]
+            publish_world(c, proc, w, goal,
+                          database_fingerprint(w.free(), w.cost, [goal], epsilon=1.0))
+            start = free_cells(w)[0]
+            answer = c.request(*w.centre(start), process=proc)
+            assert answer.paths and answer.exact_counts is None
+    finally:
+        code = proc.stop()
+    assert code == 0, proc.log()
+
+
+@pytest.mark.slow
+def test_get_plan_to_another_goal_leaves_the_topic_goal_alone(own_domain, tmp_path):
+    """Issue 18, case 2: path_request answers stay on the goal_pose goal after get_plan to B."""
+    w = make_world(53, height=14, width=18)
+    cells = free_cells(w)
+    goal_a, goal_b = cells[-1], cells[len(cells) // 2]
+    db_a, db_b = w.database([goal_a]), w.database([goal_b])
+    start = next(c for c in cells if len(db_a.front(c)) and len(db_b.front(c))
+                 and c not in (goal_a, goal_b))
+    proc = PlannerProcess(own_domain, tmp_path, parameters={'selection': 'shortest'}).start()
+    try:
+        with GraphClient(own_domain) as c:
+            c.wait_for_planner(proc)
+            publish_world(c, proc, w, goal_a)
+            before = c.request(*w.centre(start), process=proc)
+            check_answer(w, [goal_a], start, before)
+            plan = c.call_get_plan(w.centre(start), w.centre(goal_b), process=proc).plan
+            route = path_to_cells(plan, w.geometry)
+            assert tuple(route[-1]) == goal_b
+            assert walk_route(w.free(), w.cost, [goal_b], route, start=start) == \
+                tuple(int(v) for v in db_b.front(start)[0])
+            after = c.request(*w.centre(start), process=proc)
+            check_answer(w, [goal_a], start, after)
+            assert after.tag == before.tag          # the same database answers
+            for path in after.paths:
+                assert tuple(path_to_cells(path, w.geometry)[-1]) == goal_a
+            # get_plan to B again: from the kept database, without a build.
+            builds = int(c.last_values()['builds'])
+            again = c.call_get_plan(w.centre(start), w.centre(goal_b), process=proc).plan
+            assert path_to_cells(again, w.geometry).tolist() == route.tolist()
+            c.spin_for(0.5)
+            assert int(c.last_values()['builds']) == builds
+            assert int(c.last_values()['goal_databases']) == 1
+    finally:
+        code = proc.stop()
+    assert code == 0, proc.log()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not harness.reset_peak(os.getpid()), reason='needs /proc/<pid>/clear_refs')
+def test_a_build_over_the_budget_is_refused_early_and_the_node_gives_its_memory_back(
+        own_domain, tmp_path):
+    """
+    Issue 18, case 1: max_database_mb bounds the node's peak; a refusal gives the memory back.
+
+    A 1000 x 1000 Nav2-like warehouse costmap (its exact build needs about 360 MB) with
+    max_database_mb 64: refused early, the node's high-water mark within 1.5 times the
+    budget above its size with its inputs, and its resident size back.
+    """
+    from cellmap_planner.io.robot_maps import warehouse_map
+
+    m = warehouse_map((1000, 1000), seed=0)
+    w = World(np.where(m.free, 0, 100).astype(np.int8), m.cost, m.resolution, (0.0, 0.0))
+    budget = 64 * 2 ** 20
+    proc = PlannerProcess(own_domain, tmp_path, parameters={'max_database_mb': 64}).start()
+    try:
+        with GraphClient(own_domain) as c:
+            c.wait_for_planner(proc)
+            kernels = ('numba', 'numpy (numba unavailable)')
+            c.wait_for_status(lambda s, v: v.get('kernel') in kernels, 0,
+                              what='the build kernels', process=proc)
+            mark = c.status_mark()
+            c.publish_grid('map', w.map_msg())
+            c.publish_grid('cost_map', w.cost_msg())
+            c.wait_map(w.geometry, mark, process=proc)
+            c.spin_for(1.0)
+            rest = proc.resources().rss
+            assert harness.reset_peak(proc.proc.pid)
+            mark = c.status_mark()
+            c.publish_goal(*w.centre(m.goal))
+            status, values = c.wait_for_error('DatabaseTooLarge', mark, process=proc)
+            assert 'estimated after' in status.message and 'at its peak' in status.message
+            assert 'epsilon' in status.message
+            c.spin_for(1.0)
+            now = proc.resources()
+            assert now.peak - rest <= 1.5 * budget, (now.peak - rest) / 2 ** 20
+            assert now.rss - rest <= 24 * 2 ** 20, (now.rss - rest) / 2 ** 20
+            assert c.last_values()['max_database_mb'] == '64'
     finally:
         code = proc.stop()
     assert code == 0, proc.log()
