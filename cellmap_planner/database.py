@@ -186,15 +186,16 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
     t0 = time.perf_counter()
     watch = Watch(int(max_labels), cancel, progress,
                   max_bytes=None if max_bytes is None else int(max_bytes))
-    # The validated copies of the inputs, the graph over them and the index of the
-    # database: refused before the build allocates anything when those pass the budget.
-    watch.hold('inputs', _inputs_bytes(problem) + GridGraph.footprint(problem))
-    watch.hold('index', 8 * (problem.shape[0] * problem.shape[1] + 1))
-    watch.check(len(problem.goals))
-    graph = GridGraph(problem)
-    if max_bytes is not None:
-        watch.estimator = LabelEstimate(graph, engine.reachable)
+    graph = None
     try:
+        # The validated copies of the inputs, the graph over them and the index of the
+        # database: refused before the build allocates anything when those pass the budget.
+        watch.hold('inputs', _inputs_bytes(problem) + GridGraph.footprint(problem))
+        watch.hold('index', 8 * (problem.shape[0] * problem.shape[1] + 1))
+        watch.check(len(problem.goals))
+        graph = GridGraph(problem)
+        if max_bytes is not None:
+            watch.estimator = LabelEstimate(graph, engine.reachable)
         if epsilon > 0:
             store = approx.build(graph, watch, epsilon, engine.name)
             if progress is not None:
@@ -219,7 +220,8 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         watch.reached = None
         give_back()
     if refused is not None:
-        error = _with_epsilon_hint(refused, epsilon, graph, watch, engine)
+        error = refused if graph is None else _with_epsilon_hint(refused, epsilon, graph,
+                                                                  watch, engine)
         # The traceback holds this frame: not the build's inputs and graph, and not the
         # error itself (a cycle that only the garbage collector would free).
         del graph, watch, problem, refused

@@ -376,6 +376,7 @@ class Job:
         self.composition = composition
         self.generation = generation
         self.track = track          # the goal it is built for
+        self.place = 0              # its place in the queue of jobs (take_job)
         self.labels = 0             # progress: labels settled so far
         self._cancel = False
 
@@ -553,7 +554,8 @@ class PlanningService:
     is answered from the newest complete database while a newer cost grid
     is built).  When the service's goal changes, the old goal's database
     joins the kept ones, and a goal that was kept becomes the service's
-    with its database.  One build runs at a time, the service goal's first.
+    with its database.  One build runs at a time, in the order their goals
+    asked for them.
 
     """
 
@@ -569,6 +571,7 @@ class PlanningService:
         self._topic = None          # the _Track of the service's goal (None before one)
         self._others = collections.OrderedDict()   # goal key -> _Track, least recent first
         self._generation = 0
+        self._places = itertools.count()    # order of the jobs' first queueing
         self._building = None
         self._stack = None          # ((map, layer versions), free, costs) of the latest inputs
         self._waiting = collections.deque()
@@ -851,7 +854,7 @@ class PlanningService:
                 # Of an older map: it answers nothing more.  (The service goal's stays
                 # until the new map's replaces it: a map that comes back reuses it.)
                 track.served = None
-        self._drop_unused()
+        self._evict()
         building = self._building
         if building is not None and not building._cancel and (
                 not self._live(building.track) or not self._wanted(building.track)
@@ -878,6 +881,8 @@ class PlanningService:
         if track.latest is None or not self._wanted(track):
             return
         key = track.latest.key
+        # A job of newer inputs keeps the place of the one it replaces in the queue.
+        place = track.pending.place if track.pending is not None else None
         if track.pending is not None and track.pending.composition.key != key:
             track.pending = None
         building = self._building
@@ -888,6 +893,7 @@ class PlanningService:
         if key not in known and not failed:
             self._generation += 1
             track.pending = Job(self, track.latest, self._generation, track)
+            track.pending.place = next(self._places) if place is None else place
 
     def _drop_unused(self):
         """
@@ -1142,15 +1148,19 @@ class PlanningService:
         """
         Return the next :class:`Job` to build (it is then building), or None.
 
-        The service goal's job first, then those of request goals, least
-        recently asked first.  Waits up to ``timeout`` seconds (None: until
-        one comes or the service stops).
+        The job queued first goes first, whatever its goal (a job of newer
+        inputs keeps the place of the one it replaces): a service goal whose
+        cost grid changes every second queues a new job each time, and would
+        otherwise starve the goals of requests.
+        Waits up to ``timeout`` seconds (None: until one comes or the service
+        stops).
         """
         end = None if timeout is None else time.monotonic() + timeout
         with self._cond:
             while not self._stopped:
-                track = next((t for t in self._tracks() if t.pending is not None), None)
-                if track is not None:
+                waiting = [t for t in self._tracks() if t.pending is not None]
+                if waiting:
+                    track = min(waiting, key=lambda t: t.pending.place)
                     break
                 left = None if end is None else end - time.monotonic()
                 if left is not None and left <= 0.0:
@@ -1180,6 +1190,8 @@ class PlanningService:
                 self._counters['cancelled_builds'] += 1
             elif error is not None:
                 self._counters['failed_builds'] += 1
+                # Kept (and reported): not the frames of the build, nor their arrays.
+                error.__traceback__ = None
                 if current:
                     track.failed = (job.composition.key, error)
                 keeps = current and self._answers(track)
@@ -1203,7 +1215,7 @@ class PlanningService:
                                    f'generation {job.generation}', values={'repeat': repeat}))
             else:
                 self._counters['superseded_builds'] += 1
-            self._drop_unused()
+            self._evict()
             for t in self._tracks():
                 self._queue_latest(t)
             self._dispatch()

@@ -435,9 +435,12 @@ def test_restart_loads_the_saved_database_and_bad_files_are_rebuilt(domain, tmp_
 
     # The same inputs again: a new node loads the file.  The cache holds the files of
     # goals 0 and 1 (damaged and rebuilt below) but not three files.
+    # No database of an old goal is kept in memory (goal_databases 0): every goal change
+    # goes to the files.
     bound_mb = (sizes[0] + sizes[1] + min(sizes) // 2) / 2 ** 20
     b = PlannerProcess(domain, tmp_path / 'b', parameters=dict(
-        BASE, database_cache_dir=str(cache), database_cache_max_mb=bound_mb)).start()
+        BASE, database_cache_dir=str(cache), database_cache_max_mb=bound_mb,
+        goal_databases=0)).start()
     try:
         with GraphClient(domain) as c:
             c.wait_for_planner(b)

@@ -298,7 +298,7 @@ def test_a_cost_grid_of_another_geometry_is_kept_until_its_map_comes(client, pla
 # --------------------------------------------------------------------------- get_plan
 
 @pytest.mark.slow
-def test_get_plan_returns_the_selected_route_and_rebuilds_for_its_goal(client, planner):
+def test_get_plan_returns_the_selected_route_from_a_database_of_its_goal(client, planner):
     w = make_world(41)
     cells = free_cells(w)
     goal_a, goal_b = [cells[-1]], [cells[len(cells) // 2]]
@@ -311,8 +311,11 @@ def test_get_plan_returns_the_selected_route_and_rebuilds_for_its_goal(client, p
     front = w.database(goal_b).front(start)
     vector = walk_route(w.free(), w.cost, goal_b, route, start=start)
     assert vector == tuple(int(v) for v in front[select_route(front, 'knee')])
-    # get_plan's goal became the node's goal.
-    client.wait_ready(w.fingerprint(goal_b), 0, process=planner)
+    # The node's goal is still goal_pose's (issue 18); get_plan's database is kept.
+    _, values = client.wait_for_status(
+        lambda s, v: v.get('goal_databases') == '1', 0, what='a kept database of goal_b',
+        process=planner)
+    assert values['fingerprint'] == w.fingerprint(goal_a) and values['state'] == 'ready'
 
     mark = client.status_mark()
     bad = client.call_get_plan((1e6, 0.0), w.centre(goal_b[0]), process=planner)

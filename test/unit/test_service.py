@@ -489,6 +489,25 @@ def test_a_kept_database_answers_at_once_after_a_cost_change_and_is_rebuilt():
     assert service.status().goal_databases == 0
 
 
+def test_a_costmap_that_keeps_changing_never_starves_a_request_goal():
+    service, rec, _ = make_service()
+    set_world(service)
+    build_all(service)
+    plan = Request((2, 0), source='get_plan')
+    service.submit(plan, goal=Goal.cells([(2, 3)]))
+    goals = []
+    for k in range(3):
+        # A new cost grid before every build: the service goal always has a job waiting.
+        service.set_cost('cost_map', grid(COST + k + 1, stamp=10 + k))
+        job = service.take_job(timeout=0)
+        goals.append(job.composition.goals)
+        service.finish_job(job, job_database(job))
+        serve_all(service)
+    # The oldest job first: the request goal's, then the service goal's newest cost grid.
+    assert goals[0] == ((2, 3),) and plan.outcome.ok
+    assert goals[1:] == [((0, 3),), ((0, 3),)]
+
+
 def test_goal_databases_are_kept_within_their_bounds_least_recent_first():
     service, rec, _ = make_service(goal_databases=2)
     set_world(service)
