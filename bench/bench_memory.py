@@ -113,9 +113,10 @@ def library(args):
 
 def node(args):
     sys.path.insert(0, TOOLS)
-    from harness import claim_domain_id, GraphClient, PlannerProcess, reset_peak, World
+    from harness import claim_domain_id, GraphClient, PlannerProcess, World
 
     from cellmap_planner.io.robot_maps import warehouse_map
+    from cellmap_planner.memory import reset_peak
     m = warehouse_map((args.size, args.size), seed=0)
     w = World(np.where(m.free, 0, 100).astype(np.int8), m.cost, m.resolution, (0.0, 0.0))
     claim = claim_domain_id()

@@ -220,8 +220,9 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         watch.reached = None
         give_back()
     if refused is not None:
-        error = refused if graph is None else _with_epsilon_hint(refused, epsilon, graph,
-                                                                  watch, engine)
+        error = refused
+        if graph is not None:
+            error = _with_epsilon_hint(refused, epsilon, graph, watch, engine)
         # The traceback holds this frame: not the build's inputs and graph, and not the
         # error itself (a cycle that only the garbage collector would free).
         del graph, watch, problem, refused

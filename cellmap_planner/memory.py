@@ -2,9 +2,9 @@
 The memory of this process: what it holds, its high-water mark, and giving freed memory back.
 
 - :func:`resident_bytes` and :func:`peak_bytes`: the resident size and its
-  high-water mark (``VmRSS``, ``VmHWM`` of ``/proc/self/status``; None where
-  there is no ``/proc``), and :func:`reset_peak`, which starts a new
-  high-water mark;
+  high-water mark (``VmRSS``, ``VmHWM`` of ``/proc/<pid>/status``, this
+  process by default; None where there is no ``/proc``), and
+  :func:`reset_peak`, which starts a new high-water mark;
 - :func:`give_back`: return the free pages of the C heap to the system
   (glibc's ``malloc_trim``).  After a large build, freed numpy and numba
   arrays may sit in the heap arenas of the threads that allocated them (each
@@ -34,9 +34,9 @@ _M_MMAP_THRESHOLD = -3
 HEAP_MMAP_THRESHOLD = 128 * 1024
 
 
-def _status_bytes(key):
+def _status_bytes(key, pid):
     try:
-        with open('/proc/self/status', encoding='ascii') as stream:
+        with open(f'/proc/{pid}/status', encoding='ascii') as stream:
             for line in stream:
                 if line.startswith(key + ':'):
                     return int(line.split()[1]) * 1024
@@ -45,20 +45,20 @@ def _status_bytes(key):
     return None
 
 
-def resident_bytes():
-    """Return the resident size of this process [bytes] (None without ``/proc``)."""
-    return _status_bytes('VmRSS')
+def resident_bytes(pid='self'):
+    """Return the resident size of this process (or ``pid``) [bytes] (None without ``/proc``)."""
+    return _status_bytes('VmRSS', pid)
 
 
-def peak_bytes():
+def peak_bytes(pid='self'):
     """Return the high-water mark of the resident size [bytes] (None without ``/proc``)."""
-    return _status_bytes('VmHWM')
+    return _status_bytes('VmHWM', pid)
 
 
-def reset_peak():
+def reset_peak(pid='self'):
     """Start a new high-water mark at the current resident size; return True if it was."""
     try:
-        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
+        with open(f'/proc/{pid}/clear_refs', 'w', encoding='ascii') as stream:
             stream.write('5')
         return True
     except OSError:

@@ -71,7 +71,7 @@ __all__ = [
     'PlannerProcess', 'Resources', 'SOURCE_ROOT', 'SentRequest', 'StaleAnswerCheck',
     'StormResult', 'TIMEOUT', 'World', 'blocked_imports_dir', 'check_answer',
     'claim_domain_id', 'hostile_messages', 'max_generation', 'planner_command',
-    'process_resources', 'publish_world', 'reset_peak', 'ros_env', 'run_fuzz', 'run_storm',
+    'process_resources', 'publish_world', 'ros_env', 'run_fuzz', 'run_storm',
     'terrain_world', 'use_loopback',
 ]
 
@@ -296,16 +296,6 @@ def process_resources(pid):
         raise ProcessLookupError(f'process {pid} has exited')   # a zombie: no memory left
     return Resources(int(values['Threads'][0]), int(values['VmRSS'][0]) * 1024, cpu,
                      int(values['VmHWM'][0]) * 1024)
-
-
-def reset_peak(pid):
-    """Start a new high-water mark of process ``pid`` at its resident size; return True if so."""
-    try:
-        with open(f'/proc/{pid}/clear_refs', 'w', encoding='ascii') as stream:
-            stream.write('5')
-        return True
-    except OSError:
-        return False
 
 
 # --------------------------------------------------------------------------- the test side

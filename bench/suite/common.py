@@ -32,6 +32,7 @@ import time
 import cellmap_planner
 from cellmap_planner.engine import compiled
 from cellmap_planner.errors import InvalidParameter
+from cellmap_planner.memory import peak_bytes, reset_peak, resident_bytes
 import numpy as np
 
 __all__ = [
@@ -323,25 +324,9 @@ def load_average():
 
 
 def status_kb(key):
-    """Return a ``/proc/self/status`` size field (``VmRSS``, ``VmHWM``) [kB], or None."""
-    try:
-        with open('/proc/self/status', encoding='ascii') as stream:
-            for line in stream:
-                if line.startswith(key + ':'):
-                    return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def reset_peak():
-    """Reset the peak resident size (``VmHWM``) of this process; return True if it was."""
-    try:
-        with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
-            stream.write('5')
-        return True
-    except OSError:
-        return False
+    """Return ``VmRSS`` or ``VmHWM`` of this process [kB], or None (cellmap_planner.memory)."""
+    value = {'VmRSS': resident_bytes, 'VmHWM': peak_bytes}[key]()
+    return None if value is None else value // 1024
 
 
 @dataclass(frozen=True)

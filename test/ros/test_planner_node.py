@@ -35,6 +35,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+from cellmap_planner import memory
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.ros.convert import path_to_cells
@@ -575,7 +576,7 @@ def test_get_plan_to_another_goal_leaves_the_topic_goal_alone(own_domain, tmp_pa
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not harness.reset_peak(os.getpid()), reason='needs /proc/<pid>/clear_refs')
+@pytest.mark.skipif(not memory.reset_peak(), reason='needs /proc/<pid>/clear_refs')
 def test_a_build_over_the_budget_is_refused_early_and_the_node_gives_its_memory_back(
         own_domain, tmp_path):
     """
@@ -603,7 +604,7 @@ def test_a_build_over_the_budget_is_refused_early_and_the_node_gives_its_memory_
             c.wait_map(w.geometry, mark, process=proc)
             c.spin_for(1.0)
             rest = proc.resources().rss
-            assert harness.reset_peak(proc.proc.pid)
+            assert memory.reset_peak(proc.proc.pid)
             mark = c.status_mark()
             c.publish_goal(*w.centre(m.goal))
             status, values = c.wait_for_error('DatabaseTooLarge', mark, process=proc)

@@ -131,6 +131,16 @@ def serve_all(service):
         pass
 
 
+def get_plan(service, cells, start=(2, 0), settle=False):
+    """Submit a request with a goal of its own (as get_plan); ``settle``: build and answer."""
+    req = Request(start, source='get_plan')
+    service.submit(req, goal=Goal.cells(cells))
+    if settle:
+        build_all(service)
+        serve_all(service)
+    return req
+
+
 MAP = np.array([[0, 0, 0, 0],
                 [0, 100, 100, 0],
                 [0, 0, 0, 0]])
@@ -406,8 +416,7 @@ def test_a_request_with_its_own_goal_never_changes_the_service_goal():
     service, rec, _ = make_service()
     set_world(service)
     build_all(service)
-    plan = Request((2, 0), source='get_plan')
-    service.submit(plan, goal=Goal.cells([(2, 3)]))
+    plan = get_plan(service, [(2, 3)])
     topic = Request((2, 0))
     service.submit(topic)
     serve_all(service)
@@ -423,18 +432,15 @@ def test_a_request_with_its_own_goal_never_changes_the_service_goal():
     assert after.outcome.ok and after.outcome.served.composition.goals == ((0, 3),)
     assert service.status().goal == ((0, 3),) and service.status().goal_databases == 1
     # A goal refused fails its request only.
-    bad = Request((2, 0), source='get_plan')
-    service.submit(bad, goal=Goal.cells([(1, 1)]))
+    bad = get_plan(service, [(1, 1)])
     assert isinstance(bad.outcome.error, GoalOccupied)
     # The kept database answers the next request of its goal without a build.
-    again = Request((2, 1), source='get_plan')
-    service.submit(again, goal=Goal.cells([(2, 3)]))
+    again = get_plan(service, [(2, 3)], start=(2, 1))
     assert build_all(service) == 0
     serve_all(service)
     assert again.outcome.ok and again.outcome.served is plan.outcome.served
     # A request whose goal is the service goal's cells is answered from its database.
-    same = Request((2, 0), source='get_plan')
-    service.submit(same, goal=Goal.cells([(0, 3)]))
+    same = get_plan(service, [(0, 3)])
     serve_all(service)
     assert same.outcome.ok and same.outcome.served is topic.outcome.served
 
@@ -443,18 +449,14 @@ def test_the_service_goal_changes_set_goal_only_and_kept_databases_follow():
     service, rec, _ = make_service()
     set_world(service)
     build_all(service)
-    plan = Request((2, 0), source='get_plan')
-    service.submit(plan, goal=Goal.cells([(2, 3)]))
-    build_all(service)
-    serve_all(service)
+    plan = get_plan(service, [(2, 3)], settle=True)
     first = service.status().served
     # The goal of a kept database becomes the service goal: it answers at once, and the
     # old goal's database is kept in turn.
     service.set_goal(Goal.cells([(2, 3)]))
     assert service.status().state == 'ready' and build_all(service) == 0
     assert service.status().served is plan.outcome.served
-    back = Request((2, 0), source='get_plan')
-    service.submit(back, goal=Goal.cells([(0, 3)]))
+    back = get_plan(service, [(0, 3)])
     assert build_all(service) == 0
     serve_all(service)
     assert back.outcome.served is first
@@ -464,21 +466,16 @@ def test_a_kept_database_answers_at_once_after_a_cost_change_and_is_rebuilt():
     service, rec, _ = make_service()
     set_world(service)
     build_all(service)
-    plan = Request((2, 0), source='get_plan')
-    service.submit(plan, goal=Goal.cells([(2, 3)]))
-    build_all(service)
-    serve_all(service)
+    plan = get_plan(service, [(2, 3)], settle=True)
     service.set_cost('cost_map', grid(COST * 2, stamp=5))
     assert build_all(service) == 1          # the service goal only: no one asked for (2, 3)
-    again = Request((2, 0), source='get_plan')
-    service.submit(again, goal=Goal.cells([(2, 3)]))
+    again = get_plan(service, [(2, 3)])
     serve_all(service)
     # Answered from the kept database of the current map (older costs), like the service
     # goal while a newer cost grid is built; the request queued a build of the new costs.
     assert again.outcome.served is plan.outcome.served
     assert build_all(service) == 1
-    fresh = Request((2, 0), source='get_plan')
-    service.submit(fresh, goal=Goal.cells([(2, 3)]))
+    fresh = get_plan(service, [(2, 3)])
     serve_all(service)
     assert fresh.outcome.ok and fresh.outcome.served is not plan.outcome.served
     assert service.provenance(fresh.outcome.served).costs[0][1] == Stamp(5, 0)
@@ -493,8 +490,7 @@ def test_a_costmap_that_keeps_changing_never_starves_a_request_goal():
     service, rec, _ = make_service()
     set_world(service)
     build_all(service)
-    plan = Request((2, 0), source='get_plan')
-    service.submit(plan, goal=Goal.cells([(2, 3)]))
+    plan = get_plan(service, [(2, 3)])
     goals = []
     for k in range(3):
         # A new cost grid before every build: the service goal always has a job waiting.
@@ -513,26 +509,21 @@ def test_goal_databases_are_kept_within_their_bounds_least_recent_first():
     set_world(service)
     build_all(service)
     for cells in ([(2, 3)], [(2, 2)], [(2, 3)], [(1, 3)]):
-        service.submit(Request((2, 0), source='get_plan'), goal=Goal.cells(cells))
-        build_all(service)
-        serve_all(service)
+        get_plan(service, cells, settle=True)
     status = service.status()
     # (2, 3) was used after (2, 2): (2, 2) went first.
     assert status.goal_databases == 2 and status.counters['evicted_goal_databases'] == 1
     assert status.counters['builds'] == 4
-    service.submit(Request((2, 0), source='get_plan'), goal=Goal.cells([(2, 3)]))
+    get_plan(service, [(2, 3)])
     assert build_all(service) == 0
-    service.submit(Request((2, 0), source='get_plan'), goal=Goal.cells([(2, 2)]))
+    get_plan(service, [(2, 2)])
     assert build_all(service) == 1
     serve_all(service)
     # A bound in bytes: none fits, so none is kept once its requests are answered.
     tight, _, _ = make_service(goal_databases=4, goal_databases_bytes=0)
     set_world(tight)
     build_all(tight)
-    req = Request((2, 0), source='get_plan')
-    tight.submit(req, goal=Goal.cells([(2, 3)]))
-    build_all(tight)
-    serve_all(tight)
+    req = get_plan(tight, [(2, 3)], settle=True)
     assert req.outcome.ok and tight.status().goal_databases == 0
 
 
