@@ -141,7 +141,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         much (``1.25 * max_bytes`` and some MB of allocator slack, as the
         tests check).  It also stops early, seconds into a build that would
         take far more, when its peak estimated from the labels per cell it
-        has reached passes the budget 1.25 times.  The message says how
+        has reached passes the budget twice.  The message says how
         large the build would be, and names the least epsilon (of 0.01,
         0.05, 0.2) whose approximate build fits the same budget (each tried
         under the same rules; the first that fits is built).  A refused

@@ -35,11 +35,12 @@ _INT32_MAX = int(np.iinfo(np.int32).max)
 _MB = 2 ** 20
 
 #: A build is refused before its end when its peak, estimated from the labels per
-#: reached cell, passes the budget by this factor: the estimate has stayed below the
-#: final count on every map measured (far cells hold larger fronts than near ones,
-#: and the fronts of reached cells are not complete yet), and the factor covers
-#: maps where it might not.
-EARLY_FACTOR = 1.25
+#: reached cell, passes the budget by this factor.  Far cells hold larger fronts than
+#: near ones, and the fronts of reached cells are not complete yet, so the estimate
+#: stayed below the final count on every robot and terrain map measured; on a map made
+#: against it (a rough room around the goal, a clean corridor from a large clean hall,
+#: whose cells hold one label each) it reached 1.8 times the final count.
+EARLY_FACTOR = 2.0
 #: Receiving cells sampled to tell which part of the map a build has reached (all
 #: of them on smaller maps), and the sampled cells it must have reached before its
 #: estimate counts.

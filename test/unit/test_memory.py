@@ -16,6 +16,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from types import SimpleNamespace
 
 from cellmap_planner import build_database, memory
 from cellmap_planner.engine import compiled
@@ -69,11 +70,31 @@ def test_the_counted_peak_builds_and_a_smaller_budget_holds(kernel, method, epsi
         build_database(free, cost, goals, max_bytes=db.build_bytes // 2, **kw)
 
 
+def against_the_estimate(n=120):
+    """
+    Return ``(free, cost, goal)`` of a map made against the early estimate.
+
+    A rough room around the goal, its only door on a clean corridor to the
+    goal, and a clean hall behind the door: the room's cells, reached first,
+    hold large fronts, the many cells of the hall one label each.
+    """
+    yy, xx = np.mgrid[0:n, 0:n]
+    free = np.ones((n, n), dtype=bool)
+    free[:, n // 3] = False
+    free[n // 2, n // 3] = True
+    cost = np.where(xx < n // 3, smooth_terrain((n, n), seed=3), 0)
+    cost[n // 2, :] = 0
+    return free, cost, (n // 2, 2)
+
+
 @pytest.mark.parametrize('make', [
-    lambda: warehouse_map((150, 150), seed=1), lambda: office_map((150, 150), seed=3)])
+    lambda: warehouse_map((150, 150), seed=1), lambda: office_map((150, 150), seed=3),
+    against_the_estimate])
 @pytest.mark.parametrize('kernel', [NUMBA, 'numpy'])
 def test_the_early_estimate_never_refuses_a_build_that_fits(make, kernel, monkeypatch):
     m = make()
+    if isinstance(m, tuple):
+        m = SimpleNamespace(free=m[0], cost=m[1], goal=m[2])
     db = build_database(m.free, m.cost, [m.goal], kernel=kernel)
     estimate = LabelEstimate(GridGraph(db._problem), reachable)
     # The estimate after every slice of a build: below the final count times EARLY_FACTOR.
@@ -90,7 +111,7 @@ def test_the_early_estimate_never_refuses_a_build_that_fits(make, kernel, monkey
     monkeypatch.setattr(Watch, 'check', check)
     same = build_database(m.free, m.cost, [m.goal], kernel=kernel, max_bytes=db.build_bytes)
     assert same.same_labels(db)
-    assert seen and max(seen) < EARLY_FACTOR * db.num_labels
+    assert seen and max(seen) < EARLY_FACTOR * db.num_labels, max(seen) / db.num_labels
 
 
 def test_a_refusal_names_an_epsilon_whose_build_fits_the_same_budget():
