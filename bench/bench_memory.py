@@ -32,7 +32,6 @@ import sys
 import tempfile
 import time
 
-from common import machine, TOOLS
 import numpy as np
 
 
@@ -112,6 +111,7 @@ def library(args):
 
 
 def node(args):
+    from common import TOOLS
     sys.path.insert(0, TOOLS)
     from harness import claim_domain_id, GraphClient, PlannerProcess, World
 
@@ -169,6 +169,9 @@ def main(argv=None):
     parser.add_argument('--reference', type=int, default=1000)
     parser.add_argument('--python', nargs='+', default=[sys.executable])
     args = parser.parse_args(argv)
+    # Imported here: a child (--child) may run another checkout's package, which this
+    # folder's helpers need not fit.
+    from common import machine
     print(machine())
     for part in args.parts:
         {'library': library, 'node': node}[part](args)
