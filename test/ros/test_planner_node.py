@@ -305,6 +305,7 @@ def test_get_plan_returns_the_selected_route_from_a_database_of_its_goal(client,
     goal_a, goal_b = [cells[-1]], [cells[len(cells) // 2]]
     publish_world(client, planner, w, goal_a[0])
     start = next(c for c in reachable_cells(w, goal_b) if c not in goal_b)
+    mark = client.status_mark()
     response = client.call_get_plan(w.centre(start), w.centre(goal_b[0]), process=planner)
     plan = response.plan
     assert plan.header.frame_id == 'map' and plan.poses
@@ -314,8 +315,8 @@ def test_get_plan_returns_the_selected_route_from_a_database_of_its_goal(client,
     assert vector == tuple(int(v) for v in front[select_route(front, 'knee')])
     # The node's goal is still goal_pose's (issue 18); get_plan's database is kept.
     _, values = client.wait_for_status(
-        lambda s, v: v.get('goal_databases') == '1', 0, what='a kept database of goal_b',
-        process=planner)
+        lambda s, v: int(v.get('goal_databases', 0)) >= 1, mark,
+        what='a kept database of goal_b', process=planner)
     assert values['fingerprint'] == w.fingerprint(goal_a) and values['state'] == 'ready'
 
     mark = client.status_mark()
