@@ -24,7 +24,10 @@ import numpy as np
 
 from .planning import Event
 from ..database import build_database, database_fingerprint
+from ..engine import get_engine
 from ..errors import DatabaseTooLarge, PlannerError
+from ..graph import GridGraph
+from ..grid import validate_problem
 
 __all__ = ['BuildResult', 'BuildWorker', 'DatabaseBuilder', 'KernelWarmup', 'precompile']
 
@@ -140,6 +143,8 @@ def precompile(num_costs):
     costs = np.stack([(base + k) % 3 for k in range(max(1, int(num_costs)))])
     db = build_database(free, costs, [(0, 4)], kernel='numba')
     db.query([(3, 0), (2, 0)])
+    # The flood of the early estimate of a budgeted build (it runs when one is refused).
+    get_engine('numba').reachable(GridGraph(validate_problem(free, costs, [(0, 4)])))
     return time.perf_counter() - t0
 
 
