@@ -46,6 +46,8 @@ EARLY_FACTOR = 2.0
 #: estimate counts.
 SAMPLE_CELLS = 1 << 16
 MIN_SAMPLE_HITS = 64
+#: Labels a build settles between two estimates (or a sixteenth of those so far).
+ESTIMATE_LABELS = 1 << 16
 
 
 class Watch:
@@ -83,6 +85,7 @@ class Watch:
         self.label_bytes = 8
         self.held = {}
         self._end = None
+        self._next_estimate = 0
         self.labels = 0
         self.peak = 0
         self.next_report = time.monotonic() + PROGRESS_PERIOD
@@ -95,11 +98,14 @@ class Watch:
         :meth:`plan_end`).
         """
         labels = self.labels if labels is None else labels
-        peak = sum(self.held.values()) + int(labels * self.label_bytes)
-        if self._end is not None:
-            label_bytes, extra, keep = self._end
-            peak = max(peak, sum(self.held.get(k, 0) for k in keep) + extra
-                       + int(labels * label_bytes))
+        held = self.held
+        peak = sum(held.values()) + int(labels * self.label_bytes)
+        if self._end is not None:       # (a loop: the numpy builds ask at every layer)
+            label_bytes, last, keep = self._end
+            last += int(labels * label_bytes)
+            for what in keep:
+                last += held.get(what, 0)
+            peak = max(peak, last)
         return peak
 
     def hold(self, what, nbytes):
@@ -185,6 +191,11 @@ class Watch:
             self._refuse(labels)
 
     def _check_estimate(self, labels):
+        # Not at every check: the numpy builds check at every layer (thousands of small
+        # ones), and a look at the sample costs a fraction of a millisecond.
+        if labels < self._next_estimate:
+            return
+        self._next_estimate = labels + max(ESTIMATE_LABELS, labels // 16)
         guess = self.estimator.labels(labels, self.reached, self._fits)
         if guess is not None and not self._fits(guess):
             self._refuse(labels, guess)

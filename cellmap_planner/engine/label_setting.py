@@ -140,7 +140,8 @@ class _Ring:
         while self._pending:
             f1 = heapq.heappop(self._pending)
             bucket = self._layers.pop(f1)
-            self.nbytes -= sum(c.nbytes + v.nbytes for c, v in bucket)
+            for cells, values in bucket:
+                self.nbytes -= cells.nbytes + values.nbytes
             if len(bucket) == 1:
                 yield (f1,) + bucket[0]
             else:
