@@ -204,6 +204,7 @@ class PlannerNode(LifecycleNode):
         self._change_state = self._service_change_state.callback
         self._service_change_state.callback = self._on_change_state
         self._throttle = {}
+        self._stopping = False
         # Every ROS call of the node's own threads (publish, log) is made holding this lock
         # while _io_open is true; closing it is the first step of a stop.
         self._io = threading.Lock()
@@ -577,6 +578,8 @@ class PlannerNode(LifecycleNode):
         Nav2's code.
         """
         self._counters['ignored_requests'] += 1
+        if self._stopping:
+            return              # the node is going away: nothing to say to anyone
         n = self._counters['ignored_requests']
         exc = NotReady(f'{source}: not answered, the node is {self._lifecycle}')
         self._fail(source, exc, level='warn',
@@ -790,19 +793,21 @@ class PlannerNode(LifecycleNode):
         Log one line (unless the node is stopping; ``always``: even then).
 
         ``throttle``: a key; the lines of one key come at most every
-        ``_THROTTLE_SECONDS``, the others are dropped.
+        ``_THROTTLE_SECONDS``, the others are dropped.  Return False for a
+        line dropped so.
         """
         if throttle is not None:
             now = time.monotonic()
             if now < self._throttle.get(throttle, -math.inf):
-                return
+                return False
             self._throttle[throttle] = now + _THROTTLE_SECONDS
         if always:
             self._emit(level, text)
-            return
+            return True
         with self._io:
             if self._io_open:
                 self._emit(level, text)
+        return True
 
     def _emit(self, level, text):
         log = self.get_logger()
@@ -828,9 +833,15 @@ class PlannerNode(LifecycleNode):
                     logger.debug(message())
 
     def _fail(self, where, exc, level='error', trace=None, text=None, throttle=None):
-        """Report one failure: one log line (``throttle``: see _log), a status on diagnostics."""
+        """
+        Report one failure: one log line and a status on diagnostics.
+
+        ``throttle``: see :meth:`_log`; a failure whose line is dropped gets no
+        status either (a burst of requests to an inactive node publishes one).
+        """
         text = text or f'{where}: {type(exc).__name__}: {exc}'
-        self._log(level, text, throttle=throttle)
+        if not self._log(level, text, throttle=throttle):
+            return
         if trace:
             self._debug(lambda: trace)
         code = getattr(exc, 'error_code', 200)
@@ -967,6 +978,7 @@ class PlannerNode(LifecycleNode):
         return self._teardown(destroy=False)
 
     def _teardown(self, destroy):
+        self._stopping = True
         self._active = False
         if self._service is not None:
             self._service.stop()
