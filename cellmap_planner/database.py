@@ -205,9 +205,10 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
                                   epsilon=epsilon, visible=store.visible, moves=store.moves,
                                   build_bytes=watch.peak)
         if method == 'label_setting':
-            offsets, columns = engine.build(graph, watch, threads=int(threads))
+            offsets, columns, successors = engine.build(graph, watch, threads=int(threads))
         else:
             offsets, columns = iterative(graph, watch)
+            successors = engine.successors(offsets, columns, graph)
     except DatabaseTooLarge as exc:
         # Without its traceback, which holds the frames of the build and their arrays:
         # the probes and the caller get that memory back.
@@ -235,7 +236,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
                           build_seconds=time.perf_counter() - t0, kernel=engine.name,
-                          build_bytes=watch.peak)
+                          build_bytes=watch.peak, successors=successors)
 
 
 def _inputs_bytes(problem):
@@ -285,21 +286,29 @@ class ParetoDatabase:
     A database never changes once built and keeps no state between queries:
     any number of threads may query it at once.
 
-    An approximate database (``epsilon > 0``) also stores, per label, whether
-    it is *visible* (a vector of the cell's answer) or *support* (an element
-    on the route of a visible one), and the first move of its route.
+    An exact database also stores, per label, its successor hint (the moves
+    to its successors, :mod:`cellmap_planner.engine.successors`), which the
+    queries follow.  An approximate database (``epsilon > 0``) stores, per
+    label, whether it is *visible* (a vector of the cell's answer) or
+    *support* (an element on the route of a visible one), and the first
+    move of its route.
     """
 
     def __init__(self, problem, offsets, columns, *, method, build_seconds, kernel='auto',
-                 epsilon=0.0, visible=None, moves=None, build_bytes=None):
+                 epsilon=0.0, visible=None, moves=None, build_bytes=None, successors=None):
         self._problem = problem
         self._engine = get_engine(kernel)
         self._offsets = offsets
         self._columns = columns
         self._epsilon = float(epsilon)
         self._store = None
+        self._successors = None
         if self._epsilon > 0:
             self._store = approx.ApproxStore(offsets, columns, visible, moves)
+        else:
+            if successors is None:
+                successors = self._engine.successors(offsets, columns, GridGraph(problem))
+            self._successors = successors
         self.method = method
         #: Wall-clock seconds the build took.
         self.build_seconds = float(build_seconds)
@@ -343,6 +352,20 @@ class ParetoDatabase:
         if self._store is None:
             return None
         view = self._store.moves.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def successors(self):
+        """
+        Return the successor hint of each stored label: uint8 (n,), or None when approximate.
+
+        Bit ``d`` is set when the neighbour through ``MOTIONS[d]`` stores the
+        label's successor (:mod:`cellmap_planner.engine.successors`).
+        """
+        if self._successors is None:
+            return None
+        view = self._successors.view()
         view.setflags(write=False)
         return view
 
@@ -395,10 +418,10 @@ class ParetoDatabase:
 
     @property
     def nbytes(self):
-        """Return the memory the labels and their index take [bytes]."""
+        """Return the memory the labels, their hints and their index take [bytes]."""
         if self._store is not None:
             return self._store.nbytes
-        return int(self._columns.nbytes + self._offsets.nbytes)
+        return int(self._columns.nbytes + self._offsets.nbytes + self._successors.nbytes)
 
     @property
     def offsets(self):
@@ -418,14 +441,17 @@ class ParetoDatabase:
         """
         Return True when ``other`` stores the same labels for the same inputs.
 
-        Same fingerprint, same CSR index and the same label values in the same
-        storage dtype: the identity every kernel and method must reach.
+        Same fingerprint, same CSR index, the same label values in the same
+        storage dtype and the same successor hints (or, approximate, the same
+        visibility and moves): the identity every kernel and method must reach.
         """
         return (isinstance(other, ParetoDatabase) and self.fingerprint == other.fingerprint
                 and self._columns.dtype == other._columns.dtype
                 and np.array_equal(self._offsets, other._offsets)
                 and np.array_equal(self._columns, other._columns)
                 and self.epsilon == other.epsilon
+                and (self._store is not None or np.array_equal(self._successors,
+                                                               other._successors))
                 and (self._store is None or (
                     np.array_equal(self._store.visible, other._store.visible)
                     and np.array_equal(self._store.moves, other._store.moves))))
@@ -581,9 +607,9 @@ class ParetoDatabase:
         g = self._get_graph()
         root_cells = np.searchsorted(self._offsets, roots.ids, side='right') - 1
         lead = np.flatnonzero(np.r_[True, roots.row[1:] != roots.row[:-1]]) if routes else None
-        answer = self._engine.answer(self._offsets, self._columns, g, roots.ids,
-                                     g.to_padded(root_cells), counts=counts, route_roots=lead,
-                                     coverage=coverage)
+        answer = self._engine.answer(self._offsets, self._columns, self._successors, g,
+                                     roots.ids, g.to_padded(root_cells), counts=counts,
+                                     route_roots=lead, coverage=coverage)
         return roots, answer
 
     @staticmethod
@@ -608,7 +634,7 @@ class ParetoDatabase:
         The file holds the map, costs, goals and parameters with their
         fingerprint, and a digest of its arrays (see :mod:`cellmap_planner.store.storage`).
         """
-        extra = {}
+        extra = {'successors': self._successors}
         if self._store is not None:
             extra = {'epsilon': self._epsilon, 'visible': self._store.visible,
                      'moves': self._store.moves}
@@ -634,7 +660,8 @@ class ParetoDatabase:
         stored = storage.read_database(path, fingerprint)
         return cls(stored.problem, stored.offsets, stored.columns, method=stored.method,
                    build_seconds=stored.build_seconds, kernel=engine.name,
-                   epsilon=stored.epsilon, visible=stored.visible, moves=stored.moves)
+                   epsilon=stored.epsilon, visible=stored.visible, moves=stored.moves,
+                   successors=stored.successors)
 
 
 @dataclass(frozen=True, eq=False)

@@ -589,8 +589,12 @@ def scatter(out_cell, out_vec, base, layer_f1, layer_end, li, flat_of_padded, co
 # them by f1, the order in which they are settled.
 
 # Columns of ``info``, one row per padded cell: cost, smallest f2 settled so far (-1 where
-# a cell never receives a label), the layer that last touched it, and its stripe * 4 + ring.
+# a cell never receives a label), the layer that last touched it, and its stripe * 4 + ring
+# in the low CODE_BITS bits, above them the successor hint of its label of the layer being
+# settled (in the row that pass 1 reads anyway: a separate array cost a cache miss a label).
 I_COST, I_G2, I_STAMP, I_CODE = range(4)
+CODE_BITS = 24
+CODE_MASK = (1 << CODE_BITS) - 1
 # Slots of the control vector of a build (the labels first, as the other state vectors):
 # labels, the planned layer (f1, stamp, number), the stop code (RUNNING, DONE, PAUSE or
 # what to grow), where to pause, the ring size asked for; per step length, the source layer
@@ -659,15 +663,18 @@ def _yield_cpu(typingctx):
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate, alloc):
+def _settle(t, p, v, hint, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
+            alloc):
     """
     Record label ``(p, v)`` of ``layer`` in thread ``t``'s ring and in its stripe's stream.
 
     The stream gets a marker word first when ``layer`` is new to it, and a new
-    chunk of the arena when its last one is full.  (No helper calls here: an
-    array passed to a call in this loop costs atomic reference counting.)
+    chunk of the arena when its last one is full.  The label's word holds
+    ``p | hint``: its successor hint, shifted above the cell index (see
+    :func:`bi_assemble`).  (No helper calls here: an array passed to a call
+    in this loop costs atomic reference counting.)
     """
-    code = info[p, I_CODE]
+    code = info[p, I_CODE] & CODE_MASK
     rk, b = code & 3, code >> 2
     pos = rpos[rk]
     k = pos & (ring_cell.shape[2] - 1)
@@ -693,7 +700,7 @@ def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, b
             arena[last, fill, 0] = -1
             arena[last, fill, 1] = layer
         else:
-            arena[last, fill, 0] = p
+            arena[last, fill, 0] = p | hint
             arena[last, fill, 1] = v
         fill += 1
     bstate[b, B_FILL] = fill
@@ -703,16 +710,16 @@ def _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, b
 @numba.njit(cache=True, nogil=True)
 def bi_seed(goals, info, ring_cell, ring_f2, rtail, ring_end, status, arena, chunk_next,
             bstate, alloc):
-    """Settle the goals' labels (f1 = 0, f2 = their cost) as layer 0, each by its owner."""
+    """Settle the goals' labels (f1 = 0, f2 = their cost, no successor) as layer 0."""
     nthr = status.shape[0]
     rpos = np.empty(3, dtype=np.int64)
     for t in range(nthr):
         rpos[:] = rtail[t]
         for g in goals:
-            if (info[g, I_CODE] >> 2) % nthr == t:
+            if ((info[g, I_CODE] & CODE_MASK) >> 2) % nthr == t:
                 v = info[g, I_COST]
-                _settle(t, g, v, 0, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
-                        alloc)
+                _settle(t, g, v, 0, 0, info, ring_cell, ring_f2, rpos, arena, chunk_next,
+                        bstate, alloc)
                 status[t, S_COUNT] += 1
                 status[t, S_MAXF2] = max(status[t, S_MAXF2], v)
         rtail[t] = rpos
@@ -786,18 +793,23 @@ def bi_plan(ctrl, qstep, layer_f1, layer_n, status, rtail, ring_end, ring_cap, n
 
 
 @numba.njit(cache=True, nogil=True)
-def bi_layers(t, info, offs, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status, ring_cell,
-              ring_f2, rtail, ring_end, ncells, nrecv, touched, arena, chunk_next, bstate,
-              alloc, headroom):
+def bi_layers(t, info, offs, obits, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status,
+              ring_cell, ring_f2, rtail, ring_end, ncells, nrecv, touched, arena, hshift,
+              chunk_next, bstate, alloc, headroom):
     """
     Settle two-objective layers as thread ``t`` of ``status.shape[0]`` until they all stop.
 
     ``offs[kind, q, :nmoves[kind, q]]`` are the offsets of the moves of step
     ``qstep[q]`` that a label of ring ``kind`` makes into the thread's cells:
     kinds 0-2 are its own rings (inner, first and last rows), 3 the last-row
-    ring of the thread above, 4 the first-row ring of the thread below.
-    Returns when ``ctrl[C_STOP]`` is no longer RUNNING (set by bi_plan) or the
-    driver sets the abort flag.
+    ring of the thread above, 4 the first-row ring of the thread below;
+    ``obits`` the bit of the move back (from the receiving cell to the
+    source, :mod:`~cellmap_planner.engine.successors`), shifted by
+    CODE_BITS.  A cell's label of a layer has as successors the sources
+    whose candidate is its f2: the top bits of ``info[p, I_CODE]`` gather
+    their moves in pass 1 (reset when f2 drops, added to on a tie), and
+    the label's stream word takes them shifted by ``hshift``.  Returns when ``ctrl[C_STOP]`` is no
+    longer RUNNING (set by bi_plan) or the driver sets the abort flag.
     """
     nthr, nq = status.shape[0], qstep.shape[0]
     rmask = ring_cell.shape[2] - 1
@@ -827,8 +839,15 @@ def bi_layers(t, info, offs, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status
                     for j in range(nm):
                         p = c + offs[kind, q, j]
                         nv = v + info[p, I_COST]
-                        if nv < info[p, I_G2]:
+                        g2 = info[p, I_G2]
+                        if nv <= g2:
+                            if nv == g2:
+                                # A tie: one more successor if p settles in this layer (an
+                                # older f2 leaves bits that a lower f2 resets before p settles).
+                                info[p, I_CODE] |= obits[kind, q, j]
+                                continue
                             info[p, I_G2] = nv
+                            info[p, I_CODE] = (info[p, I_CODE] & CODE_MASK) | obits[kind, q, j]
                             if info[p, I_STAMP] != lid:
                                 info[p, I_STAMP] = lid
                                 touched[t, nt] = p
@@ -839,8 +858,9 @@ def bi_layers(t, info, offs, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status
         for j in range(nt):
             p = touched[t, j]
             v = info[p, I_G2]
-            _settle(t, p, v, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next, bstate,
-                    alloc)
+            hint = ((info[p, I_CODE] >> CODE_BITS) & 255) << hshift
+            _settle(t, p, v, hint, layer, info, ring_cell, ring_f2, rpos, arena, chunk_next,
+                    bstate, alloc)
             top = max(top, v)
         rtail[t] = rpos
         ring_end[t, :, layer] = rpos
@@ -864,12 +884,14 @@ def bi_layers(t, info, offs, nmoves, qstep, ctrl, bar, layer_f1, layer_n, status
 
 
 @numba.njit(cache=True, nogil=True)
-def bi_assemble(arena, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, base, offsets,
-                columns, fill, chunks):
+def bi_assemble(arena, hshift, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, base,
+                offsets, columns, succ, fill, chunks):
     """
     Write the labels of one stripe's stream (flat cells ``f0:f_end``) into the CSR database.
 
-    Its labels take ``columns[:, base:]``; sets ``offsets[f0:f_end]``.  A
+    Its labels take ``columns[:, base:]`` and their successor hints
+    ``succ[base:]`` (the bits of a label word from ``hshift`` up, its cell
+    below them); sets ``offsets[f0:f_end]``.  A
     cell's labels come in the order they were settled (f1 increasing), so
     each cell ends sorted.  Writes the stream's chunks to ``chunks`` and
     returns their number (the driver gives their memory back).
@@ -877,6 +899,7 @@ def bi_assemble(arena, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, ba
     k = arena.shape[1]
     ncell = f_end - f0
     fill[:ncell] = 0
+    cmask = (1 << hshift) - 1
     nch = 0
     ch = brow[B_FIRST]
     while ch >= 0:
@@ -884,7 +907,7 @@ def bi_assemble(arena, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, ba
         for i in range(end):
             a = arena[ch, i, 0]
             if a >= 0:
-                fill[flat_of_padded[a] - f0] += 1
+                fill[flat_of_padded[a & cmask] - f0] += 1
         chunks[nch] = ch
         nch += 1
         ch = chunk_next[ch]
@@ -903,11 +926,12 @@ def bi_assemble(arena, chunk_next, brow, layer_f1, flat_of_padded, f0, f_end, ba
             if a < 0:
                 f1 = layer_f1[arena[ch, i, 1]]
             else:
-                c = flat_of_padded[a] - f0
+                c = flat_of_padded[a & cmask] - f0
                 p = fill[c]
                 fill[c] = p + 1
                 columns[0, p] = f1
                 columns[1, p] = arena[ch, i, 1]
+                succ[p] = a >> hshift
     return nch
 
 
@@ -954,10 +978,10 @@ Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
 
 
 @numba.njit(cache=True, nogil=True)
-def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
-            flat_of_padded, root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1,
-            run_end, r_head, r_tail, stamp, node_at, cursor, node_id, node_cell, node_chain,
-            edge_start, edge_dst, root_local, tcost, covered):
+def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_padded,
+            root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1, run_end, r_head,
+            r_tail, stamp, node_at, node_id, node_cell, node_chain, edge_start, edge_dst,
+            root_local, tcost, covered):
     """
     Walk the DAG of optimal labels from the roots in one pass, numbering nodes as they come.
 
@@ -971,11 +995,10 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
     same cell and f1 (three or more objectives only: two objectives have one
     label per cell and f1).  Node ``i`` (label ``node_id[i]``) has the edges
     ``edge_start[i]:edge_start[i + 1]`` (in motion order) to the nodes
-    ``edge_dst``; ``covered[p]`` is set on the cell of every node.  With two
-    objectives the nodes of a cell come in decreasing f1, so the successor
-    through move ``d`` of the next node of cell ``p`` is never above
-    ``cursor[p, d]``, where the search for the previous one stopped: a merge
-    that steps down from there (set up when ``p`` gets its first node).  Returns
+    ``edge_dst``; ``covered[p]`` is set on the cell of every node.  The
+    moves of a node's edges are the bits of its label's successor hint
+    ``succ`` (:mod:`~cellmap_planner.engine.successors`): only those
+    neighbours are searched, and each search finds its label.  Returns
     GROW_RING or GROW_OUT (state kept, nothing done) when a buffer may be
     too small for the next layer, DONE at the end.
     """
@@ -1043,7 +1066,6 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
                     nd = nn
                     if not two:
                         node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
-                    fresh = stamp[p] < 0
                     stamp[p] = f1
                     node_at[p] = nn
                     node_id[nn] = lab
@@ -1051,34 +1073,16 @@ def dag_run(st, offsets, columns, free, is_goal, cost, offset, step, qof, qstep,
                     edge_start[nn] = ne
                     covered[p] = True
                     nn += 1
-                    live = not is_goal[p]
-                    for a in range(ncost):
-                        tcost[a] = columns[a + 1, lab] - cost[a, p]
-                        live = live and tcost[a] >= 0
-                    if live:
-                        for d in range(8):
+                    bits = succ[lab]
+                    if bits != 0:
+                        for a in range(ncost):
+                            tcost[a] = columns[a + 1, lab] - cost[a, p]
+                    for d in range(8):
+                        if (bits >> d) & 1:
                             to = p + offset[d]
-                            t1 = f1 - step[d]
-                            if not free[to] or t1 < 0:
-                                continue
                             fp = flat_of_padded[to]
-                            lo, hi = offsets[fp], offsets[fp + 1]
-                            if lo == hi:
-                                continue
-                            if two:
-                                # The nodes of one cell come in decreasing f1: the answer
-                                # for (p, d) only moves down the labels of ``to``.
-                                at = hi - 1 if fresh else cursor[p, d]
-                                while at >= lo and columns[0, at] > t1:
-                                    at -= 1
-                                cursor[p, d] = at
-                                if at < lo or columns[0, at] != t1 or columns[1, at] != tcost[0]:
-                                    continue
-                                found = at
-                            else:
-                                found = _find(columns, lo, hi, t1, tcost)
-                                if found < 0:
-                                    continue
+                            found = _find(columns, offsets[fp], offsets[fp + 1], f1 - step[d],
+                                          tcost)
                             q = qof[d]
                             k = q_tail[q] & mask
                             q_id[q, k] = found
@@ -1220,67 +1224,117 @@ def walk(edge_start, edge_dst, node_cell, starts):
     return cells, ends
 
 
+# Fibonacci hashing of label ids into the route walk's memo (2 ** 64 / golden ratio).
+_FIB = np.uint64(0x9E3779B97F4A7C15)
+
+
 @numba.njit(cache=True, nogil=True)
-def route_walk(offsets, columns, free, is_goal, cost, offset, step, flat_of_padded, root_ids,
-               root_cells, cap, memo_lab, memo_pos, memo_route):
+def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_width,
+               flat_of_padded, root_ids, root_cells, cap, hkey, hpos, hroute, hbits):
     """
-    Walk one route from each root label along its first successor, without the DAG.
+    Walk one route from each root label along its first successor hint, without the DAG.
 
     The same route as the first edges of the DAG: from label ``(f1, *c)`` on
-    padded cell ``p``, the first move ``d`` (motion order) whose cell stores
-    ``(f1 - step[d], *(c - cost[:, p]))``, down to a goal.  Returns
-    ``(cells, ends)`` as :func:`walk` does.  ``cap`` must hold every route
-    (a route of length f1 has at most ``f1 // min(step) + 1`` cells); the
-    ends of routes that would not fit stay -1.  The walk from a label is
-    always the same, so routes that meet share their rest: ``memo_lab[p]``
-    (-1 at first) is the last label walked on padded cell ``p``, at
-    position ``memo_pos[p]`` of route ``memo_route[p]``, whose rest a later
-    route reaching that label copies instead of searching again.
+    padded cell ``p``, the move ``d = first_move[succ[label]]`` (the lowest
+    bit of its hint: the first move in motion order to a successor) and the
+    label ``(f1 - step[d], *(c - cost[:, p]))`` of that neighbour, down to a
+    goal label (hint 0).  Returns ``(cells, ends)``: ``cells[:ends[-1]]``
+    are the ``(row, col)`` of the routes one after the other, route ``r``
+    ending at ``ends[r]``.  ``cap`` must hold every route (a route of length
+    f1 has at most ``f1 // min(step) + 1`` cells); the ends of routes that
+    would not fit stay -1.  The walk from a label is always the same, so
+    routes that meet share their rest: a hash table of ``2 ** hbits`` slots
+    (``hkey`` zero, label + 1 once used; at least twice ``cap``) maps each
+    walked label to its position ``hpos`` in route ``hroute``, whose rest a
+    later route reaching that label copies instead of walking again.
     """
     ncost = cost.shape[0]
     tcost = np.empty(ncost, dtype=np.int64)
-    cells = np.empty(cap, dtype=np.int64)
+    cells = np.empty((cap, 2), dtype=np.int64)
     ends = np.full(root_ids.shape[0], -1, dtype=np.int64)
+    hmask = hkey.shape[0] - 1
+    shift = np.uint64(64 - hbits)
     k = 0
     for r in range(root_ids.shape[0]):
         lab, p = root_ids[r], root_cells[r]
         while True:
-            if memo_lab[p] == lab:
-                a, b = memo_pos[p], ends[memo_route[p]]
+            h = np.int64((np.uint64(lab) * _FIB) >> shift)
+            while hkey[h] != 0 and hkey[h] != lab + 1:
+                h = (h + 1) & hmask
+            if hkey[h] != 0:
+                a, b = hpos[h], ends[hroute[h]]
                 if k + b - a > cap:
                     return cells, ends
                 for i in range(a, b):
-                    cells[k] = cells[i]
+                    cells[k, 0] = cells[i, 0]
+                    cells[k, 1] = cells[i, 1]
                     k += 1
                 break
             if k >= cap:
                 return cells, ends
-            memo_lab[p] = lab
-            memo_pos[p] = k
-            memo_route[p] = r
-            cells[k] = p
+            hkey[h] = lab + 1
+            hpos[h] = k
+            hroute[h] = r
+            cells[k, 0] = p // padded_width - 1
+            cells[k, 1] = p % padded_width - 1
             k += 1
-            if is_goal[p]:
+            bits = succ[lab]
+            if bits == 0:
                 break
-            f1 = columns[0, lab]
-            live = True
+            d = first_move[bits]
             for a in range(ncost):
                 tcost[a] = columns[a + 1, lab] - cost[a, p]
-                live = live and tcost[a] >= 0
-            nxt = -1
-            if live:
-                for d in range(8):
-                    to = p + offset[d]
-                    t1 = f1 - step[d]
-                    if not free[to] or t1 < 0:
-                        continue
-                    fp = flat_of_padded[to]
-                    nxt = _find(columns, offsets[fp], offsets[fp + 1], t1, tcost)
-                    if nxt >= 0:
-                        p = to
-                        break
-            if nxt < 0:
-                break
-            lab = nxt
+            p = p + offset[d]
+            fp = flat_of_padded[p]
+            lab = _find(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d], tcost)
         ends[r] = k
     return cells, ends
+
+
+@numba.njit(cache=True, nogil=True)
+def successor_bits(offsets, columns, free, is_goal, cost, offset, step, flat_of_padded, cells,
+                   out):
+    """
+    Set ``out`` to the successor hints of the labels of the padded ``cells``.
+
+    The hint of a label ``(n, v)`` has bit ``d`` when ``n`` is no goal and
+    the free neighbour ``m = n + offset[d]`` stores ``v - (step[d],
+    cost[:, n])`` (see :mod:`~cellmap_planner.engine.successors`).  The
+    targets of a cell's labels through one move are in the lexicographic
+    order of the labels, as are the labels of ``m``: one merge per move.
+    """
+    nobj = columns.shape[0]
+    for ci in range(cells.shape[0]):
+        p = cells[ci]
+        f = flat_of_padded[p]
+        a, b = offsets[f], offsets[f + 1]
+        for i in range(a, b):
+            out[i] = 0
+        if is_goal[p] or a == b:
+            continue
+        for d in range(8):
+            to = p + offset[d]
+            if not free[to]:
+                continue
+            fq = flat_of_padded[to]
+            j, hi = offsets[fq], offsets[fq + 1]
+            bit = np.uint8(1 << d)
+            s = step[d]
+            for i in range(a, b):
+                # Advance j to the first label of m not below the target, then compare.
+                order = -1
+                while j < hi:
+                    order = 0
+                    for k in range(nobj):
+                        x = columns[k, j]
+                        y = columns[k, i] - (s if k == 0 else cost[k - 1, p])
+                        if x != y:
+                            order = -1 if x < y else 1
+                            break
+                    if order >= 0:
+                        break
+                    j += 1
+                if j == hi:
+                    break
+                if order == 0:
+                    out[i] |= bit

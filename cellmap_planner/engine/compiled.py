@@ -18,6 +18,7 @@ import numpy as np
 from .common import (Answer, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
                      working_dtype)
 from .interface import Engine
+from .successors import FIRST_MOVE
 from ..conventions import motion_steps
 from ..graph import GridGraph
 from ..grid import validate_problem
@@ -47,10 +48,12 @@ class CompiledEngine(Engine):
     name = 'numba'
 
     def build(self, graph, watch, threads=1):
-        # Two objectives build on up to ``threads`` threads, more objectives on one.
+        # Two objectives build on up to ``threads`` threads (their hints come with the
+        # labels), more objectives on one (hints computed after).
         if graph.cost.shape[0] == 1:
             return _build_bi(graph, watch, threads)
-        return _build_multi(graph, watch)
+        offsets, columns = _build_multi(graph, watch)
+        return offsets, columns, self.successors(offsets, columns, graph)
 
     def reachable(self, graph):
         seen = np.zeros(graph.size, dtype=bool)
@@ -59,13 +62,16 @@ class CompiledEngine(Engine):
                  stack)
         return seen
 
-    def explore(self, offsets, columns, graph, root_ids, root_cells):
-        return explore(offsets, columns, graph, root_ids, root_cells)
+    def successors(self, offsets, columns, graph, cells=None, out=None):
+        return successors(offsets, columns, graph, cells, out)
 
-    def answer(self, offsets, columns, graph, root_ids, root_cells, *, counts=False,
-               route_roots=None, coverage=False):
-        return answer(self, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
-                      coverage)
+    def explore(self, offsets, columns, successors, graph, root_ids, root_cells):
+        return explore(offsets, columns, successors, graph, root_ids, root_cells)
+
+    def answer(self, offsets, columns, successors, graph, root_ids, root_cells, *,
+               counts=False, route_roots=None, coverage=False):
+        return answer(self, offsets, columns, successors, graph, root_ids, root_cells, counts,
+                      route_roots, coverage)
 
     def count(self, dag, graph, nodes):
         return count_paths(dag, graph, nodes)
@@ -238,6 +244,8 @@ _STRIPE_CELLS = 4096
 _THREADED_CELLS = 1 << 14
 # Words (label or layer marker) per chunk of a stripe's stream: 32 KB of int32 pairs.
 _CHUNK_WORDS = 1 << 12
+# Bit of a stream word where a label's successor hint starts, in int32 and int64 words.
+_HINT_SHIFT32, _HINT_SHIFT64 = 23, 40
 # First capacities of the rings (entries per thread and kind) and of the layer table.
 _RING_ENTRIES = 1 << 12
 _LAYERS = 1 << 12
@@ -353,22 +361,28 @@ def _arena_chunks(watch, receiving, streams, word_bytes):
 
 def _move_tables(graph, qstep):
     """
-    Return ``(offs, nmoves)``: per ring kind and step length, the offsets of its moves.
+    Return ``(offs, obits, nmoves)``: per ring kind and step length, the offsets of its moves.
 
     Kinds (see ``bi_layers``): own inner rows (every move), own first rows
     (not up), own last rows (not down), the last rows of the thread above
-    (down only), the first rows of the thread below (up only).
+    (down only), the first rows of the thread below (up only).  ``obits``
+    is the successor-hint bit of each move's opposite: the move from the
+    receiving cell back to the label that made it.
     """
-    d_row, _, step = motion_steps(graph.straight, graph.diagonal)
+    d_row, d_col, step = motion_steps(graph.straight, graph.diagonal)
     keep = (d_row == d_row, d_row >= 0, d_row <= 0, d_row == 1, d_row == -1)
+    back = np.array([np.flatnonzero((d_row == -r) & (d_col == -c))[0]
+                     for r, c in zip(d_row, d_col)])
     offs = np.zeros((5, len(qstep), 8), dtype=np.int64)
+    obits = np.zeros((5, len(qstep), 8), dtype=np.uint8)
     nmoves = np.zeros((5, len(qstep)), dtype=np.int64)
     for kind, mask in enumerate(keep):
         for q, s in enumerate(qstep):
-            moves = graph.offset[mask & (step == s)]
-            offs[kind, q, :len(moves)] = moves
+            moves = np.flatnonzero(mask & (step == s))
+            offs[kind, q, :len(moves)] = graph.offset[moves]
+            obits[kind, q, :len(moves)] = 1 << back[moves]
             nmoves[kind, q] = len(moves)
-    return offs, nmoves
+    return offs, obits, nmoves
 
 
 def _run_threads(kernel, threads, args_of, bar):
@@ -449,7 +463,12 @@ def _build_bi(graph, watch, threads=1):
     np.add.at(ncells, ((codes >> 2) % nthr, codes & 3), recv_rows)
     nrecv = int(recv_rows.sum())
     touched = max(1, int(ncells.sum(axis=1).max()))
+    # A label's stream word holds its padded cell and, above _HINT_SHIFT32 bits (int32
+    # words) or _HINT_SHIFT64 (int64), its successor hint: larger maps take int64 words.
     wt = np.promote_types(ct, vt)
+    if wt == np.int32 and graph.size >= 1 << _HINT_SHIFT32:
+        wt = np.dtype(np.int64)
+    hshift = _HINT_SHIFT32 if wt == np.int32 else _HINT_SHIFT64
     word = 2 * wt.itemsize
     ci, vi = np.dtype(ct).itemsize, np.dtype(vt).itemsize
     ring_bytes = nthr * 3 * (ci + vi)
@@ -457,7 +476,7 @@ def _build_bi(graph, watch, threads=1):
     watch.hold('rings', ring_bytes * _RING_ENTRIES + (2 + 3 * nthr) * 8 * _LAYERS)
     watch.label_bytes = word
     # The assembly gives the arena's chunks back stripe by stripe as the columns fill.
-    watch.plan_end(max(word, 8), keep=('inputs', 'index', 'arena markers'))
+    watch.plan_end(max(word, 8) + 1, keep=('inputs', 'index', 'arena markers'))
     # Working arrays (s), released before the CSR is assembled.
     s = {'info': np.zeros((graph.size, 4), dtype=vt)}
     info = s['info']
@@ -467,7 +486,10 @@ def _build_bi(graph, watch, threads=1):
     info[graph.receives, _k.I_G2] = untouched
     info.reshape(h + 2, w + 2, 4)[1:-1, 1:-1, _k.I_CODE] = codes[:, None]
     qstep = np.unique(graph.step).astype(np.int64)
-    offs, nmoves = _move_tables(graph, qstep)
+    offs, obits, nmoves = _move_tables(graph, qstep)
+    # The hint bits go above the stripe code in the info rows (see _numba_kernels.CODE_BITS).
+    assert int(codes.max()) <= _k.CODE_MASK
+    obits = (obits.astype(np.int64) << _k.CODE_BITS).astype(vt)
     arena = _Arena(_arena_chunks(watch, nrecv, ns, word), wt)
     s.update({
         'ctrl': _line_aligned_zeros(16),
@@ -506,10 +528,10 @@ def _build_bi(graph, watch, threads=1):
         watch.held['arena markers'] = max(0, used) * word
 
     def args_of(t):
-        return (t, s['info'], offs, nmoves, qstep, ctrl, s['bar'], s['layer_f1'], s['layer_n'],
-                s['status'], s['ring_cell'], s['ring_f2'], s['rtail'], s['ring_end'], ncells,
-                nrecv, s['touched'], arena.words, s['chunk_next'], s['bstate'], s['alloc'],
-                headroom)
+        return (t, s['info'], offs, obits, nmoves, qstep, ctrl, s['bar'], s['layer_f1'],
+                s['layer_n'], s['status'], s['ring_cell'], s['ring_f2'], s['rtail'],
+                s['ring_end'], ncells, nrecv, s['touched'], arena.words, hshift,
+                s['chunk_next'], s['bstate'], s['alloc'], headroom)
 
     def run(pause):
         # The planned layer runs unless planning said DONE or asked for a larger buffer.
@@ -555,10 +577,11 @@ def _build_bi(graph, watch, threads=1):
         watch.reached = None
         info = None
         s.clear()
-        # Each thread holds one stripe in both forms.
+        # Each thread holds one stripe in both forms; each label also gets its hint (a byte).
         col = 2 * np.dtype(dtype).itemsize
-        watch.end(max(word, col), stripes.threads * int(kept[1][:, _k.B_COUNT].max()) * col)
-        return _assemble(stripes, graph, arena, *kept, n, dtype)
+        watch.end(max(word, col) + 1,
+                  stripes.threads * int(kept[1][:, _k.B_COUNT].max()) * col)
+        return _assemble(stripes, graph, arena, hshift, *kept, n, dtype)
     finally:
         watch.reached = None
         arena.close()
@@ -575,12 +598,13 @@ def _regrown_ring(ring, rtail, new_cap):
     return grown
 
 
-def _assemble(stripes, graph, arena, chunk_next, bstate, layer_f1, used, n, dtype):
-    """Move the stripes' streams into the CSR database, on the build's threads."""
+def _assemble(stripes, graph, arena, hshift, chunk_next, bstate, layer_f1, used, n, dtype):
+    """Move the stripes' streams into the CSR database (and hints), on the build's threads."""
     h, w = stripes.height, stripes.width
     offsets = np.empty(h * w + 1, dtype=np.int64)
     offsets[-1] = n
     columns = np.empty((2, n), dtype=dtype)
+    succ = np.empty(n, dtype=np.uint8)
     base = np.concatenate([[0], np.cumsum(bstate[:, _k.B_COUNT])])
     widest = max(np.diff(stripes.bounds(i))[0] for i in range(stripes.count)) * w
 
@@ -589,13 +613,13 @@ def _assemble(stripes, graph, arena, chunk_next, bstate, layer_f1, used, n, dtyp
         chunks = np.empty(max(1, used), dtype=np.int64)
         for stripe in range(t, stripes.count, stripes.threads):
             r0, r1 = stripes.bounds(stripe)
-            nch = _k.bi_assemble(arena.words, chunk_next, bstate[stripe], layer_f1,
+            nch = _k.bi_assemble(arena.words, hshift, chunk_next, bstate[stripe], layer_f1,
                                  graph.flat_of_padded, r0 * w, r1 * w, base[stripe], offsets,
-                                 columns, fill, chunks)
+                                 columns, succ, fill, chunks)
             arena.release(chunks[:nch])
 
     _run_threads(assemble, stripes.threads, lambda t: (t,), np.zeros(24, dtype=np.int64))
-    return offsets, columns
+    return offsets, columns, succ
 
 
 # First capacities of a multi-objective build: labels of its working store of recent layers,
@@ -696,7 +720,7 @@ def _build_multi(graph, watch):
     return buffers.to_csr(graph, st)
 
 
-def _walk(offsets, columns, graph, root_ids, root_cells):
+def _walk(offsets, columns, successors, graph, root_ids, root_cells):
     """
     Return ``(dag, covered)``: the DAG below the roots in the walk's own order, and its cells.
 
@@ -722,19 +746,17 @@ def _walk(offsets, columns, graph, root_ids, root_cells):
     edge_start = np.empty(nodes + 1, dtype=it)
     edge_dst = np.empty(2 * nodes, dtype=it)
     root_local = np.empty(len(rid), dtype=np.int64)
-    # Per padded cell: the f1 of its last node (-1: none yet), that node, and (two
-    # objectives) where the last search through each move stopped.
+    # Per padded cell: the f1 of its last node (-1: none yet) and that node.
     stamp = np.full(graph.size, -1, dtype=columns.dtype)
     node_at = np.empty(graph.size, dtype=it)
-    cursor = np.empty((graph.size if columns.shape[0] == 2 else 1, 8), dtype=it)
     covered = np.zeros(graph.size, dtype=bool)
     tcost = np.empty(graph.cost.shape[0], dtype=np.int64)
     st = np.zeros(6, dtype=np.int64)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     while True:
-        code = _k.dag_run(st, offsets, columns, graph.free, graph.is_goal, graph.cost, offset,
-                          step, queues.qof, queues.qstep, graph.flat_of_padded, rid, rcell,
-                          *queues.kernel_args(), stamp, node_at, cursor, node_id, node_cell,
+        code = _k.dag_run(st, offsets, columns, successors, graph.cost, offset, step,
+                          queues.qof, queues.qstep, graph.flat_of_padded, rid, rcell,
+                          *queues.kernel_args(), stamp, node_at, node_id, node_cell,
                           node_chain, edge_start, edge_dst, root_local, tcost, covered)
         if code == _k.GROW_RING:
             queues.grow(st[_k.Q_NEED_RING])
@@ -755,9 +777,9 @@ def _walk(offsets, columns, graph, root_ids, root_cells):
     return dag, covered
 
 
-def explore(offsets, columns, graph, root_ids, root_cells):
+def explore(offsets, columns, successors, graph, root_ids, root_cells):
     """Return the :class:`~.common.Dag` of optimal labels below the roots (compiled walk)."""
-    dag, _ = _walk(offsets, columns, graph, root_ids, root_cells)
+    dag, _ = _walk(offsets, columns, successors, graph, root_ids, root_cells)
     return canonical(dag, columns)
 
 
@@ -778,15 +800,15 @@ def canonical(dag, columns):
                rank[dag.root_nodes])
 
 
-def answer(engine, offsets, columns, graph, root_ids, root_cells, counts, route_roots,
-           coverage):
+def answer(engine, offsets, columns, successors, graph, root_ids, root_cells, counts,
+           route_roots, coverage):
     """Answer what is asked of a query in one walk of the DAG (see Engine.answer)."""
     if not counts and not coverage:
         # Routes alone never need the DAG: follow the first successor from each root.
         lead = np.asarray(route_roots, dtype=np.int64)
-        return Answer(None, label_routes(offsets, columns, graph, root_ids[lead],
+        return Answer(None, label_routes(offsets, columns, successors, graph, root_ids[lead],
                                          root_cells[lead]), None)
-    dag, covered = _walk(offsets, columns, graph, root_ids, root_cells)
+    dag, covered = _walk(offsets, columns, successors, graph, root_ids, root_cells)
     got_counts = engine.count(dag, graph, dag.root_nodes) if counts else None
     got_routes = None
     if route_roots is not None:
@@ -830,29 +852,44 @@ def routes(dag, graph, nodes):
     return np.split(rc, ends[:-1])
 
 
-def label_routes(offsets, columns, graph, root_ids, root_cells):
+def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
     """Return the route along first successors from each root label, as (L, 2) cells."""
     root_ids = np.asarray(root_ids, dtype=np.int64)
     root_cells = np.asarray(root_cells, dtype=np.int64)
+    if len(root_ids) == 0:
+        return []
     # A route of length f1 makes at most f1 // (shortest step) moves: room enough in the
     # end, but start small (a route is far shorter than that bound on most maps).
     f1 = columns[0, root_ids].astype(np.int64)
     bound = int((f1 // int(graph.step.min()) + 1).sum())
-    cap = min(bound, 1 << 16)
+    cap = min(bound, 1 << 14)
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     while True:
-        memo_lab = np.full(graph.size, -1, dtype=np.int64)
-        memo_pos = np.empty(graph.size, dtype=np.int64)
-        memo_route = np.empty(graph.size, dtype=np.int64)
-        cells, ends = _k.route_walk(offsets, columns, graph.free, graph.is_goal, graph.cost,
-                                    offset, step, graph.flat_of_padded, root_ids, root_cells,
-                                    cap, memo_lab, memo_pos, memo_route)
-        if cap >= bound or len(ends) == 0 or ends[-1] >= 0:
+        # The memo: at least twice as many slots as labels walked (at most cap).
+        hbits = max(4, (2 * cap - 1).bit_length())
+        hkey = np.zeros(1 << hbits, dtype=np.int64)
+        hpos = np.empty(1 << hbits, dtype=np.int64)
+        hroute = np.empty(1 << hbits, dtype=np.int32)
+        cells, ends = _k.route_walk(offsets, columns, successors, graph.cost, offset, step,
+                                    FIRST_MOVE, graph.padded_width, graph.flat_of_padded,
+                                    root_ids, root_cells, cap, hkey, hpos, hroute, hbits)
+        if ends[-1] >= 0 or cap >= bound:
             break
         cap = min(bound, 4 * cap)
-    flat = graph.flat_of_padded[cells[:int(ends[-1]) if len(ends) else 0]]
-    rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
-    return np.split(rc, ends[:-1])
+    return np.split(cells[:int(ends[-1])], ends[:-1])
+
+
+def successors(offsets, columns, graph, cells=None, out=None):
+    """Return the successor hints of the labels of flat ``cells`` (see Engine.successors)."""
+    if out is None:
+        out = np.zeros(columns.shape[1], dtype=np.uint8)
+    if cells is None:
+        cells = np.arange(graph.height * graph.width)
+    padded = graph.to_padded(np.unique(np.asarray(cells, dtype=np.int64)))
+    _k.successor_bits(offsets, columns, graph.free, graph.is_goal, graph.cost,
+                      graph.offset.astype(np.int64), graph.step.astype(np.int64),
+                      graph.flat_of_padded, padded, out)
+    return out
 
 
 def warmup():
@@ -872,13 +909,14 @@ def warmup():
         for big in (1, 2 ** 33):
             graph = GridGraph(validate_problem(free, costs * big, [(0, 4)]))
             engine.reachable(graph)
-            offsets, columns = engine.build(graph, Watch(10 ** 6))
+            offsets, columns, succ = engine.build(graph, Watch(10 ** 6))
+            engine.successors(offsets, columns, graph, [0, 1])
             starts = np.array([3 * 5, 2 * 5])
             ids = np.concatenate([np.arange(offsets[s], offsets[s + 1]) for s in starts])
             cells = graph.to_padded(np.searchsorted(offsets, ids, side='right') - 1)
-            dag = engine.explore(offsets, columns, graph, ids, cells)
+            dag = engine.explore(offsets, columns, succ, graph, ids, cells)
             engine.count(dag, graph, dag.root_nodes)
             engine.routes(dag, graph, dag.root_nodes)
             for parts in ({'counts': True, 'coverage': True}, {'route_roots': [0]}):
-                engine.answer(offsets, columns, graph, ids, cells, **parts)
+                engine.answer(offsets, columns, succ, graph, ids, cells, **parts)
     return time.perf_counter() - t0

@@ -1,10 +1,11 @@
 """
 The interface both kernel families implement (numpy and numba).
 
-An engine builds the CSR label store of a graph and answers the four steps
-of a query on it: explore the DAG of optimal labels below some roots,
-count its paths, walk one route per root; :meth:`Engine.answer` does what a
-query asks of those in one go (an engine may fuse the steps).  Engines compute identical
+An engine builds the CSR label store of a graph with its successor hints
+(:mod:`.successors`) and answers the steps of a query on it: explore the
+DAG of optimal labels below some roots, count its paths, walk one route per
+root; :meth:`Engine.answer` does what a query asks of those in one go (an
+engine may fuse the steps).  Engines compute identical
 results (the tests compare them); the database facade validates, stores
 and delegates, and never asks which engine it holds.
 """
@@ -30,7 +31,7 @@ class Engine(abc.ABC):
     @abc.abstractmethod
     def build(self, graph, watch, threads=1):
         """
-        Build the database of ``graph`` by label setting; return ``(offsets, columns)``.
+        Build the database of ``graph`` by label setting; return ``(offsets, columns, succ)``.
 
         ``threads`` (a positive int) is how many threads the build may use;
         an engine may use fewer (the database is the same).
@@ -38,8 +39,9 @@ class Engine(abc.ABC):
         ``offsets`` (int64, H * W + 1) delimits the labels of each flat cell
         in ``columns`` (shape (1 + K, n), int32 or int64 by
         :func:`~cellmap_planner.engine.common.storage_dtype`), where they are
-        sorted lexicographically.  ``watch.check(labels)`` is called between
-        slices of the work.
+        sorted lexicographically; ``succ`` (uint8, n) holds their successor
+        hints (:mod:`~cellmap_planner.engine.successors`).
+        ``watch.check(labels)`` is called between slices of the work.
         """
 
     def reachable(self, graph):
@@ -47,11 +49,24 @@ class Engine(abc.ABC):
         return reachable(graph)
 
     @abc.abstractmethod
-    def explore(self, offsets, columns, graph, root_ids, root_cells):
+    def successors(self, offsets, columns, graph, cells=None, out=None):
+        """
+        Return the successor hints of the labels of flat ``cells`` (default: all).
+
+        The one computation of the hints from the label sets
+        (:mod:`~cellmap_planner.engine.successors` states the contract):
+        writes them into ``out`` (uint8, n; other labels left as they are,
+        a new zeroed array by default) and returns it.  Every engine gives
+        the same hints.
+        """
+
+    @abc.abstractmethod
+    def explore(self, offsets, columns, successors, graph, root_ids, root_cells):
         """
         Return the :class:`~cellmap_planner.engine.common.Dag` below the root labels.
 
-        ``root_ids`` are label ids (columns), ``root_cells`` their padded cells.
+        ``root_ids`` are label ids (columns), ``root_cells`` their padded
+        cells; ``successors`` the hints of every label.
         """
 
     @abc.abstractmethod
@@ -62,8 +77,8 @@ class Engine(abc.ABC):
     def routes(self, dag, graph, nodes):
         """Return, from each of ``nodes``, the route along first edges: (L, 2) int64 cells."""
 
-    def answer(self, offsets, columns, graph, root_ids, root_cells, *, counts=False,
-               route_roots=None, coverage=False):
+    def answer(self, offsets, columns, successors, graph, root_ids, root_cells, *,
+               counts=False, route_roots=None, coverage=False):
         """
         Return the :class:`~cellmap_planner.engine.common.Answer` of a query below the roots.
 
@@ -72,7 +87,7 @@ class Engine(abc.ABC):
         cells of the DAG.  This default explores, counts and walks with the
         other methods; engines may override it with a faster pass.
         """
-        dag = self.explore(offsets, columns, graph, root_ids, root_cells)
+        dag = self.explore(offsets, columns, successors, graph, root_ids, root_cells)
         got_counts = self.count(dag, graph, dag.root_nodes) if counts else None
         got_routes = None
         if route_roots is not None:

@@ -47,7 +47,7 @@ class _Settled:
         # the labels were settled (all over the columns), while the batches live; it
         # holds the labels per cell and the next place of each (int64).
         watch.label_bytes = label_bytes
-        watch.plan_end(label_bytes + num_objectives * 4, graph.size * (4 + 8))
+        watch.plan_end(label_bytes + num_objectives * 4 + 1, graph.size * (4 + 8))
 
     def add(self, f1, cells, costs, distinct=False):
         """
@@ -73,7 +73,8 @@ class _Settled:
         """
         g = self.graph
         dtype = storage_dtype(self.top)
-        watch.end(self.label_bytes + self.num_objectives * np.dtype(dtype).itemsize,
+        # Each label also has its successor hint (one byte).
+        watch.end(self.label_bytes + self.num_objectives * np.dtype(dtype).itemsize + 1,
                   self.graph.size * (4 + 8))
         watch.check(self.count)
         flat_counts = self.per_cell[g.flat_of_padded >= 0]

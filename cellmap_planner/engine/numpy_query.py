@@ -2,18 +2,21 @@
 The numpy engine: its build (:mod:`.label_setting`) and its queries, vectorised.
 
 A query explores the DAG of optimal labels breadth first, one numpy batch
-per frontier; counts the paths exactly in vectorised multi-digit integers,
-band by band (labels whose ``f1 // min_step`` agree never depend on each
-other); and walks one route per root along first edges, all routes at once.
+per frontier, along the successor hints; counts the paths exactly in
+vectorised multi-digit integers, band by band (labels whose
+``f1 // min_step`` agree never depend on each other); and walks one route
+per root along first edges, all routes at once (without the DAG when only
+routes are asked: along the hints' lowest bits).
 """
 
 import numpy as np
 
 from . import label_setting
-from .common import count_bits, Dag, lex_less
+from .common import Answer, count_bits, Dag
 from .interface import Engine
+from .successors import find_labels, FIRST_MOVE, successor_masks
 
-__all__ = ['NumpyEngine', 'count_paths', 'explore', 'find_labels', 'walk']
+__all__ = ['NumpyEngine', 'count_paths', 'explore', 'find_labels', 'label_routes', 'walk']
 
 
 class NumpyEngine(Engine):
@@ -22,10 +25,24 @@ class NumpyEngine(Engine):
     name = 'numpy'
 
     def build(self, graph, watch, threads=1):
-        return label_setting.build(graph, watch)
+        offsets, columns = label_setting.build(graph, watch)
+        return offsets, columns, successor_masks(offsets, columns, graph)
 
-    def explore(self, offsets, columns, graph, root_ids, root_cells):
-        return explore(offsets, columns, graph, root_ids, root_cells)
+    def successors(self, offsets, columns, graph, cells=None, out=None):
+        return successor_masks(offsets, columns, graph, cells, out)
+
+    def explore(self, offsets, columns, successors, graph, root_ids, root_cells):
+        return explore(offsets, columns, successors, graph, root_ids, root_cells)
+
+    def answer(self, offsets, columns, successors, graph, root_ids, root_cells, *,
+               counts=False, route_roots=None, coverage=False):
+        if counts or coverage or route_roots is None:
+            return super().answer(offsets, columns, successors, graph, root_ids, root_cells,
+                                  counts=counts, route_roots=route_roots, coverage=coverage)
+        lead = np.asarray(route_roots, dtype=np.int64)
+        return Answer(None, label_routes(offsets, columns, successors, graph,
+                                         np.asarray(root_ids)[lead],
+                                         np.asarray(root_cells)[lead]), None)
 
     def count(self, dag, graph, nodes):
         return count_paths(dag, graph, nodes)
@@ -34,7 +51,7 @@ class NumpyEngine(Engine):
         return walk(dag, graph, nodes)
 
 
-def explore(offsets, columns, graph, root_ids, root_cells):
+def explore(offsets, columns, successors, graph, root_ids, root_cells):
     """Return the :class:`~.common.Dag` of optimal labels below the roots (breadth first)."""
     g = graph
     visited = np.zeros(columns.shape[1], dtype=bool)
@@ -44,7 +61,8 @@ def explore(offsets, columns, graph, root_ids, root_cells):
     e_src, e_dst, e_move = [], [], []
     f_ids, f_cells = node_ids[0], node_cells[0]
     while len(f_ids):
-        src, move, dst, dst_cells = _successors(offsets, columns, g, f_ids, f_cells)
+        src, move, dst, dst_cells = _successors(offsets, columns, successors, g, f_ids,
+                                                f_cells)
         e_src.append(src)
         e_dst.append(dst)
         e_move.append(move)
@@ -75,51 +93,49 @@ def explore(offsets, columns, graph, root_ids, root_cells):
                dst[edges].astype(np.int64), node_of(root_ids))
 
 
-def _successors(offsets, columns, g, ids, cells_p):
+def _successors(offsets, columns, successors, g, ids, cells_p):
     """Return ``(src, move, dst, dst_cells)`` for every DAG edge out of the labels ``ids``."""
-    keep = ~g.is_goal[cells_p]
-    ids, cells_p = ids[keep], cells_p[keep]
+    bits = successors[ids]
+    qi, move = np.nonzero((bits[:, None] >> np.arange(8, dtype=np.uint8)) & 1)
+    ids, cells_p = ids[qi], cells_p[qi]
     vals = columns[:, ids].astype(np.int64)
-    rest = vals[1:] - g.cost[:, cells_p]
-    nb = cells_p[:, None] + g.offset
-    f1 = vals[0][:, None] - g.step
-    ok = g.free[nb] & (f1 >= 0) & (rest >= 0).all(axis=0)[:, None]
-    qi, move = np.nonzero(ok)
-    to = nb[qi, move]
-    found = find_labels(offsets, columns, g.to_flat(to), f1[qi, move], rest[:, qi])
-    hit = found >= 0
-    return ids[qi[hit]], move[hit], found[hit], to[hit]
+    to = cells_p + g.offset[move]
+    found = find_labels(offsets, columns, g.to_flat(to), vals[0] - g.step[move],
+                        vals[1:] - g.cost[:, cells_p])
+    return ids, move, found, to
 
 
-def find_labels(offsets, columns, cells, f1, rest):
+def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
     """
-    Return the index of label ``(f1, *rest)`` in each flat cell, or -1 where it is absent.
+    Return the route from each root label along its hints' lowest bits, as (L, 2) cells.
 
-    The numpy twin of the compiled ``_find``: a binary search in the
-    lexicographically sorted labels of each cell, all searches at once.
+    The same routes as the first edges of the DAG (see :func:`walk`), all
+    walked at once, one numpy batch per move.
     """
-    last = columns.shape[1] - 1
-    lo = offsets[cells]
-    end = offsets[cells + 1]
-    hi = end.copy()
-    target = np.vstack([f1[None, :], rest])
-    general = columns.shape[0] > 2
+    g = graph
+    lab = np.asarray(root_ids, dtype=np.int64).copy()
+    cell = np.asarray(root_cells, dtype=np.int64).copy()
+    steps, alive = [cell.copy()], np.ones(len(lab), dtype=bool)
     while True:
-        active = lo < hi
-        if not active.any():
+        move = FIRST_MOVE[successors[lab]]
+        alive &= move < 8
+        if not alive.any():
             break
-        mid = (lo + hi) >> 1
-        at = np.minimum(mid, last)
-        if general:
-            less = lex_less(columns[:, at], target)
-        else:
-            # Two objectives: f1 is unique among the labels of a cell.
-            less = columns[0, at] < f1
-        lo = np.where(active & less, mid + 1, lo)
-        hi = np.where(active & ~less, mid, hi)
-    at = np.minimum(lo, last)
-    match = (lo < end) & (columns[:, at] == target).all(axis=0)
-    return np.where(match, lo, -1)
+        at = np.flatnonzero(alive)
+        d = move[at]
+        to = cell[at] + g.offset[d]
+        lab[at] = find_labels(offsets, columns, g.to_flat(to),
+                              columns[0, lab[at]].astype(np.int64) - g.step[d],
+                              columns[1:, lab[at]].astype(np.int64) - g.cost[:, cell[at]])
+        cell[at] = to
+        steps.append(np.where(alive, cell, -1))
+    path = np.stack(steps)
+    routes = []
+    for i in range(len(lab)):
+        cells = path[:, i]
+        cells = g.to_flat(cells[cells >= 0])
+        routes.append(np.stack(np.divmod(cells, g.width), axis=1))
+    return routes
 
 
 def _bands(dag, graph):

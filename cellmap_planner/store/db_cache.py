@@ -301,6 +301,7 @@ def estimate_file_bytes(db):
     h, w = db.shape
     cells = h * w
     goals = len(db.goals)
-    # free (bool), costs (int64 K x H x W), goals (int64), offsets and columns (db.nbytes).
+    # free (bool), costs (int64 K x H x W), goals (int64), offsets, columns and hints
+    # (db.nbytes).
     return int(cells + 8 * cells * (db.num_objectives - 1) + 8 * goals + db.nbytes
                + _FILE_OVERHEAD)

@@ -4,11 +4,13 @@ Database files: atomic, digested, fingerprinted save and load of the CSR label s
 A file is a numpy ``.npz`` archive holding the inputs (map, costs, goals,
 step lengths) with their fingerprint, the label store (``offsets``,
 ``columns``), the build method and time, and a SHA-256 digest of all of
-them.  An approximate database (``epsilon > 0``) also holds ``epsilon``,
-``visible`` and ``moves``, and its fingerprint includes ``epsilon``; a file
-without ``epsilon`` is an exact database (epsilon 0).
-:func:`read_database` refuses what no build produces: a stale file
-(another fingerprint than asked for) with
+them.  An exact database also holds its successor hints (``successors``,
+:mod:`cellmap_planner.engine.successors`); an approximate one
+(``epsilon > 0``) holds ``epsilon``, ``visible`` and ``moves`` instead, and
+its fingerprint includes ``epsilon``; a file without ``epsilon`` is an exact
+database (epsilon 0).  :func:`read_database` refuses what no build
+produces: a stale file (another fingerprint than asked for, or format 1,
+written before the successor hints) with
 :class:`~cellmap_planner.errors.StaleDatabase`, a truncated, damaged or
 foreign one with :class:`~cellmap_planner.errors.CorruptDatabase`.
 :meth:`cellmap_planner.ParetoDatabase.save` and
@@ -32,8 +34,8 @@ from ..grid import Problem, validate_problem
 __all__ = ['FORMAT_VERSION', 'StoredDatabase', 'TEMP_PREFIX', 'TEMP_SUFFIX', 'file_digest',
            'is_temp_name', 'read_database', 'write_database']
 
-#: Version of the file layout this module writes and reads.
-FORMAT_VERSION = 1
+#: Version of the file layout this module writes and reads (2: with the successor hints).
+FORMAT_VERSION = 2
 _FILE_KEYS = ('format', 'fingerprint', 'free', 'costs', 'goals', 'steps', 'offsets',
               'columns', 'method', 'build_seconds')
 # The extra keys of an approximate database.
@@ -62,16 +64,17 @@ class StoredDatabase:
     epsilon: float = 0.0
     visible: np.ndarray = None
     moves: np.ndarray = None
+    successors: np.ndarray = None
 
 
 def write_database(path, problem, offsets, columns, *, method, build_seconds, epsilon=0.0,
-                   visible=None, moves=None):
+                   visible=None, moves=None, successors=None):
     """
     Write a database to ``path`` (a numpy ``.npz`` archive, written atomically).
 
     The file holds the map, costs, goals and parameters with their
-    fingerprint, and a digest of its arrays; with ``epsilon > 0`` also
-    ``epsilon``, ``visible`` and ``moves``.
+    fingerprint, and a digest of its arrays; the successor hints of an exact
+    database; with ``epsilon > 0`` ``epsilon``, ``visible`` and ``moves``.
     """
     fingerprint = problem.fingerprint(epsilon)
     arrays = {
@@ -83,6 +86,8 @@ def write_database(path, problem, offsets, columns, *, method, build_seconds, ep
     }
     if epsilon > 0:
         arrays.update({'epsilon': np.array(float(epsilon)), 'visible': visible, 'moves': moves})
+    else:
+        arrays['successors'] = successors
     path = _file_path(path)
     buf = io.BytesIO()
     np.savez(buf, digest=np.array(file_digest(arrays)), **arrays)
@@ -134,6 +139,10 @@ def read_database(path, fingerprint=None):
     missing = [k for k in _FILE_KEYS + ('digest',) if k not in data]
     if missing:
         raise CorruptDatabase(f'{path}: not a database file (missing {", ".join(missing)})')
+    if data['format'].shape == () and data['format'].dtype.kind in 'iu' \
+            and 0 < int(data['format']) < FORMAT_VERSION:
+        raise StaleDatabase(f'{path}: database format {int(data["format"])}, written before '
+                            f'the successor hints of format {FORMAT_VERSION}; rebuild it')
     if data['format'].shape != () or int(data['format']) != FORMAT_VERSION:
         raise CorruptDatabase(f'{path}: database format {data["format"]!r}, '
                               f'this version reads format {FORMAT_VERSION}')
@@ -173,7 +182,13 @@ def read_database(path, fingerprint=None):
         raise CorruptDatabase(f'{path}: labels that no build produces (negative, or not '
                               'in strictly increasing order within a cell)')
     if epsilon == 0:
-        return StoredDatabase(problem, offsets, columns, str(method), float(seconds))
+        succ = data.get('successors')
+        if (succ is None or succ.dtype != np.uint8 or succ.shape != (columns.shape[1],)
+                or (succ[offsets[problem.goals]] != 0).any()):
+            raise CorruptDatabase(f'{path}: missing or inconsistent successor hints '
+                                  f'({None if succ is None else (succ.dtype, succ.shape)})')
+        return StoredDatabase(problem, offsets, columns, str(method), float(seconds),
+                              successors=succ)
     visible, moves = data['visible'], data['moves']
     if (visible.dtype != np.bool_ or moves.dtype != np.uint8
             or visible.shape != (columns.shape[1],) or moves.shape != visible.shape

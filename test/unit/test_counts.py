@@ -226,7 +226,7 @@ def test_inflation_costmap_counts_numpy_equals_numba():
         # integers on the same DAG.
         flat = start[0] * m.free.shape[1] + start[1]
         ids = np.arange(a.offsets[flat], a.offsets[flat + 1])
-        dag = get_engine('numpy').explore(a.offsets, a.columns, graph, ids,
+        dag = get_engine('numpy').explore(a.offsets, a.columns, a.successors, graph, ids,
                                           graph.to_padded(np.full(len(ids), flat)))
         exact = _python_counts(dag, graph.is_goal)
         assert list(qa.counts) == [exact[node] for node in dag.root_nodes.tolist()]

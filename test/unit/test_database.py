@@ -509,8 +509,8 @@ def test_storage_is_compact(kernel):
     cost = reference.smooth_terrain(np.random.default_rng(3), 60, 60)
     db = build_database(free, cost, [(30, 55)], kernel=kernel)
     assert db.columns.dtype == np.int32
-    # 8 bytes per label plus an 8-byte offset per cell.
-    assert db.nbytes == 8 * db.num_labels + 8 * (60 * 60 + 1)
+    # 8 bytes per label and its 1-byte successor hint, plus an 8-byte offset per cell.
+    assert db.nbytes == 9 * db.num_labels + 8 * (60 * 60 + 1)
 
 
 def test_save_load_round_trip_and_refusals(tmp_path):

@@ -82,8 +82,8 @@ def test_engines_explore_the_same_dag():
         if len(ids) == 0:
             continue
         graph = GridGraph(_problem(db))
-        a = numba.explore(db.offsets, db.columns, graph, ids, cells)
-        b = numpy.explore(db.offsets, db.columns, graph, ids, cells)
+        a = numba.explore(db.offsets, db.columns, db.successors, graph, ids, cells)
+        b = numpy.explore(db.offsets, db.columns, db.successors, graph, ids, cells)
         for field in ('node_ids', 'node_f1', 'node_cells', 'edge_start', 'edge_dst',
                       'root_nodes'):
             assert np.array_equal(getattr(a, field), getattr(b, field)), field

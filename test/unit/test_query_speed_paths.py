@@ -105,12 +105,13 @@ def test_fused_answer_equals_the_canonical_dag_answer():
             continue
         cells = graph.to_padded(np.searchsorted(db.offsets, ids, side='right') - 1)
         asked = {'counts': True, 'route_roots': np.arange(len(ids)), 'coverage': True}
-        fused = engine.answer(db.offsets, db.columns, graph, ids, cells, **asked)
-        default = Engine.answer(engine, db.offsets, db.columns, graph, ids, cells, **asked)
+        fused = engine.answer(db.offsets, db.columns, db.successors, graph, ids, cells, **asked)
+        default = Engine.answer(engine, db.offsets, db.columns, db.successors, graph, ids,
+                                cells, **asked)
         assert fused.counts == default.counts
         assert [r.tolist() for r in fused.routes] == [r.tolist() for r in default.routes]
         assert np.array_equal(fused.coverage, default.coverage)
-        alone = engine.answer(db.offsets, db.columns, graph, ids, cells,
+        alone = engine.answer(db.offsets, db.columns, db.successors, graph, ids, cells,
                               route_roots=np.arange(len(ids)))
         assert alone.counts is None and alone.coverage is None
         assert [r.tolist() for r in alone.routes] == [r.tolist() for r in default.routes]
