@@ -52,7 +52,7 @@ QUERIES = {
 
 
 def instance(kind, n, seed):
-    """Return ``(name, free, costs, goal, start)`` of an instance (see the module docstring)."""
+    """Return the name, map, costs, goal and start of a ``KIND:N`` instance (module docstring)."""
     import numpy as np
     if kind == 'warehouse':
         from cellmap_planner.io.robot_maps import warehouse_map

@@ -6,8 +6,8 @@ Pareto database once with :func:`build_database`, then query it for any
 start cell.
 """
 
-from .database import (build_database, database_fingerprint, DEFAULT_MAX_LABELS, ParetoDatabase,
-                       ParetoQuery)
+from .database import (build_database, database_fingerprint, DEFAULT_MAX_LABELS,
+                       ParetoAlternatives, ParetoDatabase, ParetoQuery)
 from .errors import (BuildCancelled, CorruptDatabase, DatabaseFileError, DatabaseTooLarge,
                      GoalOccupied, GoalOutsideMap, InvalidGoal, InvalidGrid, InvalidParameter,
                      InvalidStart, NoValidPath, PlannerError, StaleDatabase, StartOccupied,
@@ -15,7 +15,7 @@ from .errors import (BuildCancelled, CorruptDatabase, DatabaseFileError, Databas
 from .namoa import namoa_star
 
 __all__ = [
-    'DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'build_database',
+    'DEFAULT_MAX_LABELS', 'ParetoAlternatives', 'ParetoDatabase', 'ParetoQuery', 'build_database',
     'database_fingerprint', 'namoa_star',
     'BuildCancelled', 'CorruptDatabase', 'DatabaseFileError', 'DatabaseTooLarge',
     'GoalOccupied', 'GoalOutsideMap', 'InvalidGoal', 'InvalidGrid', 'InvalidParameter',

@@ -120,6 +120,16 @@ def _add_plan_parser(subparsers):
                    help='approximate database: for every exact Pareto-optimal vector v it '
                         'keeps a real route within (1 + E) v in every objective, far fewer '
                         'labels; no path counts (0: exact)')
+    p.add_argument('--alternatives', type=int, default=0, metavar='K',
+                   help='also choose at most K Pareto-optimal routes that go different ways '
+                        '(pairwise share at most --max-share) and mark them in the pictures '
+                        '(0: none)')
+    p.add_argument('--max-share', type=float, default=0.5, metavar='S',
+                   help='--alternatives: the largest share of two chosen routes, 0..1: the '
+                        'fraction of either route within --corridor cells of the other')
+    p.add_argument('--corridor', type=int, default=3, metavar='C',
+                   help='--alternatives: cells (Chebyshev distance) within which a cell of '
+                        'one route counts as shared with the other')
     p.add_argument('--no-plots', action='store_true', help='do not draw the two pictures')
     p.set_defaults(func=_plan)
 
@@ -323,6 +333,10 @@ def _plan(args):
     t0 = time.perf_counter()
     q = db.query(starts)
     query_seconds = time.perf_counter() - t0
+    alt = None
+    if args.alternatives:
+        alt = db.alternatives(starts, args.alternatives, args.max_share, args.corridor,
+                              counts=False)
 
     xy = _world_points(grid)
     length_m = [float(f) * grid.resolution / args.straight for f in q.front[:, 0]]
@@ -348,6 +362,17 @@ def _plan(args):
         out.write(f'Pareto front: {len(q.front)} vectors, {total} optimal paths, '
                   f'{int(q.coverage.sum())} cells covered\n\n')
         _print_table(out, q.front, length_m, q.counts, names)
+    if alt is not None and len(q.front):
+        out.write(f'\nalternatives (at most {args.alternatives}, pairwise share <= '
+                  f'{args.max_share:g} within {args.corridor} cells): {len(alt.rows)} of '
+                  f'{len(q.front)} routes: '
+                  + ', '.join(f'#{int(r) + 1}' for r in alt.rows) + '\n')
+        top = np.where(np.eye(len(alt.rows), dtype=bool), 0.0, alt.shares).max(axis=1) \
+            if len(alt.rows) > 1 else np.zeros(len(alt.rows))
+        for k, r in enumerate(alt.rows.tolist()):
+            costs_text = ', '.join(f'{n} {int(v)}' for n, v in zip(names, q.front[r, 1:]))
+            out.write(f'  {k + 1}: route #{r + 1}, {length_m[r]:.3f} m, {costs_text}, '
+                      f'{len(q.routes[r])} cells, largest share {top[k]:.2f}\n')
 
     os.makedirs(args.out, exist_ok=True)
     doc = {
@@ -374,6 +399,10 @@ def _plan(args):
         'routes': [{'cells': route.tolist(), 'xy': [list(p) for p in xy(route)]}
                    for route in q.routes],
     }
+    if alt is not None:
+        doc['alternatives'] = {'max_routes': args.alternatives, 'max_share': args.max_share,
+                               'corridor_cells': args.corridor, 'rows': alt.rows.tolist(),
+                               'shares': alt.shares.tolist()}
     json_path = os.path.join(args.out, 'front.json')
     with open(json_path, 'w', encoding='utf-8') as stream:
         json.dump(doc, stream, indent=1)
@@ -381,7 +410,7 @@ def _plan(args):
     written = [json_path]
     if not args.no_plots:
         written.extend(_pictures(args.out, name, grid, free, costs, q, goals, starts,
-                                 length_m, names))
+                                 length_m, names, None if alt is None else alt.rows))
     out.write('\nwrote ' + ', '.join(written) + '\n')
     return 0 if len(q.front) else 1
 
@@ -403,7 +432,8 @@ def _print_table(out, front, length_m, counts, names):
         out.write('  '.join(v.rjust(w) for v, w in zip(row, widths)) + '\n')
 
 
-def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names):
+def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names,
+              alternatives=None):
     from .io.plotting import plot_front, plot_routes
     ox, oy, yaw = grid.origin
     # The picture's axes are the grid's own; with a rotated origin they are labelled in cells.
@@ -413,17 +443,19 @@ def _pictures(folder, name, grid, free, costs, q, goals, starts, length_m, names
     else:
         what = f'Pareto-optimal vectors, {sum(q.counts)} paths'
 
+    title = f'{os.path.basename(name)}: {len(q.front)} {what}'
+    if alternatives is not None:
+        title += f'\n{len(alternatives)} alternatives (thick)'
     routes_png = plot_routes(
         os.path.join(folder, 'routes.png'), free, costs, q.routes, coverage=q.coverage,
-        goals=goals, start=starts, frame=frame,
-        title=f'{os.path.basename(name)}: {len(q.front)} {what}')
+        goals=goals, start=starts, frame=frame, title=title, highlight=alternatives)
     pts = q.front.astype(np.float64)
     if len(pts):
         pts[:, 0] = length_m
     # An approximate front has no counts: every point is drawn as one path.
     counts = q.counts if q.counts is not None else [1] * len(q.front)
     front_png = plot_front(os.path.join(folder, 'front.png'), pts, counts,
-                           labels=['length [m]'] + names)
+                           labels=['length [m]'] + names, highlight=alternatives)
     return [routes_png, front_png]
 
 

@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 
+from .alternatives import choose_alternatives, validate_alternatives
 from .engine import approx, get_engine, iterative, METHODS
 from .engine.common import LabelEstimate, Watch
 from .errors import BuildCancelled, CountsUnavailable, DatabaseTooLarge, InvalidParameter
@@ -38,8 +39,8 @@ from .memory import give_back
 from .pareto import front_rows
 from .store import storage
 
-__all__ = ['DEFAULT_MAX_LABELS', 'ParetoDatabase', 'ParetoQuery', 'available_cores',
-           'build_database', 'database_fingerprint']
+__all__ = ['DEFAULT_MAX_LABELS', 'ParetoAlternatives', 'ParetoDatabase', 'ParetoQuery',
+           'available_cores', 'build_database', 'database_fingerprint']
 
 #: Default limit on the number of stored labels of a build without ``max_bytes``:
 #: about 0.8 GB of two-objective database (int32), 1.6 GB with int64 values.
@@ -75,6 +76,46 @@ class ParetoQuery:
     counts: tuple
     routes: tuple
     coverage: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class ParetoAlternatives:
+    """
+    A few Pareto-optimal routes from one start that go different ways; arrays read-only.
+
+    Chosen by :meth:`ParetoDatabase.alternatives` (the rule is in
+    :mod:`cellmap_planner.alternatives`).
+
+    Attributes
+    ----------
+    start : ndarray of int64, shape (S, 2)
+        The start cells ``(row, col)``.
+    front : ndarray of int64, shape (k, 1 + K)
+        The chosen front rows, ascending (the shortest first).
+    counts : tuple of int, or None
+        The exact number of optimal paths behind each chosen row; None on an
+        approximate database and when not asked for.
+    routes : tuple of ndarray
+        One route per chosen row, int64 (L, 2) cells.
+    rows : ndarray of int64, shape (k,)
+        The index of each chosen row in the full front (``front()``).
+    shares : ndarray of float64, shape (k, k)
+        Pairwise spatial shares of the chosen routes (1 on the diagonal).
+    front_size : int
+        The number of rows of the full front.
+    order : tuple of int
+        The chosen rows in the order they were chosen.
+
+    """
+
+    start: np.ndarray
+    front: np.ndarray
+    counts: tuple
+    routes: tuple
+    rows: np.ndarray
+    shares: np.ndarray
+    front_size: int
+    order: tuple
 
 
 def available_cores():
@@ -557,6 +598,66 @@ class ParetoDatabase:
         if result.coverage is not None:
             result.coverage.setflags(write=False)
         return result
+
+    def alternatives(self, start, max_routes=5, max_share=0.5, corridor=3, *, counts=True):
+        """
+        Return at most ``max_routes`` Pareto-optimal routes that go different ways.
+
+        Each route's vector is on the front; any two chosen routes share at
+        most ``max_share`` spatially: the larger of the fractions of either
+        route's cells within ``corridor`` cells (Chebyshev distance) of the
+        other route.  The shortest route always comes first, then the
+        extremes (the cheapest in each cost) and the routes most different
+        from those chosen, until ``max_routes`` or no further front route
+        qualifies (:mod:`cellmap_planner.alternatives` states the rule).
+        ``counts=False`` skips the exact counts of the chosen rows.  On an
+        approximate database it chooses among its stored routes (counts None).
+
+        Returns
+        -------
+        ParetoAlternatives
+
+        Raises
+        ------
+        InvalidParameter
+            For a ``max_routes`` below 1, a ``max_share`` outside [0, 1] or a
+            negative ``corridor`` (and bad starts as :meth:`query`).
+
+        """
+        max_routes, max_share, corridor = validate_alternatives(max_routes, max_share, corridor)
+        starts = self._start_cells(start)
+        cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
+        if self._store is not None:
+            front, routes = self._approx_routes(starts)
+            roots = None
+        else:
+            roots, answer = self._answer(starts, routes=True)
+            front, routes = roots.front, ([] if answer is None else answer.routes)
+        choice = choose_alternatives(front, routes, self.shape, max_routes, max_share,
+                                     corridor)
+        rows = choice.rows
+        got = None
+        if counts and roots is not None and len(rows):
+            got = tuple(self._row_counts(roots, rows))
+        result = ParetoAlternatives(cells, front[rows], got,
+                                    tuple(routes[r] for r in rows.tolist()), rows,
+                                    choice.shares, len(front), choice.order)
+        for array in (result.start, result.front, result.rows, result.shares) + result.routes:
+            array.setflags(write=False)
+        return result
+
+    def _row_counts(self, roots, rows):
+        """Return the exact path counts of some front ``rows``: a walk below their roots only."""
+        keep = np.isin(roots.row, rows)
+        ids, row = roots.ids[keep], roots.row[keep]
+        g = self._get_graph()
+        root_cells = np.searchsorted(self._offsets, ids, side='right') - 1
+        answer = self._engine.answer(self._offsets, self._columns, self._successors, g, ids,
+                                     g.to_padded(root_cells), counts=True)
+        per_row = dict.fromkeys(rows.tolist(), 0)
+        for r, c in zip(row.tolist(), answer.counts):
+            per_row[r] += c
+        return [per_row[r] for r in rows.tolist()]
 
     def _start_cells(self, start):
         return as_cells(start, self._problem.free, 'start')

@@ -972,6 +972,29 @@ def _find(columns, lo, hi, t1, tcost):
     return lo
 
 
+@numba.njit(cache=True, nogil=True, inline='always')
+def _find_f1(columns, lo, hi, t1):
+    """
+    Return the label of path length ``t1`` in ``columns[:, lo:hi]``, known to be there.
+
+    Two objectives only (f1 is unique in a cell), for a search that a hint
+    says succeeds: a guess by interpolation between the cell's first and
+    last f1, then a few steps.  The labels of a cell spread evenly enough
+    over their f1 range that this beats a binary search (its dependent
+    loads) on Nav2-like costmaps.
+    """
+    a = columns[0, lo]
+    b = columns[0, hi - 1]
+    at = lo
+    if b > a:
+        at = lo + (t1 - a) * (hi - 1 - lo) // (b - a)
+    while at < hi - 1 and columns[0, at] < t1:
+        at += 1
+    while at > lo and columns[0, at] > t1:
+        at -= 1
+    return at
+
+
 # Slots of the state vector of a query walk: next root, nodes, edges, and the sizes
 # a GROW_* return asks for.
 Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
@@ -1081,8 +1104,12 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                         if (bits >> d) & 1:
                             to = p + offset[d]
                             fp = flat_of_padded[to]
-                            found = _find(columns, offsets[fp], offsets[fp + 1], f1 - step[d],
-                                          tcost)
+                            if two:
+                                found = _find_f1(columns, offsets[fp], offsets[fp + 1],
+                                                 f1 - step[d])
+                            else:
+                                found = _find(columns, offsets[fp], offsets[fp + 1],
+                                              f1 - step[d], tcost)
                             q = qof[d]
                             k = q_tail[q] & mask
                             q_id[q, k] = found
@@ -1241,18 +1268,20 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
     goal label (hint 0).  Returns ``(cells, ends)``: ``cells[:ends[-1]]``
     are the ``(row, col)`` of the routes one after the other, route ``r``
     ending at ``ends[r]``.  ``cap`` must hold every route (a route of length
-    f1 has at most ``f1 // min(step) + 1`` cells); the ends of routes that
-    would not fit stay -1.  The walk from a label is always the same, so
-    routes that meet share their rest: a hash table of ``2 ** hbits`` slots
-    (``hkey`` zero, label + 1 once used; at least twice ``cap``) maps each
+    f1 has at most ``f1 // min(step) + 1`` cells).  The walk from a label is
+    always the same, so routes that meet share their rest: a hash table of
+    ``2 ** hbits`` slots (``hkey`` zero, label + 1 once used) maps each
     walked label to its position ``hpos`` in route ``hroute``, whose rest a
-    later route reaching that label copies instead of walking again.
+    later route reaching that label copies instead of walking again.  When
+    the table is three quarters full the walk stops and the ends of the
+    routes not walked stay -1 (the driver walks again with a larger one).
     """
     ncost = cost.shape[0]
     tcost = np.empty(ncost, dtype=np.int64)
     cells = np.empty((cap, 2), dtype=np.int64)
     ends = np.full(root_ids.shape[0], -1, dtype=np.int64)
     hmask = hkey.shape[0] - 1
+    room = hkey.shape[0] - hkey.shape[0] // 4
     shift = np.uint64(64 - hbits)
     k = 0
     for r in range(root_ids.shape[0]):
@@ -1263,14 +1292,13 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
                 h = (h + 1) & hmask
             if hkey[h] != 0:
                 a, b = hpos[h], ends[hroute[h]]
-                if k + b - a > cap:
-                    return cells, ends
                 for i in range(a, b):
                     cells[k, 0] = cells[i, 0]
                     cells[k, 1] = cells[i, 1]
                     k += 1
                 break
-            if k >= cap:
+            room -= 1
+            if room < 0:
                 return cells, ends
             hkey[h] = lab + 1
             hpos[h] = k
@@ -1286,7 +1314,11 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
                 tcost[a] = columns[a + 1, lab] - cost[a, p]
             p = p + offset[d]
             fp = flat_of_padded[p]
-            lab = _find(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d], tcost)
+            if ncost == 1:
+                lab = _find_f1(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d])
+            else:
+                lab = _find(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d],
+                            tcost)
         ends[r] = k
     return cells, ends
 

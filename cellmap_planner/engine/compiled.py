@@ -802,17 +802,22 @@ def canonical(dag, columns):
 
 def answer(engine, offsets, columns, successors, graph, root_ids, root_cells, counts,
            route_roots, coverage):
-    """Answer what is asked of a query in one walk of the DAG (see Engine.answer)."""
-    if not counts and not coverage:
-        # Routes alone never need the DAG: follow the first successor from each root.
-        lead = np.asarray(route_roots, dtype=np.int64)
-        return Answer(None, label_routes(offsets, columns, successors, graph, root_ids[lead],
-                                         root_cells[lead]), None)
-    dag, covered = _walk(offsets, columns, successors, graph, root_ids, root_cells)
-    got_counts = engine.count(dag, graph, dag.root_nodes) if counts else None
+    """
+    Answer what is asked of a query in one walk of the DAG (see Engine.answer).
+
+    Routes never need the DAG: the hint walk (:func:`label_routes`) follows
+    the first successor from each root, the first edge of the DAG, and
+    shares the rest of routes that meet.
+    """
     got_routes = None
     if route_roots is not None:
-        got_routes = routes(dag, graph, dag.root_nodes[np.asarray(route_roots, dtype=np.int64)])
+        lead = np.asarray(route_roots, dtype=np.int64)
+        got_routes = label_routes(offsets, columns, successors, graph, root_ids[lead],
+                                  root_cells[lead])
+    if not counts and not coverage:
+        return Answer(None, got_routes, None)
+    dag, covered = _walk(offsets, columns, successors, graph, root_ids, root_cells)
+    got_counts = engine.count(dag, graph, dag.root_nodes) if counts else None
     cover = None
     if coverage:
         cover = covered.reshape(graph.height + 2, graph.padded_width)[1:-1, 1:-1].copy()
@@ -858,25 +863,24 @@ def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
     root_cells = np.asarray(root_cells, dtype=np.int64)
     if len(root_ids) == 0:
         return []
-    # A route of length f1 makes at most f1 // (shortest step) moves: room enough in the
-    # end, but start small (a route is far shorter than that bound on most maps).
+    # A route of length f1 makes at most f1 // (shortest step) moves: room for all of
+    # them (np.empty only reserves it).  Routes that meet share their rest, so the memo of
+    # walked labels holds far fewer; it starts at one slot per cell of that bound.
     f1 = columns[0, root_ids].astype(np.int64)
-    bound = int((f1 // int(graph.step.min()) + 1).sum())
-    cap = min(bound, 1 << 14)
+    cap = int((f1 // int(graph.step.min()) + 1).sum())
+    hbits = max(4, (cap - 1).bit_length())
+    it = np.int32 if max(cap, columns.shape[1] + 1) < 2 ** 31 else np.int64
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
     while True:
-        # The memo: at least twice as many slots as labels walked (at most cap).
-        hbits = max(4, (2 * cap - 1).bit_length())
-        hkey = np.zeros(1 << hbits, dtype=np.int64)
-        hpos = np.empty(1 << hbits, dtype=np.int64)
+        hkey = np.zeros(1 << hbits, dtype=it)
+        hpos = np.empty(1 << hbits, dtype=it)
         hroute = np.empty(1 << hbits, dtype=np.int32)
         cells, ends = _k.route_walk(offsets, columns, successors, graph.cost, offset, step,
                                     FIRST_MOVE, graph.padded_width, graph.flat_of_padded,
                                     root_ids, root_cells, cap, hkey, hpos, hroute, hbits)
-        if ends[-1] >= 0 or cap >= bound:
-            break
-        cap = min(bound, 4 * cap)
-    return np.split(cells[:int(ends[-1])], ends[:-1])
+        if ends[-1] >= 0:
+            return np.split(cells[:int(ends[-1])], ends[:-1])
+        hbits += 1
 
 
 def successors(offsets, columns, graph, cells=None, out=None):

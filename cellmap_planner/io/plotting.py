@@ -41,7 +41,7 @@ def _cells(value, name):
 
 
 def plot_routes(path, free, cost, routes, coverage=None, goals=None, start=None, title='', *,
-                frame=None):
+                frame=None, highlight=None):
     """
     Draw the map, its cost, the coverage area and every route; write a PNG.
 
@@ -65,6 +65,9 @@ def plot_routes(path, free, cost, routes, coverage=None, goals=None, start=None,
     frame : tuple, optional
         ``(origin_x, origin_y, resolution)``: label the axes in world metres
         instead of cells.
+    highlight : sequence of int, optional
+        Indices of routes to mark (the alternatives): drawn thick, numbered
+        in the legend; the other routes are drawn thin and faded.
 
     Returns
     -------
@@ -119,14 +122,25 @@ def plot_routes(path, free, cost, routes, coverage=None, goals=None, start=None,
         cells = _cells(route, f'routes[{i}]')
         lines.append(np.column_stack([x0 + (cells[:, 1] + 0.5) * scale,
                                       y0 + (cells[:, 0] + 0.5) * scale]))
+    marked = [] if highlight is None else [int(i) for i in highlight]
+    if any(not 0 <= i < len(lines) for i in marked):
+        raise InvalidParameter(f'highlight: expected route indices below {len(lines)}, '
+                               f'got {marked}')
     if lines:
         norm = Normalize(0, max(len(lines) - 1, 1))
         cmap = colormaps['plasma']
+        faded = highlight is not None
         collection = LineCollection(lines, colors=[cmap(norm(i)) for i in range(len(lines))],
-                                    linewidths=1.3, alpha=0.85, zorder=3)
+                                    linewidths=0.8 if faded else 1.3,
+                                    alpha=0.35 if faded else 0.85, zorder=3)
         ax.add_collection(collection)
         fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.75,
                      label='route along the front (0 = shortest)')
+        for k, i in enumerate(marked):
+            ax.plot(lines[i][:, 0], lines[i][:, 1], color='black', lw=4.2, alpha=0.9,
+                    zorder=4, solid_capstyle='round')
+            ax.plot(lines[i][:, 0], lines[i][:, 1], color=cmap(norm(i)), lw=2.6, zorder=4,
+                    solid_capstyle='round', label=f'alternative {k + 1}: route #{i + 1}')
     for cells, marker, colour, label in ((goals, '*', '#ffd400', 'goal'),
                                          (start, 'o', '#00c853', 'start')):
         if cells is None:
@@ -135,7 +149,7 @@ def plot_routes(path, free, cost, routes, coverage=None, goals=None, start=None,
         ax.scatter(x0 + (pts[:, 1] + 0.5) * scale, y0 + (pts[:, 0] + 0.5) * scale,
                    marker=marker, s=170 if marker == '*' else 80, c=colour,
                    edgecolors='black', linewidths=0.8, zorder=5, label=label)
-    if goals is not None or start is not None:
+    if goals is not None or start is not None or marked:
         ax.legend(loc='upper left', framealpha=0.85)
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
@@ -152,7 +166,7 @@ def _size(count):
     return 14.0 + 16.0 * math.log10(max(int(count), 1))
 
 
-def plot_front(path, front, counts, labels=None):
+def plot_front(path, front, counts, labels=None, *, highlight=None):
     """
     Draw a Pareto front: length against cost, point size by path count; write a PNG.
 
@@ -170,6 +184,8 @@ def plot_front(path, front, counts, labels=None):
         Number of optimal paths behind each vector (exact Python ints).
     labels : sequence of str, optional
         Axis names of the objectives (default ``length``, ``cost 1``...).
+    highlight : sequence of int, optional
+        Rows to mark (the alternatives): ringed and numbered.
 
     Returns
     -------
@@ -212,6 +228,14 @@ def plot_front(path, front, counts, labels=None):
             fig.colorbar(sc, ax=ax, label=labels[2])
             title += f'\n({labels[0]} vs {labels[1]} of {n} objectives'
             title += ', colour = ' + labels[2] + ')'
+        for k, i in enumerate([] if highlight is None else [int(i) for i in highlight]):
+            if not 0 <= i < pts.shape[0]:
+                raise InvalidParameter(f'highlight: expected rows below {pts.shape[0]}, '
+                                       f'got {i}')
+            ax.scatter(pts[i, 0], pts[i, 1], s=_size(counts[i]) + 160, facecolors='none',
+                       edgecolors='#d62728', linewidths=2.0, zorder=3)
+            ax.annotate(str(k + 1), (pts[i, 0], pts[i, 1]), xytext=(6, 6),
+                        textcoords='offset points', color='#d62728', fontweight='bold')
         top = max(int(c) for c in counts)
         marks = [10 ** k for k in range(0, int(math.log10(max(top, 1))) + 1,
                                         max(1, (int(math.log10(max(top, 1))) + 1) // 4))]

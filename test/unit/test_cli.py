@@ -287,3 +287,36 @@ def test_negative_coordinates_and_a_goal_area(tmp_path, capsys):
                  ['cost'])
     # The nearer goal cell (5, 6) ends the only optimal route: 5 diagonal + 1 straight moves.
     assert doc['front'] == [[5 * 14 + 10, 0]]
+
+
+def test_plan_with_alternatives_prints_saves_and_draws_them(tmp_path, capsys):
+    from cellmap_planner import build_database
+    from cellmap_planner.alternatives import route_share
+    code, stdout, _ = run(['plan', '--out', str(tmp_path), '--alternatives', '4',
+                           '--max-share', '0.6', '--corridor', '2'], capsys)
+    assert code == 0
+    doc = json.loads((tmp_path / 'front.json').read_text())
+    alt = doc['alternatives']
+    assert (alt['max_routes'], alt['max_share'], alt['corridor_cells']) == (4, 0.6, 2)
+    rows = alt['rows']
+    assert 2 <= len(rows) <= 4 and rows[0] == 0 and rows == sorted(rows)
+    # The library's answer for the same world, and the rule on the saved routes.
+    world = load_demo_world()
+    db = build_database(world.free, world.cost, [tuple(world.goal_cell)])
+    assert db.alternatives(tuple(world.start_cell), 4, 0.6, 2).rows.tolist() == rows
+    routes = [np.array(doc['routes'][r]['cells']) for r in rows]
+    for i in range(len(rows)):
+        for j in range(i + 1, len(rows)):
+            assert route_share(routes[i], routes[j], 2) <= 0.6
+            assert alt['shares'][i][j] == pytest.approx(route_share(routes[i], routes[j], 2))
+    lines = stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith('alternatives'))
+    assert f'{len(rows)} of {len(doc["front"])} routes' in lines[head]
+    assert lines[head].endswith(', '.join(f'#{r + 1}' for r in rows))
+    for k, r in enumerate(rows):
+        assert lines[head + 1 + k].strip().startswith(f'{k + 1}: route #{r + 1},')
+    check_png(tmp_path / 'routes.png')
+    check_png(tmp_path / 'front.png')
+    code, _, err = run(['plan', '--out', str(tmp_path), '--no-plots', '--alternatives', '2',
+                        '--max-share', '2'], capsys)
+    one_line_error(code, err, 'max_share')
