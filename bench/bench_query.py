@@ -52,7 +52,7 @@ QUERIES = {
 
 
 def instance(kind, n, seed):
-    """Return the name, map, costs, goal and start of a ``KIND:N`` instance (module docstring)."""
+    """Return the name, map, costs, goal and start of one ``KIND:N`` of the module docstring."""
     import numpy as np
     if kind == 'warehouse':
         from cellmap_planner.io.robot_maps import warehouse_map
