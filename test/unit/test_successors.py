@@ -17,6 +17,7 @@ from cellmap_planner.errors import CorruptDatabase, StaleDatabase
 from cellmap_planner.graph import GridGraph
 from cellmap_planner.grid import validate_problem
 from cellmap_planner.io.robot_maps import warehouse_map
+from cellmap_planner.store import storage
 import numpy as np
 import pytest
 import reference
@@ -149,7 +150,6 @@ def test_hints_are_stored_and_compared(tmp_path):
     # A file of format 1 (before the hints) is stale; damaged hints are refused.
     with np.load(path) as archive:
         data = {k: archive[k] for k in archive.files}
-    from cellmap_planner import storage
     for change, error in ((lambda d: d.update(format=np.array(1)), StaleDatabase),
                           (lambda d: d.pop('successors'), CorruptDatabase),
                           (lambda d: d.update(successors=d['successors'].astype(np.int16)),
