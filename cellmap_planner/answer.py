@@ -25,6 +25,16 @@ What an answer carries:
   the exact counts as decimal digits, comma separated
   (:data:`FRONT_EXACT_COUNTS_LABEL`, :func:`front_exact_counts`; left out
   by an approximate database).  :func:`decode_front` reads the table back.
+  More dimensions of size 1 follow, each found by the first word of its
+  label (:func:`front_answer` reads them all): ``request <stamp>``, the
+  stamp of the request this answers (each of its Paths carries it too);
+  ``paths <n>``, how many ``pareto_paths`` messages of this answer follow
+  (a client knows when it has the whole answer); ``pareto_set <stamp>``,
+  the stamp of the ``pareto_set`` grid that holds this answer's coverage
+  (an earlier one when the coverage did not change); with alternatives
+  (the node's ``max_alternatives``), ``front_rows <i,j,...> of <n>``, the
+  row of each route in the full front of ``n`` rows; in an empty answer
+  (a failure), ``error <code> <text>``: Nav2's error code and the reason.
 * The tag (:func:`answer_tag`): ``database <fingerprint> generation <n>
   map <stamp> <layer> <stamp>... goal <stamp>`` names the database
   (:func:`database_tag`, :func:`parse_database_tag`) and the stamps
@@ -49,11 +59,12 @@ import numpy as np
 from .errors import InvalidParameter
 
 __all__ = [
-    'COUNT_TEXT_DIGITS', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL', 'FRONT_ROWS_LABEL',
-    'FrontLayout', 'Stamp', 'answer_tag', 'count_text', 'database_tag', 'decode_front',
-    'exact_decimal', 'exact_int', 'front_columns', 'front_exact_counts', 'front_inputs',
-    'front_layout', 'inputs_text', 'markers_tag', 'parse_database_tag', 'parse_inputs',
-    'route_label', 'saturating_float',
+    'COUNT_TEXT_DIGITS', 'FRONT_ERROR_LABEL', 'FRONT_EXACT_COUNTS_LABEL', 'FRONT_INPUTS_LABEL',
+    'FRONT_PATHS_LABEL', 'FRONT_REQUEST_LABEL', 'FRONT_ROWS_LABEL', 'FRONT_ROWS_OF_LABEL',
+    'FRONT_SET_LABEL', 'FrontAnswer', 'FrontLayout', 'Stamp', 'answer_tag', 'count_text',
+    'database_tag', 'decode_front', 'exact_decimal', 'exact_int', 'front_answer',
+    'front_columns', 'front_exact_counts', 'front_inputs', 'front_layout', 'inputs_text',
+    'markers_tag', 'parse_database_tag', 'parse_inputs', 'route_label', 'saturating_float',
 ]
 
 #: Label of the first (row) dimension of the ``pareto_front`` array.
@@ -62,6 +73,12 @@ FRONT_ROWS_LABEL = 'routes'
 FRONT_INPUTS_LABEL = 'inputs'
 #: First word of the label of the ``pareto_front`` dimension that holds the exact counts.
 FRONT_EXACT_COUNTS_LABEL = 'path_count_exact'
+#: First words of the labels of the other ``pareto_front`` dimensions of size 1.
+FRONT_REQUEST_LABEL = 'request'
+FRONT_PATHS_LABEL = 'paths'
+FRONT_SET_LABEL = 'pareto_set'
+FRONT_ROWS_OF_LABEL = 'front_rows'
+FRONT_ERROR_LABEL = 'error'
 #: Digits of a path count a route's label shows in full (:func:`count_text`).
 COUNT_TEXT_DIGITS = 60
 
@@ -263,7 +280,9 @@ class FrontLayout(collections.namedtuple('FrontLayout', 'dims table')):
     __slots__ = ()
 
 
-def front_layout(front, counts, straight, resolution, tag=None, num_costs=None):
+def front_layout(front, counts, straight, resolution, tag=None, num_costs=None, *,
+                 request=None, paths=None, pareto_set=None, rows=None, front_size=None,
+                 error=None):
     """
     Return the ``pareto_front`` array of a front as a :class:`FrontLayout`.
 
@@ -283,6 +302,17 @@ def front_layout(front, counts, straight, resolution, tag=None, num_costs=None):
         exact counts dimensions (the table alone).
     num_costs : int, optional
         K for an empty front of unknown width.
+    request : Stamp, optional
+        The stamp of the request answered (dimension ``request``).
+    paths : int, optional
+        How many ``pareto_paths`` messages follow (dimension ``paths``).
+    pareto_set : Stamp, optional
+        The stamp of the ``pareto_set`` grid of this answer's coverage.
+    rows, front_size : sequence of int and int, optional
+        With alternatives: the row of each route in the full front and its
+        number of rows (dimension ``front_rows``).
+    error : (int, str), optional
+        An empty answer's Nav2 error code and reason (dimension ``error``).
 
     """
     front = np.asarray(front, dtype=np.int64)
@@ -292,19 +322,33 @@ def front_layout(front, counts, straight, resolution, tag=None, num_costs=None):
         raise InvalidParameter(f'counts: {len(counts)} counts for a front of {len(front)} rows')
     k = front.shape[1] - 1 if front.shape[1] > 0 else (num_costs or 0)
     columns = front_columns(k)
-    rows = len(front)
-    table = np.empty((rows, len(columns)), dtype=np.float64)
-    if rows:
+    m = len(front)
+    table = np.empty((m, len(columns)), dtype=np.float64)
+    if m:
         table[:, 0] = front[:, 0] / float(straight) * float(resolution)
         table[:, 1:1 + k] = front[:, 1:]
         table[:, -1] = math.nan if counts is None else [saturating_float(c) for c in counts]
-    dims = [(FRONT_ROWS_LABEL, rows, rows * len(columns)),
+    dims = [(FRONT_ROWS_LABEL, m, m * len(columns)),
             (','.join(columns), len(columns), len(columns))]
     if tag is not None:
         dims.append((f'{FRONT_INPUTS_LABEL} {tag}'.rstrip(), 1, 1))
         if counts is not None:
             exact = ','.join(exact_decimal(c) for c in counts)
             dims.append((f'{FRONT_EXACT_COUNTS_LABEL} {exact}'.rstrip(), 1, 1))
+    if request is not None:
+        dims.append((f'{FRONT_REQUEST_LABEL} {Stamp(*request).text()}', 1, 1))
+    if paths is not None:
+        dims.append((f'{FRONT_PATHS_LABEL} {int(paths)}', 1, 1))
+    if pareto_set is not None:
+        dims.append((f'{FRONT_SET_LABEL} {Stamp(*pareto_set).text()}', 1, 1))
+    if rows is not None:
+        if len(rows) != len(front):
+            raise InvalidParameter(f'rows: {len(rows)} rows for a front of {len(front)} rows')
+        listed = ','.join(str(int(r)) for r in rows)
+        dims.append((f'{FRONT_ROWS_OF_LABEL} {listed} of {int(front_size)}', 1, 1))
+    if error is not None:
+        code, text = error
+        dims.append((f'{FRONT_ERROR_LABEL} {int(code)} {" ".join(str(text).split())}', 1, 1))
     return FrontLayout(dims, table)
 
 
@@ -351,3 +395,71 @@ def front_exact_counts(msg):
     if rest is None:
         return None
     return [exact_int(v) for v in rest.split(',')] if rest else []
+
+
+class FrontAnswer(collections.namedtuple(
+        'FrontAnswer', 'columns table counts tag request paths pareto_set rows front_size '
+        'error')):
+    """
+    Everything a ``pareto_front`` answer says (:func:`front_answer`).
+
+    Attributes
+    ----------
+    columns, table
+        As :func:`decode_front` returns them.
+    counts : list of int or None
+        The exact path counts (None: an approximate database, or none sent).
+    tag : str
+        The answer's tag ('' when it names none).
+    request : Stamp or None
+        The stamp of the request it answers.
+    paths : int or None
+        How many ``pareto_paths`` messages belong to it.
+    pareto_set : Stamp or None
+        The stamp of the ``pareto_set`` grid of its coverage.
+    rows : list of int or None
+        With alternatives: each route's row in the full front, of ``front_size`` rows.
+    front_size : int or None
+        The rows of the full front (``len(table)`` without alternatives).
+    error : (int, str) or None
+        An empty answer's Nav2 error code and reason.
+
+    """
+
+    __slots__ = ()
+
+
+def _stamp_label(msg, word):
+    rest = _size_one_label(msg, word)
+    try:
+        return None if rest is None else Stamp.parse(rest)
+    except ValueError:
+        raise InvalidParameter(f'pareto_front: {word} {rest!r} is not a stamp') from None
+
+
+def front_answer(msg):
+    """
+    Read a whole ``pareto_front`` answer back as a :class:`FrontAnswer`.
+
+    Raises ``InvalidParameter`` for a layout :func:`front_layout` does not write.
+    """
+    columns, table = decode_front(msg)
+    paths = _size_one_label(msg, FRONT_PATHS_LABEL)
+    rows, size = None, len(table)
+    listed = _size_one_label(msg, FRONT_ROWS_OF_LABEL)
+    error = _size_one_label(msg, FRONT_ERROR_LABEL)
+    try:
+        paths = None if paths is None else int(paths)
+        if listed is not None:
+            numbers, _, of = listed.rpartition(' of ')
+            rows = [int(v) for v in numbers.split(',')] if numbers else []
+            size = int(of)
+        if error is not None:
+            code, _, text = error.partition(' ')
+            error = (int(code), text)
+    except ValueError:
+        raise InvalidParameter('pareto_front: unreadable paths, front_rows or error '
+                               f'dimension ({paths!r}, {listed!r}, {error!r})') from None
+    return FrontAnswer(columns, table, front_exact_counts(msg), front_inputs(msg),
+                       _stamp_label(msg, FRONT_REQUEST_LABEL), paths,
+                       _stamp_label(msg, FRONT_SET_LABEL), rows, size, error)

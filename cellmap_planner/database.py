@@ -105,6 +105,9 @@ class ParetoAlternatives:
         The number of rows of the full front.
     order : tuple of int
         The chosen rows in the order they were chosen.
+    coverage : ndarray of bool, shape (H, W), or None
+        With ``coverage=True``: the cells of every Pareto-optimal path from
+        the start (the whole Pareto set, as :meth:`ParetoDatabase.coverage`).
 
     """
 
@@ -116,6 +119,7 @@ class ParetoAlternatives:
     shares: np.ndarray
     front_size: int
     order: tuple
+    coverage: np.ndarray = None
 
 
 def available_cores():
@@ -599,7 +603,8 @@ class ParetoDatabase:
             result.coverage.setflags(write=False)
         return result
 
-    def alternatives(self, start, max_routes=5, max_share=0.5, corridor=3, *, counts=True):
+    def alternatives(self, start, max_routes=5, max_share=0.5, corridor=3, *, counts=True,
+                     coverage=False):
         """
         Return at most ``max_routes`` Pareto-optimal routes that go different ways.
 
@@ -610,8 +615,10 @@ class ParetoDatabase:
         extremes (the cheapest in each cost) and the routes most different
         from those chosen, until ``max_routes`` or no further front route
         qualifies (:mod:`cellmap_planner.alternatives` states the rule).
-        ``counts=False`` skips the exact counts of the chosen rows.  On an
-        approximate database it chooses among its stored routes (counts None).
+        ``counts=False`` skips the exact counts of the chosen rows;
+        ``coverage=True`` adds the whole Pareto set's cells (one walk of the
+        optimal paths gives both).  On an approximate database it chooses
+        among its stored routes (counts None, coverage: their cells).
 
         Returns
         -------
@@ -627,23 +634,37 @@ class ParetoDatabase:
         max_routes, max_share, corridor = validate_alternatives(max_routes, max_share, corridor)
         starts = self._start_cells(start)
         cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
+        cover, every = None, None
         if self._store is not None:
             front, routes = self._approx_routes(starts)
             roots = None
+            if coverage:
+                cover = self._route_coverage(routes)
         else:
-            roots, answer = self._answer(starts, routes=True)
+            # With coverage, one walk of the DAG gives the counts of every row too.
+            whole = coverage and counts
+            roots, answer = self._answer(starts, counts=whole, routes=True, coverage=coverage)
             front, routes = roots.front, ([] if answer is None else answer.routes)
+            if coverage:
+                cover = self._coverage(answer)
+            if whole and answer is not None:
+                every = self._counts(roots, answer)
         choice = choose_alternatives(front, routes, self.shape, max_routes, max_share,
                                      corridor)
         rows = choice.rows
         got = None
-        if counts and roots is not None and len(rows):
-            got = tuple(self._row_counts(roots, rows))
+        if counts and roots is not None:
+            if every is not None or not len(rows):
+                got = tuple(every[r] for r in rows.tolist()) if every is not None else ()
+            else:
+                got = tuple(self._row_counts(roots, rows))
         result = ParetoAlternatives(cells, front[rows], got,
                                     tuple(routes[r] for r in rows.tolist()), rows,
-                                    choice.shares, len(front), choice.order)
+                                    choice.shares, len(front), choice.order, cover)
         for array in (result.start, result.front, result.rows, result.shares) + result.routes:
             array.setflags(write=False)
+        if cover is not None:
+            cover.setflags(write=False)
         return result
 
     def _row_counts(self, roots, rows):

@@ -39,6 +39,13 @@
     # one weight per objective, length first, on objectives normalised over the front).
     selection: 'knee'
     selection_weights: [1.0, 1.0]
+    # Routes of a path_request answer: 0 = every Pareto-optimal route; K > 0 = at most K
+    # Pareto-optimal routes that go different ways: the shortest first, any two sharing at
+    # most alternative_max_share (0..1) of their cells within alternative_corridor [m] of the
+    # other route.
+    max_alternatives: 0
+    alternative_max_share: 0.5
+    alternative_corridor: 0.3
     # Move lengths (integers): straight = one cell.
     straight: 10
     diagonal: 14
@@ -51,7 +58,7 @@
     # matters by default), cells of a received grid.
     max_labels: 1000000000
     # Memory budget of a build [MiB]: its peak, working memory and database included (about
-    # 8 bytes a label plus 60 a cell for one cost layer). A build that would pass it is
+    # 9 bytes a label plus 60 a cell for one cost layer). A build that would pass it is
     # refused (within seconds: early, from an estimate, when it would need far more), saying
     # how large it would be and which epsilon fits, and the node keeps its previous database.
     # The node holds at most: the database it serves, the kept databases of get_plan goals

@@ -54,7 +54,7 @@ import tempfile
 import time
 
 import cellmap_planner
-from cellmap_planner.answer import (decode_front, front_exact_counts, markers_tag,
+from cellmap_planner.answer import (decode_front, front_answer, front_exact_counts, markers_tag,
                                     parse_database_tag, parse_inputs, saturating_float)
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.geometry import GridGeometry
@@ -597,42 +597,51 @@ class GraphClient:
         Wait for the whole answer to the request with ``stamp`` and return an :class:`Answer`.
 
         The answer is complete when the marker array with that stamp, one path
-        per route it shows, the pareto_set with that stamp (unless the answer
-        is empty) and a new front
-        (the first after ``mark``) have arrived.  ``pareto_front`` has no
-        header: with ``mark=None`` (several requests in flight) neither the
-        front nor the pareto_set is waited for; :attr:`Answer.table` is then
-        None, and :attr:`Answer.coverage` None unless the grid came.
+        per route it shows, its front (the first after ``mark`` that names
+        this request, or the first after ``mark`` from a node that names
+        none) and the pareto_set the front names (that stamp by default;
+        unless the answer is empty) have arrived.  With ``mark=None`` (several
+        requests in flight) neither the front nor the pareto_set is waited
+        for; :attr:`Answer.table` is then None, and :attr:`Answer.coverage`
+        None unless the grid came.
         """
         from visualization_msgs.msg import Marker
 
         def stamp_of(header):
             return (header.stamp.sec, header.stamp.nanosec)
 
+        def front_of():
+            if mark is None:
+                return None, stamp
+            for front in self.fronts[mark:]:
+                said = front_answer(front)
+                if said.request is None or tuple(said.request) == stamp:
+                    return front, tuple(said.pareto_set or stamp)
+            return None, stamp
+
         def complete():
             found = [i for i, m in enumerate(self.markers)
                      if m.markers and stamp_of(m.markers[0].header) == stamp]
             markers = [self.markers[i] for i in found]
-            if not markers or (mark is not None and len(self.fronts) <= mark):
+            front, set_stamp = front_of()
+            if not markers or (mark is not None and front is None):
                 return None
             n = sum(1 for m in markers[0].markers
                     if m.type == Marker.LINE_STRIP and m.action == Marker.ADD)
             paths = [p for p in self.paths if stamp_of(p.header) == stamp]
-            sets = [g for g in self.sets if stamp_of(g.header) == stamp]
+            sets = [g for g in self.sets if stamp_of(g.header) == set_stamp]
             # pareto_set is latched with depth 1: with several requests in flight only the
             # last answer's grid is sure to arrive.
             if len(paths) < n or (n and mark is not None and not sets):
                 return None
-            columns, table = decode_front(self.fronts[mark]) if mark is not None \
-                else (None, None)
+            columns, table = decode_front(front) if mark is not None else (None, None)
             coverage = None
             if sets:
                 grid = sets[-1]
                 coverage = np.asarray(grid.data, dtype=np.int8).reshape(
                     grid.info.height, grid.info.width) == 100
             return Answer(stamp, columns, table, paths, markers[0], coverage,
-                          self.marker_times[found[0]], found[0],
-                          self.fronts[mark] if mark is not None else None)
+                          self.marker_times[found[0]], found[0], front)
 
         return self.spin_until(complete, timeout, f'the answer to the request {stamp}', process)
 

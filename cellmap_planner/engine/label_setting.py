@@ -12,6 +12,12 @@ settled with increasing ``f1``, so a candidate is dominated exactly when its
 ``f2`` is not below the smallest ``f2`` settled at its cell, an O(1) check.
 Three or more objectives compare each candidate with the truncated Pareto
 front (the cost components) of the labels already settled at its cell.
+
+Every candidate carries the successor-hint bit of the move back to the
+label it came from (:mod:`.successors`); a settled label's hint is the OR
+of the bits of the candidates equal to it (a label's successors are exactly
+the labels whose candidates tie for it), so the hints cost one more byte
+per candidate and no search.
 """
 
 import heapq
@@ -19,6 +25,7 @@ import heapq
 import numpy as np
 
 from .common import index_dtype, storage_dtype, working_dtype
+from ..conventions import motion_steps
 from ..pareto import nondominated_sorted_groups
 
 __all__ = ['build']
@@ -49,9 +56,9 @@ class _Settled:
         watch.label_bytes = label_bytes
         watch.plan_end(label_bytes + num_objectives * 4 + 1, graph.size * (4 + 8))
 
-    def add(self, f1, cells, costs, distinct=False):
+    def add(self, f1, cells, costs, bits, distinct=False):
         """
-        Record labels ``(f1, costs[..., i])`` at padded ``cells``.
+        Record labels ``(f1, costs[..., i])`` at padded ``cells``, successor hints ``bits``.
 
         Labels of one cell must be contiguous and in lexicographic order;
         ``distinct`` says that every cell appears once.
@@ -60,14 +67,14 @@ class _Settled:
             self.per_cell[cells] += 1
         else:
             np.add.at(self.per_cell, cells, 1)
-        self._batches.append((f1, cells, costs, distinct))
+        self._batches.append((f1, cells, costs, bits, distinct))
         self.count += len(cells)
         if len(cells):
             self.top = max(self.top, int(f1), int(costs.max()))
 
     def to_csr(self, watch):
         """
-        Return ``(offsets, columns)``: per cell, labels sorted lexicographically.
+        Return ``(offsets, columns, successors)``: per cell, labels sorted lexicographically.
 
         ``watch`` sees the size of the database and of the step before it is allocated.
         """
@@ -81,11 +88,12 @@ class _Settled:
         offsets = np.zeros(g.height * g.width + 1, dtype=np.int64)
         np.cumsum(flat_counts, out=offsets[1:])
         columns = np.empty((self.num_objectives, self.count), dtype=dtype)
+        successors = np.empty(self.count, dtype=np.uint8)
         # Next free slot of every padded cell, in padded order (as offsets, flat order).
         fill = np.zeros(g.size, dtype=np.int64)
         fill[g.flat_of_padded >= 0] = offsets[:-1]
         batches, self._batches = self._batches, []
-        for i, (f1, cells, costs, distinct) in enumerate(batches):
+        for i, (f1, cells, costs, bits, distinct) in enumerate(batches):
             batches[i] = None
             pos = fill[cells]
             if distinct:
@@ -99,12 +107,13 @@ class _Settled:
                 np.add.at(fill, cells, 1)
             columns[0, pos] = f1
             columns[1:, pos] = np.reshape(costs, (self.num_objectives - 1, -1))
-        return offsets, columns
+            successors[pos] = bits
+        return offsets, columns, successors
 
 
 def build(graph, watch):
     """
-    Build the database of ``graph`` by label setting with numpy; return ``(offsets, columns)``.
+    Build the database of ``graph`` by label setting with numpy: ``(offsets, columns, succ)``.
 
     See :meth:`cellmap_planner.engine.interface.Engine.build`.
     """
@@ -134,20 +143,33 @@ class _Ring:
             self._layers[f1] = layer = []
             heapq.heappush(self._pending, f1)
         layer.append((cells, values))
-        self.nbytes += cells.nbytes + values.nbytes
+        self.nbytes += _nbytes(cells, values)
 
     def layers(self):
-        """Yield ``(f1, cells, values)`` per layer, f1 increasing (pushes included)."""
+        """
+        Yield ``(f1, cells, values)`` per layer, f1 increasing (pushes included).
+
+        ``values`` is what was pushed: an array, or a tuple of arrays (each
+        joined over the batches of the layer).
+        """
         while self._pending:
             f1 = heapq.heappop(self._pending)
             bucket = self._layers.pop(f1)
             for cells, values in bucket:
-                self.nbytes -= cells.nbytes + values.nbytes
+                self.nbytes -= _nbytes(cells, values)
             if len(bucket) == 1:
                 yield (f1,) + bucket[0]
             else:
+                values = [b[1] for b in bucket]
                 yield (f1, np.concatenate([b[0] for b in bucket]),
-                       np.concatenate([b[1] for b in bucket]))
+                       tuple(np.concatenate(v) for v in zip(*values))
+                       if isinstance(values[0], tuple) else np.concatenate(values))
+
+
+def _nbytes(cells, values):
+    """Return the bytes of pushed candidates (``values``: an array or a tuple of arrays)."""
+    parts = values if isinstance(values, tuple) else (values,)
+    return cells.nbytes + sum(v.nbytes for v in parts)
 
 
 def _step_groups(graph):
@@ -160,64 +182,92 @@ def _step_groups(graph):
     return groups
 
 
+def _back_bits(graph):
+    """Return, per move, the successor-hint bit of its opposite move (uint8, shape (8,))."""
+    d_row, d_col, _ = motion_steps(graph.straight, graph.diagonal)
+    back = [int(np.flatnonzero((d_row == -r) & (d_col == -c))[0]) for r, c in zip(d_row, d_col)]
+    return (1 << np.array(back)).astype(np.uint8)
+
+
+def _or_runs(bits, start):
+    """Return the OR of ``bits`` over each run that begins where ``start`` is True."""
+    return np.bitwise_or.reduceat(bits, np.flatnonzero(start)) if len(bits) else bits
+
+
 def _bi_objective(graph, watch):
     vt = working_dtype(graph)
-    ct = index_dtype(graph)
-    vi = np.dtype(vt).itemsize
-    # Per padded cell: the cost and g2min (vt), the labels per cell (int32).
-    watch.hold('working arrays', graph.size * (2 * vi + 4))
+    offset = graph.offset.astype(index_dtype(graph))
+    # A candidate is one code, f2 * 8 + its move (the move that made it, whose opposite is its
+    # successor hint's bit): the move costs no array of its own.  int32 codes when every f2
+    # fits 28 bits (the working values' bound of working_dtype, times 8).
+    top = int(graph.cost.max()) * (int(graph.free.sum()) + 1) if graph.cost.size else 0
+    ct = np.int32 if vt is np.int32 and top < 1 << 28 else np.int64
+    # Per padded cell: the cost (vt), the cost and g2min times 8 (codes), the labels per
+    # cell (int32).
+    watch.hold('working arrays',
+               graph.size * (np.dtype(vt).itemsize + 2 * np.dtype(ct).itemsize + 4))
     cost = graph.cost[0].astype(vt)
-    offset = graph.offset.astype(ct)
-    # One sort of (cell << 32) | f2 keys when both fit 31 bits.
-    packed = vt is np.int32 and offset.dtype == np.int32
-    # g2min: smallest f2 settled at each cell; -1 where a cell may never receive a label
-    # (obstacles, padding, goal cells), so that one comparison prunes all of those.
-    untouched = np.iinfo(vt).max
-    g2min = np.full(graph.size, -1, dtype=vt)
-    g2min[graph.receives] = untouched
+    # Costs and g2min are kept times 8 too, so that codes compare with them as they are
+    # (f2 < g * 8 exactly when f2 * 8 + move < g * 8).
+    cost8 = cost.astype(ct) << 3
+    # One sort of (cell << 35) | code keys when the cells fit 28 bits (int64 keys).
+    packed = ct is np.int32 and graph.size < 1 << 28
+    # g2min8: 8 times the smallest f2 settled at each cell; -8 where a cell may never receive
+    # a label (obstacles, padding, goal cells), so that one comparison prunes all of those.
+    untouched = (np.iinfo(ct).max >> 3) << 3
+    g2min8 = np.where(graph.receives, untouched, -8).astype(ct)
     groups = _step_groups(graph)
+    moves = np.arange(8, dtype=ct)
+    back = _back_bits(graph)
     ring = _Ring()
-    settled = _Settled(graph, 2, np.dtype(ct).itemsize + vi, watch)
-    watch.reached = lambda cells: g2min[cells] != untouched
+    # A settled label: its cell, f2 (the codes' dtype) and hint.
+    settled = _Settled(graph, 2, offset.itemsize + np.dtype(ct).itemsize + 1, watch)
+    watch.reached = lambda cells: g2min8[cells] != untouched
 
-    def expand(f1, cells, f2):
+    def expand(f1, cells, f2_8):
         nb = cells[:, None] + offset
-        nf2 = cost[nb]
-        nf2 += f2[:, None]
-        ok = nf2 < g2min[nb]
+        nf2 = cost8[nb]
+        nf2 += f2_8[:, None]
+        ok = nf2 < g2min8[nb]
+        nf2 |= moves
         for step, motions in groups:
             sub = ok[:, motions]
             if sub.any():
                 ring.push(f1 + step, nb[:, motions][sub], nf2[:, motions][sub])
 
     goals = graph.goals.astype(offset.dtype)
-    settled.add(0, goals, cost[goals], distinct=True)
+    settled.add(0, goals, cost8[goals] >> 3, np.zeros(len(goals), dtype=np.uint8),
+                distinct=True)
     watch.check(settled.count)
-    expand(0, goals, cost[goals])
-    for f1, cells, f2 in ring.layers():
+    expand(0, goals, cost8[goals])
+    for f1, cells, code in ring.layers():
         # Candidates were pruned when pushed; labels settled since may dominate them.
-        live = f2 < g2min[cells]
-        cells, f2 = cells[live], f2[live]
+        live = code < g2min8[cells]
+        cells, code = cells[live], code[live]
         if len(cells) == 0:
             continue
         if len(cells) > 1:
-            # Same f1: per cell only the smallest f2 survives (one copy of it).
+            # Same f1: per cell only the smallest f2 survives (one copy of it, whose hint
+            # gathers the moves of every candidate that ties for it).
             if packed:
-                key = np.sort((cells.astype(np.int64) << 32) | f2)
-                first = np.ones(len(key), dtype=bool)
-                first[1:] = (key[1:] >> 32) != (key[:-1] >> 32)
-                key = key[first]
-                cells = (key >> 32).astype(cells.dtype)
-                f2 = (key & 0xFFFFFFFF).astype(vt)
+                key = np.sort((cells.astype(np.int64) << 35) | code)
+                cells = (key >> 35).astype(cells.dtype)
+                code = (key & ((1 << 35) - 1)).astype(ct)
             else:
-                order = np.lexsort((f2, cells))
-                cells, f2 = cells[order], f2[order]
-                first = np.ones(len(cells), dtype=bool)
-                first[1:] = cells[1:] != cells[:-1]
-                cells, f2 = cells[first], f2[first]
-        g2min[cells] = f2
-        settled.add(f1, cells, f2, distinct=True)
-        expand(f1, cells, f2)
+                order = np.lexsort((code, cells))
+                cells, code = cells[order], code[order]
+            f2_8 = code & -8
+            first = np.ones(len(cells), dtype=bool)
+            first[1:] = cells[1:] != cells[:-1]
+            tie = np.ones(len(cells), dtype=bool)
+            tie[1:] = first[1:] | (f2_8[1:] != f2_8[:-1])
+            bits = _or_runs(back[code & 7], tie)[first[tie]]
+            cells, f2_8 = cells[first], f2_8[first]
+        else:
+            f2_8, bits = code & -8, back[code & 7]
+        g2min8[cells] = f2_8
+        settled.add(f1, cells, f2_8 >> 3, bits, distinct=True)
+        expand(f1, cells, f2_8)
         watch.held['candidates'] = ring.nbytes
         watch.check(settled.count)
     watch.reached = None
@@ -228,8 +278,9 @@ def _multi_objective(graph, watch):
     num_costs = graph.cost.shape[0]
     receives, offset, cost = graph.receives, graph.offset, graph.cost
     groups = _step_groups(graph)
+    back = _back_bits(graph)
     ring = _Ring()
-    settled = _Settled(graph, 1 + num_costs, 8 + 8 * num_costs, watch)
+    settled = _Settled(graph, 1 + num_costs, 8 + 8 * num_costs + 1, watch)
     # The truncated front (cost components) of the labels settled at each cell that may
     # receive labels, minus the vectors weakly dominated by a later one (those can prune
     # nothing more): row r of the slab holds fill[r] vectors of cell cell_of_row[r].
@@ -255,13 +306,13 @@ def _multi_objective(graph, watch):
             if sub.any():
                 row, col = np.nonzero(sub)
                 to = nb[:, motions][row, col]
-                ring.push(f1 + step, to, vecs[row] + cost[:, to].T)
+                ring.push(f1 + step, to, (vecs[row] + cost[:, to].T, back[motions][col]))
 
     goals = graph.goals
-    settled.add(0, goals, cost[:, goals])
+    settled.add(0, goals, cost[:, goals], np.zeros(len(goals), dtype=np.uint8))
     watch.check(settled.count)
     expand(0, goals, cost[:, goals].T)
-    for f1, cells, vecs in ring.layers():
+    for f1, cells, (vecs, bits) in ring.layers():
         rows = row_of[cells]
         # Merge the candidates into the fronts of their cells: old vectors (smaller f1)
         # sort before equal candidates, so one dominance pass per cell decides both which
@@ -273,9 +324,11 @@ def _multi_objective(graph, watch):
         all_rows = np.concatenate([old_rows, rows])
         all_vecs = np.concatenate([slab[old_rows * cap + within], vecs])
         is_new = np.r_[np.zeros(len(old_rows), dtype=bool), np.ones(len(rows), dtype=bool)]
+        all_bits = np.r_[np.zeros(len(old_rows), dtype=np.uint8), bits]
         order = np.lexsort([is_new] + [all_vecs[:, k] for k in range(num_costs - 1, -1, -1)]
                            + [all_rows])
         all_rows, all_vecs, is_new = all_rows[order], all_vecs[order], is_new[order]
+        all_bits = all_bits[order]
         keep = nondominated_sorted_groups(all_rows, all_vecs)
         k_rows, k_vecs = all_rows[keep], all_vecs[keep]
         # Every touched cell keeps at least one vector: write the new fronts back.
@@ -293,9 +346,14 @@ def _multi_objective(graph, watch):
         new = keep & is_new
         if not new.any():
             continue
+        # A kept candidate is the first of its run of equal (cell, vector) entries: its hint
+        # gathers the moves of the whole run.
+        run = np.ones(len(all_rows), dtype=bool)
+        run[1:] = (all_rows[1:] != all_rows[:-1]) | (all_vecs[1:] != all_vecs[:-1]).any(axis=1)
+        hints = _or_runs(all_bits, run)[new[run]]
         cells = cell_of_row[all_rows[new]]
         vecs = all_vecs[new]
-        settled.add(f1, cells, vecs.T.copy())
+        settled.add(f1, cells, vecs.T.copy(), hints)
         expand(f1, cells, vecs)
         watch.held['candidates'] = ring.nbytes
         watch.check(settled.count)

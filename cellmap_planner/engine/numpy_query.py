@@ -25,8 +25,7 @@ class NumpyEngine(Engine):
     name = 'numpy'
 
     def build(self, graph, watch, threads=1):
-        offsets, columns = label_setting.build(graph, watch)
-        return offsets, columns, successor_masks(offsets, columns, graph)
+        return label_setting.build(graph, watch)
 
     def successors(self, offsets, columns, graph, cells=None, out=None):
         return successor_masks(offsets, columns, graph, cells, out)

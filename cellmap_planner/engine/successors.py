@@ -48,8 +48,9 @@ __all__ = ['FIRST_MOVE', 'NO_MOVE', 'find_labels', 'successor_masks']
 NO_MOVE = 8
 FIRST_MOVE = np.array([NO_MOVE] + [(h & -h).bit_length() - 1 for h in range(1, 256)],
                       dtype=np.int64)
-# Labels handled per numpy batch by successor_masks (bounds its memory).
-_BATCH_LABELS = 1 << 20
+# Labels handled per numpy batch by successor_masks (bounds its memory, and keeps the keys
+# a batch searches in cache).
+_BATCH_LABELS = 1 << 18
 
 
 def find_labels(offsets, columns, cells, f1, rest):
@@ -136,10 +137,42 @@ def _masks(offsets, columns, graph, ids, flat):
     rest = vals[1:] - g.cost[:, p]
     live = ~g.is_goal[p] & (rest >= 0).all(axis=0)
     bits = np.zeros(len(ids), dtype=np.uint8)
+    search = _cell_search(offsets, columns, g, flat) if columns.shape[0] == 2 else None
     for d in range(8):
         to = p + g.offset[d]
         f1 = vals[0] - g.step[d]
         sel = np.flatnonzero(live & g.free[to] & (f1 >= 0))
-        found = find_labels(offsets, columns, g.to_flat(to[sel]), f1[sel], rest[:, sel])
+        if search is not None:
+            found = search(g.to_flat(to[sel]), f1[sel], rest[0, sel])
+        else:
+            found = find_labels(offsets, columns, g.to_flat(to[sel]), f1[sel], rest[:, sel])
         bits[sel[found >= 0]] |= np.uint8(1 << d)
     return bits
+
+
+def _cell_search(offsets, columns, graph, flat):
+    """
+    Return ``search(cells, f1, f2)``: two objectives, the labels of cells next to ``flat``.
+
+    A two-objective label is ``(cell, f1)`` (f1 is unique in a cell): one
+    sorted key ``cell * span + f1`` per label of the rows around the batch's
+    cells (where every neighbour of theirs lies), searched with
+    ``np.searchsorted``; ``-1`` where the label is absent.
+    """
+    w = graph.width
+    first = max(0, int(flat.min()) - w - 1)
+    last = min(graph.height * w, int(flat.max()) + w + 2)
+    a, b = int(offsets[first]), int(offsets[last])
+    span = int(columns[0, a:b].max(initial=0)) + 1
+    cell = np.repeat(np.arange(first, last, dtype=np.int64), np.diff(offsets[first:last + 1]))
+    keys = cell * span + columns[0, a:b]
+    f2s = columns[1, a:b]
+
+    def search(cells, f1, f2):
+        if len(keys) == 0:
+            return np.full(len(cells), -1, dtype=np.int64)
+        want = cells * span + f1
+        at = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+        hit = (keys[at] == want) & (f2s[at] == f2) & (f1 < span)
+        return np.where(hit, at + a, -1)
+    return search

@@ -380,17 +380,17 @@ def path_to_cells(path, geometry):
     return np.array(cells, dtype=np.int64).reshape(-1, 2)
 
 
-def front_to_array(front, counts, straight, resolution, tag=None, num_costs=None):
+def front_to_array(front, counts, straight, resolution, tag=None, num_costs=None, **more):
     """
     Return a front as the ``pareto_front`` answer, a ``std_msgs/Float64MultiArray``.
 
     The layout (one row per route: ``length_m``, ``cost_1 .. cost_K``,
     ``path_count``; labelled dimensions; with ``tag`` the inputs and the
-    exact counts) is :func:`cellmap_planner.answer.front_layout`'s, whose
-    arguments these are; :func:`cellmap_planner.answer.decode_front` reads
-    it back.
+    exact counts; the request stamp, the number of Paths that follow...) is
+    :func:`cellmap_planner.answer.front_layout`'s, whose arguments these
+    are; :func:`cellmap_planner.answer.front_answer` reads it back.
     """
-    layout = front_layout(front, counts, straight, resolution, tag, num_costs)
+    layout = front_layout(front, counts, straight, resolution, tag, num_costs, **more)
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
                       for label, size, stride in layout.dims]

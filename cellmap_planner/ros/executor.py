@@ -1,9 +1,12 @@
 """
 How the node's process runs its callbacks: the executor of ``main``.
 
-:class:`CallbackPool`: the executor of :func:`cellmap_planner.ros.node.main`,
-callbacks in a pool of threads that :meth:`CallbackPool.join` waits for.  (The
-allocator tuning of ``main`` is :func:`cellmap_planner.memory.fix_mmap_threshold`.)
+* :class:`CallbackPool`: the executor of :func:`cellmap_planner.ros.node.main`,
+  callbacks in a pool of threads that :meth:`CallbackPool.join` waits for;
+* :class:`LatestOnly`: a thread that works on the newest item handed to it
+  (the node publishes its ``pareto_set`` grids so, apart from the answers).
+
+(The allocator tuning of ``main`` is :func:`cellmap_planner.memory.fix_mmap_threshold`.)
 """
 
 from concurrent.futures import ThreadPoolExecutor, wait as wait_futures
@@ -14,7 +17,7 @@ import traceback
 from rclpy.executors import (Executor, ExternalShutdownException, ShutdownException,
                              TimeoutException)
 
-__all__ = ['CallbackPool']
+__all__ = ['CallbackPool', 'LatestOnly']
 
 
 class CallbackPool(Executor):
@@ -70,3 +73,63 @@ class CallbackPool(Executor):
         # Idle threads end at once; a callback still running is not waited for again.
         self._pool.shutdown(wait=not late, cancel_futures=True)
         return not late
+
+
+class LatestOnly:
+    """
+    A thread that calls ``job(item)`` on the newest item handed to it by :meth:`put`.
+
+    An item handed over while the job runs waits; a newer one replaces it
+    (:attr:`dropped` counts those).  So a slow job (a large message to a slow
+    subscriber) never holds up whoever hands items over, and what it
+    finally does is about the newest item.  Exceptions of ``job`` are
+    printed, never raised.
+    """
+
+    def __init__(self, job, name):
+        self._job = job
+        self._cond = threading.Condition()
+        self._item = None
+        self._has_item = False
+        self._stopped = False
+        self.done = 0
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self):
+        """Start the thread."""
+        self._thread.start()
+        return self
+
+    def put(self, item):
+        """Hand ``item`` over (replacing one not yet taken); never blocks on the job."""
+        with self._cond:
+            if self._stopped:
+                return
+            self.dropped += self._has_item
+            self._item, self._has_item = item, True
+            self._cond.notify()
+
+    def stop(self, timeout):
+        """Stop taking items and wait up to ``timeout`` s for the job; return True if ended."""
+        with self._cond:
+            self._stopped = True
+            self._item, self._has_item = None, False
+            self._cond.notify()
+        if self._thread.ident is not None:
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self):
+        while True:
+            with self._cond:
+                while not self._has_item and not self._stopped:
+                    self._cond.wait()
+                if self._stopped:
+                    return
+                item, self._item, self._has_item = self._item, None, False
+            try:
+                self._job(item)
+                self.done += 1
+            except Exception:
+                traceback.print_exc(file=sys.stderr)

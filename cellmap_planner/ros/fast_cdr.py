@@ -40,7 +40,8 @@ from .convert import marker_parts, marker_scales, route_markers, route_to_path, 
 from ..answer import database_tag
 from ..geometry import GridGeometry
 
-__all__ = ['Writers', 'cdr_difference', 'serialize_markers', 'serialize_path', 'verify']
+__all__ = ['DecodedPath', 'Writers', 'cdr_difference', 'deserialize_path', 'serialize_markers',
+           'serialize_path', 'verify']
 
 
 # CDR (XCDR1, little endian) as the ROS 2 middlewares serialize messages: a 4-byte
@@ -87,6 +88,85 @@ def serialize_path(route, geometry, stamp=None):
     body['pose'] = values[1:]
     return b''.join((_CDR_LE, bytes(head), header, b'\x00' * first_pad, values[0].tobytes(),
                      body.tobytes()))
+
+
+@dataclass(frozen=True, eq=False)
+class DecodedPath:
+    """
+    A ``nav_msgs/Path`` read from its CDR by :func:`deserialize_path`.
+
+    Attributes
+    ----------
+    stamp : (int, int)
+        ``header.stamp``: seconds and nanoseconds.
+    frame_id : str
+        ``header.frame_id``.
+    poses : ndarray of float64, shape (L, 7)
+        Per pose: position x, y, z and orientation x, y, z, w (the poses'
+        own headers are not kept).
+
+    """
+
+    stamp: tuple
+    frame_id: str
+    poses: np.ndarray
+
+
+def deserialize_path(data):
+    """
+    Return a serialized ``nav_msgs/Path`` (XCDR1 little endian) as a :class:`DecodedPath`.
+
+    The reader of :func:`serialize_path`'s bytes, for clients that take
+    ``pareto_paths`` raw (``create_subscription(..., raw=True)``): a
+    thousand poses cost a few microseconds as one numpy view, where rclpy's
+    message objects cost about 25 us per pose.  Poses whose headers all have
+    the length of the first (what the node writes) are read at once; others
+    pose by pose.  Raises ValueError for bytes that are not such a Path.
+    """
+    b = memoryview(data).cast('B')
+    if len(b) < 20 or bytes(b[:4]) != _CDR_LE:
+        raise ValueError('not a little-endian XCDR1 message')
+    body = b[4:]
+    try:
+        sec, nsec, text = struct.unpack_from('<iII', body, 0)
+        frame_id = bytes(body[12:12 + text]).rstrip(b'\x00').decode('utf-8')
+        at = 12 + text
+        at += -at % 4
+        (n,) = struct.unpack_from('<I', body, at)
+        at += 4
+        poses = np.empty((n, 7), dtype=np.float64)
+        if n and not _uniform_poses(body, at, n, poses):
+            for i in range(n):
+                (text,) = struct.unpack_from('<I', body, at + 8)
+                at += 12 + text
+                at += -at % 8
+                poses[i] = struct.unpack_from('<7d', body, at)
+                at += 56
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ValueError(f'not a serialized nav_msgs/Path ({exc})') from None
+    return DecodedPath((sec, nsec), frame_id, poses)
+
+
+def _uniform_poses(body, at, n, poses):
+    """Read ``n`` poses at ``at`` when their headers share one length; return whether so."""
+    (text,) = struct.unpack_from('<I', body, at + 8)
+    first = at + 12 + text
+    first += -first % 8
+    head = 12 + text
+    record = head + (-head % 8) + 56
+    end = first + 56 + (n - 1) * record
+    if end > len(body):
+        raise ValueError(f'a Path of {n} poses needs {end} bytes, got {len(body)}')
+    if n > 1:
+        # The frame_id length of every later pose header, read in place.
+        lengths = np.ndarray((n - 1,), dtype='<u4', buffer=body, offset=first + 56 + 8,
+                             strides=(record,))
+        if (lengths != text).any():
+            return False
+        poses[1:] = np.ndarray((n - 1, 7), dtype='<f8', buffer=body,
+                               offset=first + 56 + head + (-head % 8), strides=(record, 8))
+    poses[0] = np.frombuffer(body, dtype='<f8', count=7, offset=first)
+    return True
 
 
 class _Cdr:

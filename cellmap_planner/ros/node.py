@@ -15,10 +15,12 @@ Interface (relative names, so namespaces and remapping work):
   ``path_request`` (``geometry_msgs/PoseStamped``) and, with
   ``answer_initialpose``, ``initialpose``
   (``geometry_msgs/PoseWithCovarianceStamped``);
-* per answered request: ``pareto_front`` (``std_msgs/Float64MultiArray``),
-  then one ``pareto_paths`` (``nav_msgs/Path``) per Pareto-optimal route,
-  ``pareto_markers`` (``visualization_msgs/MarkerArray``, the whole answer at
-  once) and ``pareto_set`` (``nav_msgs/OccupancyGrid``, latched);
+* per answered request: ``pareto_front`` (``std_msgs/Float64MultiArray``,
+  naming the request and how many Paths follow), then one ``pareto_paths``
+  (``nav_msgs/Path``) per Pareto-optimal route (with ``max_alternatives``:
+  per alternative), ``pareto_markers`` (``visualization_msgs/MarkerArray``,
+  the whole answer at once) and ``pareto_set`` (``nav_msgs/OccupancyGrid``,
+  latched: published apart, see below);
 * ``diagnostics`` (``diagnostic_msgs/DiagnosticArray``): on every change
   of state, on every failure and every ``diagnostics_period`` seconds;
 * service ``get_plan`` (``nav_msgs/srv/GetPlan``): one route of the front,
@@ -58,6 +60,12 @@ objects of thousands of poses would cost 20 times more); at *configure*
 :func:`~cellmap_planner.ros.fast_cdr.verify` compares them with rclpy's own
 serialisation, and on any difference the node logs a warning and publishes
 message objects instead (``diagnostics``: ``answer_writer``).
+
+``pareto_set`` grids go out from a thread of their own
+(:class:`~cellmap_planner.ros.executor.LatestOnly`), only when the coverage
+changed, and only the newest one: a grid of a large map to a slow subscriber
+(RViz) never holds up the next answers (measured: ``bench/bench_node.py
+delivery``).
 
 Threads: callbacks run in a pool of three threads
 (:class:`~cellmap_planner.ros.executor.CallbackPool`: inputs; requests, which
@@ -105,11 +113,11 @@ from . import params
 from .convert import (clear_markers, coverage_to_grid, decode_grid, diagnostic_array,
                       front_to_array, goal_cells, grid_from_array, pose_to_cell, route_markers,
                       route_to_path)
-from .executor import CallbackPool
+from .executor import CallbackPool, LatestOnly
 from .fast_cdr import Writers
 from ..answer import answer_tag, Stamp
-from ..errors import (DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter, NotReady,
-                      PlannerError, PlannerTimedOut)
+from ..errors import (DatabaseTooLarge, InvalidGoal, InvalidGrid, InvalidParameter,
+                      NAV2_UNKNOWN, NotReady, PlannerError, PlannerTimedOut)
 from ..grid_values import occupancy_to_free
 from ..memory import fix_mmap_threshold
 from ..selection import select_route
@@ -209,6 +217,12 @@ class PlannerNode(LifecycleNode):
         # while _io_open is true; closing it is the first step of a stop.
         self._io = threading.Lock()
         self._io_open = False
+        # The pareto_set thread's own gate (a slow grid must not hold up the answers' one).
+        self._set_io = threading.Lock()
+        self._set_open = False
+        self._sets = None
+        self._last_set = None
+        self._set_lock = threading.Lock()
         self._reports = threading.Lock()
         self._active = False
         self._p = None
@@ -323,7 +337,10 @@ class PlannerNode(LifecycleNode):
                                occupied_threshold=p.occupied_threshold,
                                allow_unknown=p.allow_unknown, unknown_cost=p.unknown_cost,
                                cost_formats=formats, goal_databases=p.goal_databases,
-                               goal_databases_bytes=p.max_database_bytes)
+                               goal_databases_bytes=p.max_database_bytes,
+                               alternatives=p.max_alternatives,
+                               alternative_max_share=p.alternative_max_share,
+                               alternative_corridor=p.alternative_corridor)
         self._service = PlanningService(config, self._deliver, self._on_event)
         # The hand-written CDR of paths and markers, checked against rclpy once: on any
         # difference the answers go out as message objects (slower, always right).
@@ -374,6 +391,10 @@ class PlannerNode(LifecycleNode):
 
         with self._io:
             self._io_open = True
+        with self._set_io:
+            self._set_open = True
+        self._last_set = None
+        self._sets = LatestOnly(self._publish_set, 'cellmap_planner_pareto_set').start()
         self._warmup.start()
         self._worker.start()
         self._answerer = threading.Thread(target=self._answer_loop,
@@ -644,15 +665,17 @@ class PlannerNode(LifecycleNode):
                         f'{[int(v) for v in result.front[index]]}')
             return route_to_path(result.routes[index], geometry, call.stamp)
         tag = self._tag(served)
+        set_stamp = self._coverage_stamp(result.coverage, geometry, call.stamp)
+        rows = getattr(result, 'rows', None)
         fields = {}
         for name, make in (
-                ('pareto_front', lambda: self._front_message(result.front, result.counts,
-                                                             geometry.resolution, tag)),
+                ('pareto_front', lambda: self._front_message(
+                    result.front, result.counts, geometry.resolution, tag, call.stamp,
+                    paths=len(result.routes), pareto_set=set_stamp, rows=rows,
+                    front_size=getattr(result, 'front_size', None))),
                 ('pareto_paths', lambda: [self._path_bytes(r, geometry, call.stamp)
                                           for r in result.routes]),
-                ('pareto_markers', lambda: self._markers(result, geometry, call.stamp, tag)),
-                ('pareto_set', lambda: coverage_to_grid(result.coverage, geometry,
-                                                        call.stamp))):
+                ('pareto_markers', lambda: self._markers(result, geometry, call.stamp, tag))):
             try:
                 fields[name] = make()
             except Exception as exc:  # one field lost, the others still go out
@@ -660,14 +683,45 @@ class PlannerNode(LifecycleNode):
                 fields[name] = exc
         return fields
 
-    def _front_message(self, front, counts, resolution, tag):
+    def _coverage_stamp(self, coverage, geometry, stamp):
+        """
+        Return the stamp of the ``pareto_set`` grid that holds ``coverage``.
+
+        The stamp of the last grid handed over when the coverage is the same
+        (nothing new is published), else ``stamp``, and the new grid goes to
+        the pareto_set thread.
+        """
+        with self._set_lock:
+            last = self._last_set
+            if last is not None and last[0] == geometry and np.array_equal(last[1], coverage):
+                return last[2]
+            self._last_set = (geometry, coverage, _stamp(stamp))
+            self._sets.put(self._last_set)
+            return self._last_set[2]
+
+    def _publish_set(self, item):
+        """Publish one ``pareto_set`` grid (the pareto_set thread)."""
+        geometry, coverage, stamp = item
+        msg = coverage_to_grid(coverage, geometry, stamp)
+        with self._set_io:
+            if not self._set_open:
+                return
+            try:
+                self._pub_set.publish(msg)
+            except Exception as exc:  # the context went away under a stop
+                if rclpy.ok():
+                    traceback.print_exception(type(exc), exc, exc.__traceback__)
+
+    def _front_message(self, front, counts, resolution, tag, stamp, **more):
         """
         Return the ``pareto_front`` array: floats (inf beyond range) and exact counts.
 
-        An approximate database (``counts`` None) gives NaN counts and no exact ones.
+        An approximate database (``counts`` None) gives NaN counts and no exact ones;
+        ``more`` are the other dimensions of :func:`cellmap_planner.answer.front_layout`.
         """
         return front_to_array(front, counts, self._p.straight, resolution, tag,
-                              num_costs=self._service.config.num_costs)
+                              num_costs=self._service.config.num_costs, request=_stamp(stamp),
+                              **more)
 
     def _path_bytes(self, route, geometry, stamp):
         try:
@@ -709,7 +763,7 @@ class PlannerNode(LifecycleNode):
             return
         if not outcome.ok:
             self._fail(req.source, outcome.error, level='warn', trace=outcome.trace)
-            self._publish_empty(req, outcome.served)
+            self._publish_empty(req, outcome.served, outcome.error)
             return
         fields = outcome.payload
         lost = {name: value for name, value in fields.items() if isinstance(value, Exception)}
@@ -727,8 +781,6 @@ class PlannerNode(LifecycleNode):
                     for path in fields['pareto_paths']:
                         self._pub_paths.publish(path)
                 self._pub_markers.publish(markers)
-                if 'pareto_set' not in lost:
-                    self._pub_set.publish(fields['pareto_set'])
             except Exception as exc:  # the context went away under a stop
                 if rclpy.ok():
                     traceback.print_exception(type(exc), exc, exc.__traceback__)
@@ -740,7 +792,7 @@ class PlannerNode(LifecycleNode):
                     f'{tuple(int(v) for v in outcome.result.start[0])} with '
                     f'{len(outcome.result.front)} Pareto-optimal routes')
 
-    def _publish_empty(self, req, served):
+    def _publish_empty(self, req, served, error=None):
         """Publish the empty answer of a failed request (lock of the service held)."""
         call = req.payload
         status = self._service.status()
@@ -749,7 +801,15 @@ class PlannerNode(LifecycleNode):
             geometry = status.served.geometry
         tag = self._tag(served) if served is not None else ''
         k = self._service.config.num_costs
-        front = self._front_message(np.zeros((0, 1 + k), dtype=np.int64), [], 1.0, tag)
+        if error is not None:
+            error = (getattr(error, 'error_code', NAV2_UNKNOWN),
+                     f'{type(error).__name__}: {error}')
+        set_stamp = None
+        if geometry is not None:
+            set_stamp = self._coverage_stamp(np.zeros(geometry.shape, dtype=bool), geometry,
+                                             call.stamp)
+        front = self._front_message(np.zeros((0, 1 + k), dtype=np.int64), [], 1.0, tag,
+                                    call.stamp, paths=0, pareto_set=set_stamp, error=error)
         frame = geometry.frame_id if geometry is not None else ''
         with self._io:
             if not self._io_open or self._service.stopped:
@@ -757,9 +817,6 @@ class PlannerNode(LifecycleNode):
             try:
                 self._pub_front.publish(front)
                 self._pub_markers.publish(clear_markers(frame, call.stamp, tag))
-                if geometry is not None:
-                    self._pub_set.publish(coverage_to_grid(np.zeros(geometry.shape, dtype=bool),
-                                                           geometry, call.stamp))
             except Exception as exc:  # the context went away under a stop
                 if rclpy.ok():
                     traceback.print_exception(type(exc), exc, exc.__traceback__)
@@ -986,8 +1043,12 @@ class PlannerNode(LifecycleNode):
             self._warmup.stop()
         with self._io:
             self._io_open = False
+        with self._set_io:
+            self._set_open = False
         ended = True
         deadline = time.monotonic() + _JOIN_SECONDS
+        if self._sets is not None:
+            ended &= self._sets.stop(_JOIN_SECONDS)
         for thread in (self._answerer, self._worker):
             if thread is None:
                 continue

@@ -90,6 +90,18 @@ PARAMETERS = (
         'With selection = weights: one non-negative weight per objective (length, cost_1, '
         '...) on the objectives normalised to [0, 1] over the front.', read_only=False,
         dynamic_typing=True)),
+    ('max_alternatives', 0, _descriptor(
+        'Routes of a path_request answer: 0 = every Pareto-optimal route; K > 0 = at most K '
+        'Pareto-optimal routes that go different ways (the shortest first, any two sharing '
+        'at most alternative_max_share of their cells within alternative_corridor of the '
+        'other).', int_range=(0, 100000))),
+    ('alternative_max_share', 0.5, _descriptor(
+        'With max_alternatives > 0: the largest share of two routes of an answer, 0..1 (the '
+        'fraction of either route within alternative_corridor of the other).',
+        float_range=(0.0, 1.0))),
+    ('alternative_corridor', 0.3, _descriptor(
+        'With max_alternatives > 0: distance [m] (square, Chebyshev; rounded to cells) within '
+        'which a cell of one route counts as shared with another.', float_range=(0.0, 1e6))),
     ('straight', 10, _descriptor('Length of a straight move (one cell).',
                                  int_range=(1, 2 ** 20))),
     ('diagonal', 14, _descriptor('Length of a diagonal move.', int_range=(1, 2 ** 20))),
@@ -161,6 +173,9 @@ class PlannerParams:
     goal_radius: float
     answer_initialpose: bool
     selection: object           # what select_route takes
+    max_alternatives: int       # 0: every Pareto-optimal route
+    alternative_max_share: float
+    alternative_corridor: float  # [m]
     straight: int
     diagonal: int
     method: str
@@ -323,6 +338,9 @@ def read(p):
         goal_radius=float(p['goal_radius']),
         answer_initialpose=p['answer_initialpose'],
         selection=selection_from(p['selection'], p['selection_weights'], 2 + len(topics)),
+        max_alternatives=int(p['max_alternatives']),
+        alternative_max_share=float(p['alternative_max_share']),
+        alternative_corridor=float(p['alternative_corridor']),
         straight=p['straight'],
         diagonal=p['diagonal'],
         method=method,

@@ -45,6 +45,7 @@ import traceback
 
 import numpy as np
 
+from ..alternatives import validate_alternatives
 from ..answer import inputs_text, Stamp
 from ..conventions import DEFAULT_OCCUPIED_THRESHOLD
 from ..errors import (BuildCancelled, GridTooLarge, InvalidGoal, InvalidGrid, InvalidParameter,
@@ -225,6 +226,13 @@ class ServiceConfig:
         Bytes those databases may take together (None: no bound); the least
         recently used are evicted until they fit.  A database that requests
         still wait for is never evicted.
+    alternatives : int
+        0: a whole answer holds every Pareto-optimal route; K > 0: at most K
+        routes that go different ways (``ParetoDatabase.alternatives``, with
+        ``alternative_max_share`` and ``alternative_corridor`` [m], rounded
+        to cells of the served map), its coverage still the whole Pareto set.
+    alternative_max_share, alternative_corridor : float
+        See ``alternatives``.
 
     What the values mean is :mod:`cellmap_planner.grid_values`:
     ``occupancy_to_free`` turns a map into free cells, ``cost_layer`` a
@@ -244,6 +252,9 @@ class ServiceConfig:
     cost_formats: tuple = ()
     goal_databases: int = 2
     goal_databases_bytes: int = None
+    alternatives: int = 0
+    alternative_max_share: float = 0.5
+    alternative_corridor: float = 0.3
 
     def __post_init__(self):
         names = tuple(self.cost_layers)
@@ -277,6 +288,11 @@ class ServiceConfig:
                                        f'service ({", ".join(layers)})')
             validate_cost_format(value, f'cost_formats[{name!r}]')
         object.__setattr__(self, 'cost_formats', tuple(sorted(formats.items())))
+        if self.alternatives:
+            validate_alternatives(self.alternatives, self.alternative_max_share, 0)
+        if not (float(self.alternative_corridor) >= 0.0):
+            raise InvalidParameter(f'alternative_corridor: expected metres >= 0, got '
+                                   f'{self.alternative_corridor!r}')
 
     @property
     def num_costs(self):
@@ -1123,7 +1139,14 @@ class PlanningService:
         try:
             start = req.start_cell(comp.geometry, comp.free)
             full = not req.routes_only
-            result = served.db.query(start, counts=full, coverage=full)
+            if full and self.config.alternatives:
+                cells = int(math.floor(self.config.alternative_corridor
+                                       / comp.geometry.resolution + 0.5))
+                result = served.db.alternatives(start, self.config.alternatives,
+                                                self.config.alternative_max_share, cells,
+                                                counts=served.db.exact, coverage=True)
+            else:
+                result = served.db.query(start, counts=full, coverage=full)
             if len(result.front) == 0:
                 cell = tuple(int(v) for v in result.start[0]) if len(result.start) == 1 \
                     else [tuple(int(v) for v in c) for c in result.start]

@@ -31,7 +31,7 @@ LAYERS = {
     'errors': 0, 'conventions': 0, 'grid_values': 0, 'answer': 0, 'geometry': 0, 'grid': 0,
     'graph': 0, 'pareto': 0, 'memory': 0,
     'engine': 1,
-    'database': 2, 'store': 2, 'namoa': 2, 'selection': 2,
+    'database': 2, 'store': 2, 'namoa': 2, 'selection': 2, 'alternatives': 2,
     'io': 3,
     'service': 4,
     'ros': 5, 'cli': 5,

@@ -40,7 +40,7 @@ import textwrap
 ROOT = Path(__file__).resolve().parents[2]
 
 # The modules that are allowed to need ROS.
-ROS_SIDE_MODULES = {'ros.convert', 'ros.demo', 'ros.demo_client', 'ros.executor',
+ROS_SIDE_MODULES = {'ros.client', 'ros.convert', 'ros.demo', 'ros.demo_client', 'ros.executor',
                     'ros.fast_cdr', 'ros.node', 'ros.params'}
 
 EXPECTED_FRONT = [[42, 20], [48, 13], [54, 6]]
