@@ -1,22 +1,23 @@
 """
 A client of the planner node: one request, the Pareto front it gets back, a picture.
 
-``demo_client`` (console script) publishes a start on ``path_request``,
-waits for the whole answer (``pareto_front``, one ``pareto_paths`` message
-per route, ``pareto_markers`` and ``pareto_set``), prints the front as a
-table, writes ``pareto_routes.png`` and ``pareto_front.png`` with
-:mod:`cellmap_planner.io.plotting` and exits: 0 once the answer arrived, 1 on an
-empty answer or a timeout (with the node's last diagnostics message), 2 for
-bad arguments.  With ``--get-plan`` it also calls the ``get_plan`` service
-and prints the route the node's ``selection`` picks.
+``demo_client`` (console script) asks for one whole answer with
+:class:`cellmap_planner.ros.client.PlannerClient` (the ``pareto_front``,
+one ``pareto_paths`` message per route, and the ``pareto_set`` grid of its
+coverage), prints the front as a table, writes ``pareto_routes.png`` and
+``pareto_front.png`` with :mod:`cellmap_planner.io.plotting` and exits: 0
+once the answer arrived, 1 on an empty answer or a timeout (with the node's
+reason, or its last diagnostics message), 2 for bad arguments.  With
+``--get-plan`` it also calls the ``get_plan`` service and prints the route
+the node's ``selection`` picks.
 
 The start defaults to the built-in demo world's start; the picture shows the
 demo world's map and cost when the answer's grid has the demo world's
 geometry (a node run with ``map_yaml: demo``), else only the routes and the
 Pareto set.  Path counts are printed exactly (the decimal counts the node
 publishes in the ``pareto_front`` layout), however many digits they have.
-The answer is read with :mod:`cellmap_planner.answer`, as any client can,
-without importing the node.
+The answer is read with :mod:`cellmap_planner.ros.client` and
+:mod:`cellmap_planner.answer`, as any client can, without importing the node.
 """
 
 import argparse
@@ -26,34 +27,23 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import OccupancyGrid, Path
 from nav_msgs.srv import GetPlan
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
-from std_msgs.msg import Float64MultiArray
-from visualization_msgs.msg import Marker, MarkerArray
 
-from .convert import decode_grid, path_to_cells
-from ..answer import decode_front, front_exact_counts
+from .client import AnswerTimeout, EmptyAnswer, PlannerClient
+from .convert import path_to_cells
 
 __all__ = ['DemoClient', 'main']
 
-_LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-_PATHS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class ClientError(Exception):
     """The client could not get an answer (timeout, empty answer)."""
-
-
-def _stamp_key(stamp):
-    return (stamp.sec, stamp.nanosec)
 
 
 class DemoClient(Node):
@@ -61,17 +51,8 @@ class DemoClient(Node):
 
     def __init__(self):
         super().__init__('cellmap_demo_client')
-        self.fronts, self.paths, self.markers, self.sets = [], [], [], []
         self.last_status = None
-        self._request_pub = self.create_publisher(PoseStamped, 'path_request', _RELIABLE)
-        self._subs = [
-            self.create_subscription(Float64MultiArray, 'pareto_front', self.fronts.append,
-                                     _RELIABLE),
-            self.create_subscription(Path, 'pareto_paths', self.paths.append, _PATHS),
-            self.create_subscription(MarkerArray, 'pareto_markers', self.markers.append,
-                                     _RELIABLE),
-            self.create_subscription(OccupancyGrid, 'pareto_set', self.sets.append, _LATCHED),
-        ]
+        self.client = PlannerClient(self, coverage=True)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics,
                                  _RELIABLE)
         self.get_plan = self.create_client(GetPlan, 'get_plan')
@@ -91,58 +72,41 @@ class DemoClient(Node):
             if time.monotonic() > deadline:
                 break
             rclpy.spin_once(self, timeout_sec=0.05)
+        raise ClientError(f'timed out after {timeout:g} s waiting for {what}{self._said()}')
+
+    def _said(self):
         status = self.last_status
-        said = f"; the node's last status: {status.message}" if status is not None else \
-            '; no diagnostics from the node either (is planner_node running, on this ' \
-            'ROS_DOMAIN_ID?)'
-        raise ClientError(f'timed out after {timeout:g} s waiting for {what}{said}')
+        if status is not None:
+            return f"; the node's last status: {status.message}"
+        return ('; no diagnostics from the node either (is planner_node running, on this '
+                'ROS_DOMAIN_ID?)')
 
     def wait_for_node(self, timeout):
         """Wait until the planner node's request topic and answer topics are matched."""
-        self.spin_until(lambda: self._request_pub.get_subscription_count() > 0
-                        and all(s.get_publisher_count() > 0 for s in self._subs),
-                        timeout, 'the planner node (path_request and pareto_* topics)')
+        try:
+            self.client.wait_for_planner(timeout)
+        except AnswerTimeout as exc:
+            raise ClientError(f'{exc}{self._said()}') from None
 
     def request(self, x, y, frame_id, timeout):
         """
-        Send one start and wait for its whole answer.
+        Send one start and wait for its whole answer (a PlannerAnswer); raise ClientError.
 
-        Returns ``(columns, table, paths, coverage_msg, counts)``: ``counts`` the exact
-        number of optimal paths of each route (ints); raises ClientError.
+        An approximate database counts no paths: its counts are then the
+        rounded floats of the ``path_count`` column (NaN shows as 0).
         """
-        msg = PoseStamped()
-        msg.header.frame_id = frame_id
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
-        key = _stamp_key(msg.header.stamp)
-        mark = len(self.fronts)
-        self._request_pub.publish(msg)
-
-        def complete():
-            markers = [m for m in self.markers
-                       if m.markers and _stamp_key(m.markers[0].header.stamp) == key]
-            if not markers or len(self.fronts) <= mark:
-                return None
-            n = sum(1 for m in markers[0].markers
-                    if m.type == Marker.LINE_STRIP and m.action == Marker.ADD)
-            paths = [p for p in self.paths if _stamp_key(p.header.stamp) == key]
-            sets = [g for g in self.sets if _stamp_key(g.header.stamp) == key]
-            if len(paths) < n or (n and not sets):
-                return None
-            return (self.fronts[mark], paths, sets[-1] if sets else None)
-
-        front_msg, paths, coverage = self.spin_until(complete, timeout,
-                                                     f'the answer to the start ({x}, {y})')
-        columns, table = decode_front(front_msg)
-        counts = front_exact_counts(front_msg)
-        if counts is None:      # a node that publishes only the float column
-            counts = [int(round(c)) for c in table[:, -1]]
-        if len(table) == 0:
-            status = self.last_status
-            why = status.message if status is not None else 'no reason given'
+        try:
+            answer = self.client.plan(x, y, frame_id, timeout=timeout)
+        except EmptyAnswer as exc:
             raise ClientError(f'the node answered the start ({x}, {y}) with an empty front: '
-                              f'{why}')
-        return columns, table, paths, coverage, counts
+                              f'{exc.reason or "no reason given"}') from None
+        except AnswerTimeout as exc:
+            raise ClientError(f'the answer to the start ({x}, {y}): {exc}{self._said()}') \
+                from None
+        if answer.coverage is None:
+            raise ClientError(f'the answer to the start ({x}, {y}) came without its pareto_set '
+                              'grid (a newer answer replaced it?)')
+        return answer
 
     def call_get_plan(self, start, goal, frame_id, timeout):
         """Call get_plan; return the Path (empty when the node found none)."""
@@ -244,11 +208,14 @@ def run(args):
     try:
         t0 = time.monotonic()
         node.wait_for_node(args.timeout)
-        columns, table, paths, coverage_msg, counts = node.request(start[0], start[1],
-                                                                   args.frame, args.timeout)
+        answer = node.request(start[0], start[1], args.frame, args.timeout)
         elapsed = time.monotonic() - t0
-        grid = decode_grid(coverage_msg, 'pareto_set', None)
-        routes = [path_to_cells(p, grid.geometry) for p in paths]
+        grid = answer.coverage
+        columns, table = answer.columns, answer.table
+        counts = answer.counts if answer.counts is not None else \
+            [int(np.nan_to_num(c)) for c in table[:, -1]]
+        routes = [np.stack(grid.geometry.cells_of(p[:, 0], p[:, 1]), axis=1)
+                  for p in answer.paths]
         start_cell = tuple(int(v) for v in routes[0][0])
         print(f'Pareto front from ({start[0]:g}, {start[1]:g}) m = cell {start_cell}: '
               f'{len(table)} routes, {sum(counts)} optimal paths '

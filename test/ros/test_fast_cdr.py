@@ -161,3 +161,32 @@ def test_ros_side_errors_are_the_ones_of_errors():
         for name, cls in vars(module).items():
             if inspect.isclass(cls) and issubclass(cls, errors.PlannerError):
                 assert cls.__module__ == 'cellmap_planner.errors', f'{module.__name__}.{name}'
+
+
+@pytest.mark.parametrize('frame', ['map', '', 'a_much_longer_frame_name'])
+def test_deserialize_path_reads_what_the_writers_and_rclpy_write(frame):
+    # The client's reader: the node's CDR and rclpy's (pose headers of other lengths too).
+    rng = np.random.default_rng(len(frame))
+    g = GridGeometry(40, 30, 0.05, 1.5, -2.0, 0.3, frame)
+    for n in (0, 1, 2, 7, 400):
+        route = rng.integers(0, 30, (n, 2))
+        stamp = Header().stamp
+        stamp.sec, stamp.nanosec = int(rng.integers(0, 2 ** 31)), int(rng.integers(10 ** 9))
+        msg = route_to_path(route, g, stamp)
+        uneven = route_to_path(route, g, stamp)
+        for i, pose in enumerate(uneven.poses):
+            pose.header = Header(stamp=stamp, frame_id='x' * (i % 4))
+        for data, source in ((serialize_path(route, g, stamp), msg),
+                             (serialize_message(msg), msg),
+                             (serialize_message(uneven), uneven)):
+            got = fast_cdr.deserialize_path(data)
+            want = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z,
+                              p.pose.orientation.x, p.pose.orientation.y,
+                              p.pose.orientation.z, p.pose.orientation.w]
+                             for p in source.poses]).reshape(-1, 7)
+            assert got.stamp == (stamp.sec, stamp.nanosec) and got.frame_id == frame
+            assert np.array_equal(got.poses, want)
+    with pytest.raises(ValueError):
+        fast_cdr.deserialize_path(b'\x00\x01\x00\x00' + b'\x01' * 10)
+    with pytest.raises(ValueError):
+        fast_cdr.deserialize_path(serialize_path(np.zeros((5, 2), int), g)[:-30])

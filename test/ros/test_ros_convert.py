@@ -8,7 +8,7 @@ type the module raises is provoked once at least.
 import math
 
 from cellmap_planner import conventions
-from cellmap_planner.answer import decode_front, front_columns
+from cellmap_planner.answer import decode_front, front_answer, front_columns, Stamp
 from cellmap_planner.errors import (FrameMismatch, GoalOccupied, GoalOutsideMap, GridTooLarge,
                                     InvalidGoal, InvalidGrid, InvalidParameter, InvalidStart,
                                     NAV2_TF_ERROR, PlannerError, StartOccupied,
@@ -380,3 +380,26 @@ def test_diagnostic_array_values_are_strings():
     status = msg.status[0]
     assert status.level == DiagnosticStatus.ERROR and status.message == 'boom'
     assert {kv.key: kv.value for kv in status.values} == {'labels': '12', 'state': 'failed'}
+
+
+def test_front_array_announces_its_request_paths_coverage_rows_and_error():
+    front = np.array([[10, 5], [12, 3], [20, 1]])
+    msg = front_to_array(front, [1, 2 ** 80, 3], 10, 0.5, 'database ab generation 2',
+                         request=Stamp(7, 8), paths=3, pareto_set=Stamp(5, 6),
+                         rows=[0, 4, 9], front_size=10)
+    said = front_answer(msg)
+    assert said.columns == front_columns(1) and said.table.shape == (3, 3)
+    assert said.counts == [1, 2 ** 80, 3] and said.tag == 'database ab generation 2'
+    assert said.request == Stamp(7, 8) and said.paths == 3 and said.pareto_set == Stamp(5, 6)
+    assert said.rows == [0, 4, 9] and said.front_size == 10 and said.error is None
+    # The older readers still read it (the new dimensions are of size 1, after the others).
+    assert decode_front(msg)[0] == front_columns(1)
+    empty = front_to_array(np.zeros((0, 2), int), [], 10, 0.5, '', request=Stamp(1, 2),
+                           paths=0, error=(205, 'StartOccupied: cell (3, 4)\n is an obstacle'))
+    said = front_answer(empty)
+    assert said.paths == 0 and said.error == (205, 'StartOccupied: cell (3, 4) is an obstacle')
+    assert said.front_size == 0 and said.rows is None
+    plain = front_answer(front_to_array(front, None, 10, 0.5))
+    assert plain.request is None and plain.paths is None and plain.counts is None
+    with pytest.raises(InvalidParameter):
+        front_to_array(front, [1, 1, 1], 10, 0.5, 't', rows=[1], front_size=4)
