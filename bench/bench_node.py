@@ -28,6 +28,15 @@ domain of its own and prints its figures:
   with a moving pallet, whole-answer ``path_request`` and ``get_plan`` calls
   meanwhile: first database, builds, latencies, a sample of the answers
   checked against the library database of the costmap each names;
+* ``delivery``: whole answers on an N x N Nav2-like warehouse costmap (800
+  by default) with and without an RViz-like ``pareto_set`` subscriber (a
+  process of its own that takes the grids with RViz's map QoS and decodes
+  them in Python), in one run: the node of this checkout and, with
+  ``--baseline COMMIT``, the node of that commit (exported with ``git
+  archive``), each on the same starts; per phase the latency from the request
+  to its last Path (p50/p90/p99) and how many answers came whole within
+  ``--delivery-deadline`` seconds, taken with the QoS the README states
+  (RELIABLE, a history of 1000 Paths) as raw bytes;
 * ``load``: two client nodes (two processes) send requests at a fixed total
   rate for a fixed time against the ready demo database: every request
   answered?  latency p50/p99/max, and RSS and threads of the node over time.
@@ -48,6 +57,7 @@ import itertools
 import json
 import os
 from pathlib import Path
+import signal
 import struct
 import subprocess
 import sys
@@ -65,7 +75,7 @@ from harness import (claim_domain_id, GraphClient, LibraryDatabases,  # noqa: E4
                      PlannerProcess, process_resources, publish_world, ros_env, run_fuzz,
                      run_storm, terrain_world, World)
 
-PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'costmap', 'load')
+PARTS = ('warmup', 'restart', 'fuzz', 'storm', 'live', 'costmap', 'delivery', 'load')
 BASE = {'map_yaml': '', 'diagnostics_period': 0.5}
 # Waits of this benchmark [s]: a cold numba compile on a loaded machine takes a while.
 LONG = 300.0
@@ -586,6 +596,167 @@ def bench_costmap(args, domain, work):
     return lat
 
 
+# --------------------------------------------------------------------------- delivery
+
+def rviz_like(argv):
+    """
+    Run an RViz-like subscriber (a process of its own): ``pareto_set`` with a map display's QoS.
+
+    RViz's map display subscribes RELIABLE, TRANSIENT_LOCAL; this one also
+    decodes every grid in Python, then prints how many it got.
+    """
+    domain, seconds = int(argv[0]), float(argv[1])
+    import rclpy
+    from nav_msgs.msg import OccupancyGrid
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    rclpy.init(domain_id=domain)
+    node = rclpy.create_node('rviz_like')
+    got = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(OccupancyGrid, 'pareto_set', lambda m: got.append(
+        int((np.asarray(m.data, dtype=np.int8) == 100).sum())), qos)
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end and rclpy.ok():
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    print(f'rviz_like: {len(got)} pareto_set grids', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def delivery_world(n, seed):
+    """Return the static Nav2-like warehouse costmap world of the delivery part, goal, starts."""
+    from cellmap_planner import build_database
+    from cellmap_planner.io.robot_maps import nav2_costmap_grid, warehouse_map
+    m = warehouse_map((n, n), seed=seed)
+    values = nav2_costmap_grid(~m.free, m.resolution)
+    values[m.goal] = min(int(values[m.goal]), 98)
+    free, cost = planner_view(values)
+    static = World(np.where(~m.free, 100, 0).astype(np.int8), np.zeros((n, n), np.int64),
+                   m.resolution, (0.0, 0.0))
+    costmap = World(static.occupancy, values, m.resolution, (0.0, 0.0))
+    db = build_database(free, cost, [m.goal], max_labels=2 ** 40)
+    rng = np.random.default_rng(seed + 19)
+    cells = np.argwhere(free)
+    picks = [tuple(int(v) for v in cells[i]) for i in rng.choice(len(cells), 600, replace=False)]
+    # Far starts first (more routes, longer ones): the answers that stress delivery.
+    starts = sorted((c for c in picks if len(db.front(c))), key=lambda c: -len(db.front(c)))
+    return static, costmap, m.goal, starts[:40], db
+
+
+def run_delivery(node_env, label, static, costmap, goal, starts, db, args, domain, work):
+    """
+    Serve the world with one node; return ``{phase: figures}`` for the two phases.
+
+    ``node_env`` is the node process's extra environment (its package).
+    """
+    from cellmap_planner import database_fingerprint
+    proc = PlannerProcess(domain, work / f'delivery-{label}', parameters=dict(
+        BASE, cost_format='nav2_costmap', max_queued_requests=1000, request_timeout=120.0),
+        env=node_env).start()
+    phases = {}
+    try:
+        with GraphClient(domain, raw_answers=True) as c:
+            c.wait_for_planner(proc, timeout=LONG)
+            c.wait_for_status(lambda s, v: v.get('kernel', '').startswith('numba')
+                              or 'unavailable' in v.get('kernel', ''), 0, LONG,
+                              'the numba kernels', proc)
+            mark = c.status_mark()
+            c.publish_grid('cost_map', costmap.cost_msg())
+            c.publish_grid('map', static.map_msg())
+            c.publish_goal(*static.centre(goal))
+            free, cost = planner_view(costmap.cost)
+            c.wait_ready(database_fingerprint(free, cost, [goal]), mark, LONG, proc)
+            answers = RawAnswers(static.geometry)
+            for phase in ('without', 'with'):
+                viewer = None
+                if phase == 'with':
+                    env = ros_env(domain, work / 'rviz_log')
+                    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+                    viewer = subprocess.Popen(
+                        [sys.executable, os.path.abspath(__file__), '--rviz-like', str(domain),
+                         str(args.delivery_seconds + args.delivery_deadline + 30)],
+                        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                    c.spin_for(3.0)         # matched, and the latched grid taken
+                sent, done = {}, {}
+                t0 = time.monotonic()
+                i = 0
+                while True:
+                    now = time.monotonic()
+                    if now - t0 < args.delivery_seconds and now - t0 >= i / args.delivery_rate:
+                        stamp, _ = c.send_request(*static.centre(starts[i % len(starts)]))
+                        sent[stamp] = time.monotonic()
+                        i += 1
+                    elif now - t0 >= args.delivery_seconds and (
+                            len(done) == len(sent)
+                            or now - t0 > args.delivery_seconds + args.delivery_deadline):
+                        break
+                    c.executor.spin_once(timeout_sec=0.002)
+                    c.drain()
+                    answers.take(c)
+                    arrived = time.monotonic()
+                    for stamp in sent:
+                        if stamp not in done and answers.complete(stamp):
+                            done[stamp] = arrived
+                lat = [(done[s] - sent[s]) * 1e3 for s in sent if s in done]
+                whole = sum(1 for s in sent if s in done
+                            and done[s] - sent[s] <= args.delivery_deadline)
+                routes = [answers.routes[s] for s in sent if s in answers.routes]
+                grids = ''
+                if viewer is not None:
+                    viewer.send_signal(signal.SIGINT)
+                    grids = viewer.communicate(timeout=30)[0].strip().splitlines()[-1:]
+                    grids = grids[0] if grids else ''
+                phases[phase] = {'sent': len(sent), 'whole': whole, 'latency': lat,
+                                 'routes': routes, 'viewer': grids}
+    finally:
+        proc.stop()
+    return phases
+
+
+def bench_delivery(args, domain, work):
+    """Whole answers with and without an RViz-like pareto_set subscriber, old and new node."""
+    n = args.delivery_size
+    print(f'\n== delivery: a {n} x {n} Nav2-like warehouse costmap (0.05 m cells, nav2_costmap, '
+          f'static), {args.delivery_rate:g} path_request/s for {args.delivery_seconds:g} s '
+          'without, then with an RViz-like pareto_set subscriber (a process of its own)')
+    static, costmap, goal, starts, db = delivery_world(n, args.seed)
+    sizes = [len(db.front(s)) for s in starts]
+    print(f'  {db.num_labels} labels; {len(starts)} starts, {min(sizes)} to {max(sizes)} routes '
+          f'per answer; the pareto_set grid is {n * n / 1e3:.0f} KB')
+    nodes = [('this checkout', {'NUMBA_CACHE_DIR': str(work / 'numba-after')})]
+    if args.baseline:
+        before = work / 'before'
+        before.mkdir(exist_ok=True)
+        archive = subprocess.run(['git', '-C', str(Path(TOOLS).parent), 'archive', args.baseline,
+                                  'cellmap_planner'], capture_output=True, check=True).stdout
+        subprocess.run(['tar', '-x', '-C', str(before)], input=archive, check=True)
+        nodes.insert(0, (f'baseline {args.baseline}', {'PYTHONPATH': str(before),
+                                                       'NUMBA_CACHE_DIR': str(work / 'numba-b')}))
+    rows = {}
+    for label, env in nodes:
+        os.environ['CELLMAP_PLANNER_FROM_SOURCE'] = '1'     # both from their sources
+        rows[label] = run_delivery(env, label.split()[0], static, costmap, goal, starts, db,
+                                   args, domain, work)
+    print(f'  | node | subscriber on pareto_set | answers | whole within '
+          f'{args.delivery_deadline:g} s | p50 [ms] | p90 [ms] | p99 [ms] | p99 with / without |')
+    print('  |---|---|---:|---:|---:|---:|---:|---:|')
+    for label, phases in rows.items():
+        base = percentile(phases['without']['latency'], 99)
+        for phase in ('without', 'with'):
+            f = phases[phase]
+            lat = f['latency']
+            ratio = percentile(lat, 99) / base if base else float('nan')
+            print(f'  | {label} | {phase} {f["viewer"]} | {f["sent"]} | {f["whole"]} | '
+                  f'{percentile(lat, 50):.1f} | {percentile(lat, 90):.1f} | '
+                  f'{percentile(lat, 99):.1f} | {ratio:.2f} |')
+    return rows
+
+
 # --------------------------------------------------------------------------- load
 
 def load_client(argv):
@@ -850,6 +1021,8 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == '--client':
         return load_client(argv[1:])
+    if argv and argv[0] == '--rviz-like':
+        return rviz_like(argv[1:])
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('parts', nargs='*', help=f'what to run: {", ".join(PARTS)} (default: all)')
     ap.add_argument('--seed', type=int, default=6)
@@ -872,6 +1045,16 @@ def main(argv=None):
                     help='costmap: path_request/s (whole answers: every route)')
     ap.add_argument('--costmap-variants', type=int, default=6,
                     help='costmap: costmaps (pallet places) published in turn')
+    ap.add_argument('--delivery-size', type=int, default=800,
+                    help='delivery: warehouse side [cells of 0.05 m]')
+    ap.add_argument('--delivery-rate', type=float, default=2.0,
+                    help='delivery: path_request/s (whole answers)')
+    ap.add_argument('--delivery-seconds', type=float, default=30.0,
+                    help='delivery: seconds of requests per phase')
+    ap.add_argument('--delivery-deadline', type=float, default=10.0,
+                    help='delivery: seconds within which an answer counts as whole')
+    ap.add_argument('--baseline', default=None, metavar='COMMIT',
+                    help='delivery: also run the node of this commit, in the same run')
     ap.add_argument('--kind', default='get_plan', choices=['get_plan', 'path_request'])
     ap.add_argument('--rate', type=float, default=50.0, help='load requests/s, both clients')
     ap.add_argument('--duration', type=float, default=60.0, help='load duration [s]')
