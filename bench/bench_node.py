@@ -742,18 +742,40 @@ def bench_delivery(args, domain, work):
         os.environ['CELLMAP_PLANNER_FROM_SOURCE'] = '1'     # both from their sources
         rows[label] = run_delivery(env, label.split()[0], static, costmap, goal, starts, db,
                                    args, domain, work)
-    print(f'  | node | subscriber on pareto_set | answers | whole within '
-          f'{args.delivery_deadline:g} s | p50 [ms] | p90 [ms] | p99 [ms] | p99 with / without |')
-    print('  |---|---|---:|---:|---:|---:|---:|---:|')
+    headers = ('node', 'subscriber on pareto_set', 'answers',
+               f'whole within {args.delivery_deadline:g} s', 'p50 [ms]', 'p90 [ms]', 'p99 [ms]',
+               'p90 with / without', 'p99 with / without')
+    table = []
     for label, phases in rows.items():
-        base = percentile(phases['without']['latency'], 99)
+        base = {q: percentile(phases['without']['latency'], q) for q in (90, 99)}
         for phase in ('without', 'with'):
             f = phases[phase]
             lat = f['latency']
-            ratio = percentile(lat, 99) / base if base else float('nan')
-            print(f'  | {label} | {phase} {f["viewer"]} | {f["sent"]} | {f["whole"]} | '
-                  f'{percentile(lat, 50):.1f} | {percentile(lat, 90):.1f} | '
-                  f'{percentile(lat, 99):.1f} | {ratio:.2f} |')
+            ratio = {q: percentile(lat, q) / base[q] if base[q] else float('nan')
+                     for q in (90, 99)}
+            table.append((label, f'{phase} {f["viewer"]}'.strip(), f['sent'], f['whole'],
+                          f'{percentile(lat, 50):.1f}', f'{percentile(lat, 90):.1f}',
+                          f'{percentile(lat, 99):.1f}', f'{ratio[90]:.2f}', f'{ratio[99]:.2f}'))
+    print('  | ' + ' | '.join(headers) + ' |')
+    print('  |' + '---|' * 2 + '---:|' * (len(headers) - 2))
+    for row in table:
+        print('  | ' + ' | '.join(str(v) for v in row) + ' |')
+    if args.json:
+        doc = {'command': 'bench/bench_node.py ' + ' '.join(sys.argv[1:]),
+               'machine': machine(), 'date': time.strftime('%Y-%m-%d'),
+               'load': ', '.join(f'{v:.2f}' for v in os.getloadavg()),
+               'instance': (f'a {n} x {n} Nav2-like warehouse costmap (warehouse_map seed '
+                            f'{args.seed}, nav2_costmap), {len(starts)} far starts of '
+                            f'{min(sizes)} to {max(sizes)} routes, {args.delivery_rate:g} '
+                            f'whole-answer requests/s for {args.delivery_seconds:g} s per phase, answers '
+                            'taken raw with RELIABLE and a history of 1000 Paths; the RViz-like '
+                            'subscriber is a process of its own (RELIABLE, TRANSIENT_LOCAL, '
+                            'depth 1, grids decoded in Python)'),
+               'headers': headers, 'rows': table,
+               'caption': 'Latency from the request to the last Path of its answer.'}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=1) + '\n')
+        print(f'  wrote {args.json}')
     return rows
 
 
@@ -1055,6 +1077,9 @@ def main(argv=None):
                     help='delivery: seconds within which an answer counts as whole')
     ap.add_argument('--baseline', default=None, metavar='COMMIT',
                     help='delivery: also run the node of this commit, in the same run')
+    ap.add_argument('--json', default=None, metavar='FILE',
+                    help='delivery: also save the table (the answers section of the suite '
+                         'renders docs/figures/delivery.json)')
     ap.add_argument('--kind', default='get_plan', choices=['get_plan', 'path_request'])
     ap.add_argument('--rate', type=float, default=50.0, help='load requests/s, both clients')
     ap.add_argument('--duration', type=float, default=60.0, help='load duration [s]')

@@ -34,6 +34,11 @@ disagreed):
     epsilon-approximate databases against the exact one: labels, build,
     peak memory, query and front size against epsilon, and a picture of an
     exact front with the approximate ones over it.
+``answers`` (:mod:`.answers`)
+    Query times against map size (a one-thread build as the yardstick), the
+    delivery figures ``bench/bench_node.py delivery`` saved (ROS), and
+    distinct alternatives on the demo world (a picture), a warehouse and a
+    terrain, checked against their rules.
 
 What the sections share lives in :mod:`.common` (presets, result types,
 machine facts, timing, formats, figures), the maps in :mod:`.instances`,
@@ -51,6 +56,7 @@ rebuilt from the seed and cells the report prints.
 matplotlib is imported only to draw figures; ROS is never imported.
 """
 
+from .answers import section_answers
 from .approx import section_approx
 from .common import (break_even, Config, Figure, fit_power, machine, Report, Section, SECTIONS,
                      Table)
@@ -67,6 +73,7 @@ from .scenes import section_scenes
 __all__ = [
     'Config', 'Figure', 'Instance', 'Report', 'SECTIONS', 'Section', 'Table', 'break_even',
     'fit_power', 'machine', 'paper_instance', 'reachable_depth', 'run', 'scaling_instance',
-    'section_approx', 'section_goal_areas', 'section_many_starts', 'section_paper',
-    'section_real_maps', 'section_robot_maps', 'section_scaling', 'section_scenes',
+    'section_answers', 'section_approx', 'section_goal_areas', 'section_many_starts',
+    'section_paper', 'section_real_maps', 'section_robot_maps', 'section_scaling',
+    'section_scenes',
 ]

@@ -47,7 +47,7 @@ __all__ = [
 BENCH_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: Section names, in the order they run and appear in the report.
 SECTIONS = ('paper', 'many_starts', 'goal_areas', 'scenes', 'scaling', 'real_maps',
-            'robot_maps', 'approx')
+            'robot_maps', 'approx', 'answers')
 
 #: The heuristic of every NAMOA* run of the suite.
 NAMOA_HEURISTIC = 'dijkstra'
@@ -112,6 +112,14 @@ class Config:
         The exact warehouse database is built up to this side.
     approx_smooth : int
         Side of the all-free map with two smooth layers (0: no three-objective runs).
+    answers_sizes : tuple of int
+        Sides N of the warehouse costmaps whose queries the answers section times.
+    answers_repeat : int
+        Queries timed per method (the median counts).
+    answers_corridors : tuple of int
+        Corridors [cells] of the alternatives the answers section chooses.
+    answers_max_routes : int
+        ``max_routes`` of those alternatives.
 
     """
 
@@ -140,6 +148,10 @@ class Config:
     approx_epsilons: tuple = (0.0, 0.001, 0.01, 0.05, 0.1)
     approx_exact_max: int = 1000
     approx_smooth: int = 60
+    answers_sizes: tuple = (200, 400, 1000, 2000)
+    answers_repeat: int = 7
+    answers_corridors: tuple = (2, 3, 5)
+    answers_max_routes: int = 5
 
     @classmethod
     def full(cls, seed=0):
@@ -156,7 +168,8 @@ class Config:
                    scaling_sizes=(16, 24, 32), scaling_repeat=1, scaling_namoa_max=32,
                    scaling_fit_min=0, real_pairs=1, robot_sizes=(48,), robot_check_max=64,
                    approx_sizes=(64,), approx_epsilons=(0.0, 0.01, 0.05), approx_exact_max=64,
-                   approx_smooth=0)
+                   approx_smooth=0, answers_sizes=(48,), answers_repeat=2,
+                   answers_corridors=(3,))
 
 
 # --------------------------------------------------------------------------- results

@@ -10,6 +10,7 @@ from cellmap_planner.errors import InvalidParameter
 import numpy as np
 
 from . import report
+from .answers import section_answers
 from .approx import section_approx
 from .common import Config, Context, fmt_sec, load_average, machine, Report, SECTIONS
 from .goal_areas import section_goal_areas
@@ -27,7 +28,7 @@ SECTION_FUNCTIONS = {
     'paper': section_paper, 'many_starts': section_many_starts,
     'goal_areas': section_goal_areas, 'scenes': section_scenes, 'scaling': section_scaling,
     'real_maps': section_real_maps, 'robot_maps': section_robot_maps,
-    'approx': section_approx,
+    'approx': section_approx, 'answers': section_answers,
 }
 
 

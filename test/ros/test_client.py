@@ -23,9 +23,9 @@ import harness
 from harness import PlannerProcess
 import numpy as np
 import pytest
-from reference import walk_route
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from reference import walk_route
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

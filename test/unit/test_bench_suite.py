@@ -36,6 +36,7 @@ SECTION_TITLES = {
     'real_maps': '## Real maps',
     'robot_maps': '## Robot maps',
     'approx': '## Approximate databases',
+    'answers': '## Answers',
 }
 
 
