@@ -767,8 +767,8 @@ def bench_delivery(args, domain, work):
                'instance': (f'a {n} x {n} Nav2-like warehouse costmap (warehouse_map seed '
                             f'{args.seed}, nav2_costmap), {len(starts)} far starts of '
                             f'{min(sizes)} to {max(sizes)} routes, {args.delivery_rate:g} '
-                            f'whole-answer requests/s for {args.delivery_seconds:g} s per phase, answers '
-                            'taken raw with RELIABLE and a history of 1000 Paths; the RViz-like '
+                            f'whole-answer requests/s for {args.delivery_seconds:g} s per '
+                            'phase, answers taken raw with RELIABLE and a history of 1000 Paths; the RViz-like '
                             'subscriber is a process of its own (RELIABLE, TRANSIENT_LOCAL, '
                             'depth 1, grids decoded in Python)'),
                'headers': headers, 'rows': table,
