@@ -764,13 +764,13 @@ def bench_delivery(args, domain, work):
         doc = {'command': 'bench/bench_node.py ' + ' '.join(sys.argv[1:]),
                'machine': machine(), 'date': time.strftime('%Y-%m-%d'),
                'load': ', '.join(f'{v:.2f}' for v in os.getloadavg()),
-               'instance': (f'a {n} x {n} Nav2-like warehouse costmap (warehouse_map seed '
-                            f'{args.seed}, nav2_costmap), {len(starts)} far starts of '
-                            f'{min(sizes)} to {max(sizes)} routes, {args.delivery_rate:g} '
-                            f'whole-answer requests/s for {args.delivery_seconds:g} s per '
-                            'phase, answers taken raw with RELIABLE and a history of 1000 Paths; the RViz-like '
-                            'subscriber is a process of its own (RELIABLE, TRANSIENT_LOCAL, '
-                            'depth 1, grids decoded in Python)'),
+               'instance': (
+                   f'a {n} x {n} Nav2-like warehouse costmap (warehouse_map seed {args.seed}, '
+                   f'nav2_costmap), {len(starts)} far starts of {min(sizes)} to {max(sizes)} '
+                   f'routes, {args.delivery_rate:g} whole-answer requests/s for '
+                   f'{args.delivery_seconds:g} s per phase, answers taken raw with RELIABLE and '
+                   'a history of 1000 Paths; the RViz-like subscriber is a process of its own '
+                   '(RELIABLE, TRANSIENT_LOCAL, depth 1, grids decoded in Python)'),
                'headers': headers, 'rows': table,
                'caption': 'Latency from the request to the last Path of its answer.'}
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
