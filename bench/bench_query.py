@@ -53,6 +53,8 @@ QUERIES = {
 
 def instance(kind, n, seed):
     """Return the name, map, costs, goal and start of one ``KIND:N`` of the module docstring."""
+    # suite.approx.approx_instance's two kinds, written again: the baseline package of the
+    # "before" processes cannot import the current suite (it imports the new modules).
     import numpy as np
     if kind == 'warehouse':
         from cellmap_planner.io.robot_maps import warehouse_map
