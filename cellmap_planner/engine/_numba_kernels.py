@@ -983,6 +983,8 @@ def _find_f1(columns, lo, hi, t1):
     over their f1 range that this beats a binary search (its dependent
     loads) on Nav2-like costmaps.
     """
+    if lo >= hi:
+        return -1           # no label there: hints that no build writes
     a = columns[0, lo]
     b = columns[0, hi - 1]
     at = lo
@@ -1110,6 +1112,8 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                             else:
                                 found = _find(columns, offsets[fp], offsets[fp + 1],
                                               f1 - step[d], tcost)
+                            if found < 0:
+                                continue    # a hint no build writes (a crafted file)
                             q = qof[d]
                             k = q_tail[q] & mask
                             q_id[q, k] = found
@@ -1256,7 +1260,7 @@ _FIB = np.uint64(0x9E3779B97F4A7C15)
 
 
 @numba.njit(cache=True, nogil=True)
-def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_width,
+def route_walk(st, offsets, columns, succ, cost, offset, step, first_move, padded_width,
                flat_of_padded, root_ids, root_cells, cap, hkey, hpos, hroute, hbits):
     """
     Walk one route from each root label along its first successor hint, without the DAG.
@@ -1273,8 +1277,10 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
     ``2 ** hbits`` slots (``hkey`` zero, label + 1 once used) maps each
     walked label to its position ``hpos`` in route ``hroute``, whose rest a
     later route reaching that label copies instead of walking again.  When
-    the table is three quarters full the walk stops and the ends of the
-    routes not walked stay -1 (the driver walks again with a larger one).
+    the table is three quarters full (``st[0] = 1``: the driver walks again
+    with a larger one) or the routes pass ``cap`` cells (``st[0] = 2``:
+    hints that no build writes, which may lead in a circle) the walk stops,
+    and the ends of the routes not walked stay -1.
     """
     ncost = cost.shape[0]
     tcost = np.empty(ncost, dtype=np.int64)
@@ -1292,6 +1298,9 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
                 h = (h + 1) & hmask
             if hkey[h] != 0:
                 a, b = hpos[h], ends[hroute[h]]
+                if k + b - a > cap:
+                    st[0] = 2
+                    return cells, ends
                 for i in range(a, b):
                     cells[k, 0] = cells[i, 0]
                     cells[k, 1] = cells[i, 1]
@@ -1299,6 +1308,10 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
                 break
             room -= 1
             if room < 0:
+                st[0] = 1
+                return cells, ends
+            if k >= cap:
+                st[0] = 2
                 return cells, ends
             hkey[h] = lab + 1
             hpos[h] = k
@@ -1319,6 +1332,9 @@ def route_walk(offsets, columns, succ, cost, offset, step, first_move, padded_wi
             else:
                 lab = _find(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d],
                             tcost)
+            if lab < 0:
+                st[0] = 2           # a hint no build writes (a crafted file)
+                return cells, ends
         ends[r] = k
     return cells, ends
 

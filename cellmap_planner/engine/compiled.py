@@ -18,8 +18,9 @@ import numpy as np
 from .common import (Answer, Dag, index_dtype, limbs_to_int, storage_dtype, Watch,
                      working_dtype)
 from .interface import Engine
-from .successors import FIRST_MOVE
+from .successors import ASTRAY, FIRST_MOVE
 from ..conventions import motion_steps
+from ..errors import CorruptDatabase
 from ..graph import GridGraph
 from ..grid import validate_problem
 from ..memory import mapped_empty
@@ -863,23 +864,29 @@ def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
     root_cells = np.asarray(root_cells, dtype=np.int64)
     if len(root_ids) == 0:
         return []
-    # A route of length f1 makes at most f1 // (shortest step) moves: room for all of
-    # them (np.empty only reserves it).  Routes that meet share their rest, so the memo of
-    # walked labels holds far fewer; it starts at one slot per cell of that bound.
+    # A route of length f1 makes at most f1 // (shortest step) moves, and visits each free
+    # cell once at most: room for all of them (np.empty only reserves it).  Routes that meet
+    # share their rest, so the memo of walked labels holds far fewer; it starts at one slot
+    # per cell of that bound.
     f1 = columns[0, root_ids].astype(np.int64)
-    cap = int((f1 // int(graph.step.min()) + 1).sum())
+    longest = np.minimum(f1 // int(graph.step.min()) + 1, np.count_nonzero(graph.free))
+    cap = int(longest.sum())
     hbits = max(4, (cap - 1).bit_length())
     it = np.int32 if max(cap, columns.shape[1] + 1) < 2 ** 31 else np.int64
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
+    st = np.zeros(1, dtype=np.int64)
     while True:
         hkey = np.zeros(1 << hbits, dtype=it)
         hpos = np.empty(1 << hbits, dtype=it)
         hroute = np.empty(1 << hbits, dtype=np.int32)
-        cells, ends = _k.route_walk(offsets, columns, successors, graph.cost, offset, step,
+        st[0] = 0
+        cells, ends = _k.route_walk(st, offsets, columns, successors, graph.cost, offset, step,
                                     FIRST_MOVE, graph.padded_width, graph.flat_of_padded,
                                     root_ids, root_cells, cap, hkey, hpos, hroute, hbits)
-        if ends[-1] >= 0:
+        if st[0] == 0:
             return np.split(cells[:int(ends[-1])], ends[:-1])
+        if st[0] == 2:
+            raise CorruptDatabase(ASTRAY)
         hbits += 1
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from . import label_setting
 from .common import Answer, count_bits, Dag
 from .interface import Engine
-from .successors import find_labels, FIRST_MOVE, successor_masks
+from .successors import ASTRAY, find_labels, FIRST_MOVE, successor_masks
+from ..errors import CorruptDatabase
 
 __all__ = ['NumpyEngine', 'count_paths', 'explore', 'find_labels', 'label_routes', 'walk']
 
@@ -35,13 +36,17 @@ class NumpyEngine(Engine):
 
     def answer(self, offsets, columns, successors, graph, root_ids, root_cells, *,
                counts=False, route_roots=None, coverage=False):
+        # Routes along the hints (the DAG's first edges), counts and coverage from the DAG.
+        got = Answer(None, None, None)
         if counts or coverage or route_roots is None:
-            return super().answer(offsets, columns, successors, graph, root_ids, root_cells,
-                                  counts=counts, route_roots=route_roots, coverage=coverage)
+            got = super().answer(offsets, columns, successors, graph, root_ids, root_cells,
+                                 counts=counts, coverage=coverage)
+        if route_roots is None:
+            return got
         lead = np.asarray(route_roots, dtype=np.int64)
-        return Answer(None, label_routes(offsets, columns, successors, graph,
-                                         np.asarray(root_ids)[lead],
-                                         np.asarray(root_cells)[lead]), None)
+        return Answer(got.counts, label_routes(offsets, columns, successors, graph,
+                                               np.asarray(root_ids)[lead],
+                                               np.asarray(root_cells)[lead]), got.coverage)
 
     def count(self, dag, graph, nodes):
         return count_paths(dag, graph, nodes)
@@ -101,7 +106,8 @@ def _successors(offsets, columns, successors, g, ids, cells_p):
     to = cells_p + g.offset[move]
     found = find_labels(offsets, columns, g.to_flat(to), vals[0] - g.step[move],
                         vals[1:] - g.cost[:, cells_p])
-    return ids, move, found, to
+    keep = found >= 0       # all of them, but for hints that no build writes (a crafted file)
+    return ids[keep], move[keep], found[keep], to[keep]
 
 
 def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
@@ -115,17 +121,23 @@ def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
     lab = np.asarray(root_ids, dtype=np.int64).copy()
     cell = np.asarray(root_cells, dtype=np.int64).copy()
     steps, alive = [cell.copy()], np.ones(len(lab), dtype=bool)
+    # A route visits each free cell once at most (more: hints that no build writes).
+    most = int(np.count_nonzero(g.free))
     while True:
         move = FIRST_MOVE[successors[lab]]
         alive &= move < 8
         if not alive.any():
             break
+        if len(steps) > most:
+            raise CorruptDatabase(ASTRAY)
         at = np.flatnonzero(alive)
         d = move[at]
         to = cell[at] + g.offset[d]
         lab[at] = find_labels(offsets, columns, g.to_flat(to),
                               columns[0, lab[at]].astype(np.int64) - g.step[d],
                               columns[1:, lab[at]].astype(np.int64) - g.cost[:, cell[at]])
+        if (lab[at] < 0).any():
+            raise CorruptDatabase(ASTRAY)
         cell[at] = to
         steps.append(np.where(alive, cell, -1))
     path = np.stack(steps)

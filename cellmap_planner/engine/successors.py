@@ -41,13 +41,17 @@ import numpy as np
 
 from .common import lex_less
 
-__all__ = ['FIRST_MOVE', 'NO_MOVE', 'find_labels', 'successor_masks']
+__all__ = ['ASTRAY', 'FIRST_MOVE', 'NO_MOVE', 'find_labels', 'successor_masks']
 
 #: ``FIRST_MOVE[h]``: the lowest set bit of hint ``h`` (the move a route takes), or
 #: :data:`NO_MOVE` for 0 (a goal label).
 NO_MOVE = 8
 FIRST_MOVE = np.array([NO_MOVE] + [(h & -h).bit_length() - 1 for h in range(1, 256)],
                       dtype=np.int64)
+#: What a query says when routes along the hints never end (their CorruptDatabase): hints
+#: that no build writes, as in a crafted file whose digest matches.
+ASTRAY = ('the routes of this database lead to no label or through more cells than the map '
+          'holds: its successor hints are not those of its labels (a damaged or crafted file)')
 # Labels handled per numpy batch by successor_masks (bounds its memory, and keeps the keys
 # a batch searches in cache).
 _BATCH_LABELS = 1 << 18

@@ -665,9 +665,8 @@ class PlannerNode(LifecycleNode):
                         f'{[int(v) for v in result.front[index]]}')
             return route_to_path(result.routes[index], geometry, call.stamp)
         tag = self._tag(served)
-        set_stamp = self._coverage_stamp(result.coverage, geometry, call.stamp)
+        set_stamp, fields = self._coverage_stamp(result.coverage, geometry, call.stamp)
         rows = getattr(result, 'rows', None)
-        fields = {}
         for name, make in (
                 ('pareto_front', lambda: self._front_message(
                     result.front, result.counts, geometry.resolution, tag, call.stamp,
@@ -685,19 +684,27 @@ class PlannerNode(LifecycleNode):
 
     def _coverage_stamp(self, coverage, geometry, stamp):
         """
-        Return the stamp of the ``pareto_set`` grid that holds ``coverage``.
+        Return ``(stamp, fields)``: the ``pareto_set`` grid that will hold ``coverage``.
 
         The stamp of the last grid handed over when the coverage is the same
-        (nothing new is published), else ``stamp``, and the new grid goes to
-        the pareto_set thread.
+        (nothing new to publish: ``fields`` is empty), else ``stamp``, and
+        ``fields`` holds the new grid under ``'pareto_set'``: it goes to the
+        pareto_set thread only if the answer is delivered
+        (:meth:`_hand_over_set`), since an answer computed from a database
+        that the inputs left meanwhile is computed again.
         """
         with self._set_lock:
             last = self._last_set
             if last is not None and last[0] == geometry and np.array_equal(last[1], coverage):
-                return last[2]
-            self._last_set = (geometry, coverage, _stamp(stamp))
-            self._sets.put(self._last_set)
-            return self._last_set[2]
+                return last[2], {}
+            item = (geometry, coverage, _stamp(stamp))
+            return item[2], {'pareto_set': item}
+
+    def _hand_over_set(self, item):
+        """Make ``item`` the last grid handed over and give it to the pareto_set thread."""
+        with self._set_lock:
+            self._last_set = item
+            self._sets.put(item)
 
     def _publish_set(self, item):
         """Publish one ``pareto_set`` grid (the pareto_set thread)."""
@@ -766,6 +773,8 @@ class PlannerNode(LifecycleNode):
             self._publish_empty(req, outcome.served, outcome.error)
             return
         fields = outcome.payload
+        if isinstance(fields.get('pareto_set'), tuple):
+            self._hand_over_set(fields['pareto_set'])
         lost = {name: value for name, value in fields.items() if isinstance(value, Exception)}
         markers = fields['pareto_markers']
         if 'pareto_markers' in lost:    # still the answer's stamp and tag, without routes
@@ -806,8 +815,10 @@ class PlannerNode(LifecycleNode):
                      f'{type(error).__name__}: {error}')
         set_stamp = None
         if geometry is not None:
-            set_stamp = self._coverage_stamp(np.zeros(geometry.shape, dtype=bool), geometry,
-                                             call.stamp)
+            set_stamp, grid = self._coverage_stamp(np.zeros(geometry.shape, dtype=bool),
+                                                   geometry, call.stamp)
+            if grid:
+                self._hand_over_set(grid['pareto_set'])
         front = self._front_message(np.zeros((0, 1 + k), dtype=np.int64), [], 1.0, tag,
                                     call.stamp, paths=0, pareto_set=set_stamp, error=error)
         frame = geometry.frame_id if geometry is not None else ''

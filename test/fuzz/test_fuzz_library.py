@@ -1156,6 +1156,7 @@ CRAFTED = {
     'format': st.sampled_from(['two', 'array', 'string']),
     'fingerprint': st.sampled_from(['other', 'array', 'empty']),
     'method': st.sampled_from(['other', 'array']),
+    'successors': st.sampled_from(['every move', 'zero', 'roll', 'one move', 'uint8', 'float']),
 }
 
 
@@ -1177,6 +1178,11 @@ def _craft(arrays, key, how):
         'two': lambda: np.array(2), 'array': lambda: np.array([1, 2]),
         'string': lambda: np.array('1'), 'other': lambda: np.array('x' * 64),
     }
+    if key == 'successors' and how in ('every move', 'zero', 'roll', 'one move'):
+        # Hints of the right kind that no build writes: queries refuse or ignore them.
+        return {'every move': lambda: np.full_like(a, 255), 'zero': lambda: np.zeros_like(a),
+                'roll': lambda: np.roll(a, 1),
+                'one move': lambda: np.where(a != 0, np.uint8(2), np.uint8(0))}[how]()
     if key == 'fingerprint' and how == 'empty':
         return np.array('')
     if key == 'goals' and how == 'huge':
