@@ -117,9 +117,17 @@ def build(graph, watch):
 
     See :meth:`cellmap_planner.engine.interface.Engine.build`.
     """
-    if graph.cost.shape[0] == 1:
+    if graph.cost.shape[0] == 1 and _code_top(graph) < 1 << 60:
         return _bi_objective(graph, watch).to_csr(watch)
+    # (One cost layer whose codes, f2 * 8 + move, would pass int64: the general build, the
+    # same database.)
     return _multi_objective(graph, watch).to_csr(watch)
+
+
+def _code_top(graph):
+    """Return a bound of the f2 of every candidate of a one-cost-layer build."""
+    return int(graph.cost.max()) * (int(np.count_nonzero(graph.free)) + 1) \
+        if graph.cost.size else 0
 
 
 class _Ring:
@@ -200,8 +208,7 @@ def _bi_objective(graph, watch):
     # A candidate is one code, f2 * 8 + its move (the move that made it, whose opposite is its
     # successor hint's bit): the move costs no array of its own.  int32 codes when every f2
     # fits 28 bits (the working values' bound of working_dtype, times 8).
-    top = int(graph.cost.max()) * (int(graph.free.sum()) + 1) if graph.cost.size else 0
-    ct = np.int32 if vt is np.int32 and top < 1 << 28 else np.int64
+    ct = np.int32 if vt is np.int32 and _code_top(graph) < 1 << 28 else np.int64
     # Per padded cell: the cost (vt), the cost and g2min times 8 (codes), the labels per
     # cell (int32).
     watch.hold('working arrays',

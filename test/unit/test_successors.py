@@ -190,3 +190,16 @@ def test_hints_that_lead_nowhere_are_a_corrupt_database(kernel):
             with pytest.raises(CorruptDatabase, match='successor hints'):
                 ask(start)
         bad.front(start)        # the front does not read the hints
+
+
+def test_one_layer_too_large_for_move_codes_builds_the_same_database():
+    # The numpy build codes a candidate as f2 * 8 + move; where that passes int64 it builds
+    # with the general (multi-objective) build instead: the same labels and hints.
+    free = np.ones((2, 3), bool)
+    cost = np.array([[2 ** 59 - 1, 2, 0], [1, 2 ** 58, 3]])
+    db = build_database(free, cost, [(0, 0)], kernel='numpy')
+    assert db.columns.dtype == np.int64
+    assert np.array_equal(db.successors, _reference_hints(db))
+    if compiled.AVAILABLE:
+        other = build_database(free, cost, [(0, 0)], kernel='numba')
+        assert db.same_labels(other)
