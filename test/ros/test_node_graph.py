@@ -219,7 +219,9 @@ def test_a_cost_grid_republished_every_half_second_never_starves_the_answers(dom
     this map, longer than the 0.5 s period, and not shortened by a compile
     finishing halfway).
     """
-    n = 220
+    # 200 x 200: about a second with the successor hints (0.95 CPU s; 220 x 220 took 1.07 s,
+    # main's build 0.89 s), so that about three builds fit the 8 s under load.
+    n = 200
     base = terrain_world(n, seed=71, obstacle_p=0.05, origin=(0.0, 0.0))
     goal = (n // 2, n - 2)
     rng = np.random.default_rng(72)
