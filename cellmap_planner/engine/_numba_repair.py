@@ -1,0 +1,540 @@
+"""
+Compiled (numba) kernels of the incremental repair (see :mod:`.repair` for the method and its proof).
+
+Imported only when numba imports, as :mod:`._numba_kernels`.  The repair
+walks the f1 values a database can hold (multiples of ``g``, the gcd of the
+step lengths) in increasing order; at each value it settles the labels of
+the *active* cells only, the cells whose labels may differ from the
+previous database's there.  Everything else is read from the previous
+database, which is never written.
+
+Each padded cell has one row of ``ci`` (eight int64, one cache line, zero
+until the repair reaches the cell, so that untouched parts of the map cost
+no memory): its state while active (``X_G2``: the smallest cost component
+of its new labels so far), its cursor into the previous database while
+watched (``X_OCUR`` up to ``X_OHI``, the old state ``X_OSTATE`` of the old
+labels passed, the f1 the watch started at ``X_WSINCE``), its latest
+difference (``X_LAST``, a diff id + 1), its old label at the layer being
+settled (``X_OLDV``) and its flags and layer
+stamp (``X_FLAGS``).  A cell is *watched* while it or a neighbour is
+active (it stops at its next cursor step once neither is): a watched
+cell's cursor passes its old labels layer by layer, as checks when it is
+active, as sources for its active neighbours when it is not.
+
+Kernels return to the driver every ``pause`` units of work and before a
+layer whose buffers might be too small (``GROW``: the ``st[NEED_*]`` slots
+say how large each must be); nothing of that layer is done then.
+"""
+
+import numba
+import numpy as np
+
+# Return codes.
+DONE, GROW, PAUSE = 0, 1, 3
+# Slots of the state vector: the f1 index of the next layer (f1 = index * g), layers
+# recorded, sources and diffs recorded, the layer stamp, active cells, the first source
+# still needed, the event and deferred pools (high water, free-list head, free count),
+# work done, labels added and removed, the largest value settled, the sizes a GROW asks
+# for, labels settled, the last layer recorded, the seeds; then counters of what the
+# repair did (activations, cursor steps, deferred candidates, windows handed over).
+(IDX, NL, NSRC, NDIF, LID, NACT, SRC_KEEP, EV_USED, EV_FREE, EV_NFREE, DN_USED, DN_FREE,
+ DN_NFREE, WORK, ADDED, REMOVED, TOP, NEED_SRC, NEED_DIF, NEED_EV, NEED_DN, NEED_TOUCH,
+ NEED_LAYERS, NEED_ACT, SETTLED, LAST_IDX, NSEED, N_ACT, N_STEP, N_DEFER,
+ N_WINDOW) = range(31)
+STATE_SLOTS = 32
+# Columns of a cell's row (see the module docstring).
+X_G2, X_OCUR, X_OHI, X_OSTATE, X_WSINCE, X_LAST, X_OLDV, X_FLAGS = range(8)
+# Flags: active, inputs changed (never leaves), watched, lowered in this layer, on the
+# layer's activation list, may receive labels; the layer stamp above them.
+F_ACT, F_CHG, F_WATCH, F_LOW, F_LISTED, F_REC = 1, 2, 4, 8, 16, 32
+TST_SHIFT = 16
+LOW_BITS = (1 << TST_SHIFT) - 1
+# Columns of an event (a cursor step) and of a deferred candidate.
+E_NEXT, E_CELL, E_SINCE = range(3)
+D_NEXT, D_CELL, D_VAL = range(3)
+# No label: the value of an absent label; INF: the state of a cell with no label yet.
+NONE = -1
+INF = np.int64(1) << np.int64(62)
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _first_at(oc, lo, hi, f1):
+    """Return the first index in ``[lo, hi)`` whose label has path length ``f1`` or more."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if oc[0, mid] < f1:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _touch(n, lid, nt, ci, touched):
+    """Put cell ``n`` on the layer's touched list (once); return the list's new length."""
+    fl = ci[n, X_FLAGS]
+    if (fl >> TST_SHIFT) != lid:
+        ci[n, X_FLAGS] = (fl & LOW_BITS & ~F_LOW) | (lid << TST_SHIFT)
+        ci[n, X_OLDV] = NONE
+        touched[nt] = n
+        nt += 1
+    return nt
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _relax(n, nv, lid, nt, ci, touched):
+    """Offer candidate cost ``nv`` to active cell ``n`` in this layer; return nt."""
+    if nv < ci[n, X_G2]:
+        ci[n, X_G2] = nv
+        nt = _touch(n, lid, nt, ci, touched)
+        ci[n, X_FLAGS] |= F_LOW
+    return nt
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _take(st, used, free, nfree, pool, nxt):
+    """Return a free row of a pool (its free list first, else a new one)."""
+    e = st[free]
+    if e >= 0:
+        st[free] = pool[e, nxt]
+        st[nfree] -= 1
+    else:
+        e = st[used]
+        st[used] = e + 1
+    return e
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _give(st, free, nfree, pool, nxt, e):
+    """Put row ``e`` back on its pool's free list."""
+    pool[e, nxt] = st[free]
+    st[free] = e
+    st[nfree] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _watch(m, f1, g, st, oo, oc, flat, ci, ehead, ecnt, ev):
+    """Start watching cell ``m`` at ``f1`` unless it is watched: its cursor at f1 or after."""
+    if ci[m, X_FLAGS] & F_WATCH:
+        return
+    ci[m, X_FLAGS] |= F_WATCH
+    ci[m, X_WSINCE] = f1
+    ml = flat[m]
+    if ml < 0:
+        ci[m, X_OCUR] = 0
+        ci[m, X_OHI] = 0
+        ci[m, X_OSTATE] = INF
+        return
+    lo, hi = oo[ml], oo[ml + 1]
+    i = _first_at(oc, lo, hi, f1)
+    ci[m, X_OCUR] = i
+    ci[m, X_OHI] = hi
+    ci[m, X_OSTATE] = oc[1, i - 1] if i > lo else INF
+    if i < hi:
+        e = _take(st, EV_USED, EV_FREE, EV_NFREE, ev, E_NEXT)
+        b = oc[0, i] // g
+        ev[e, E_CELL] = m
+        ev[e, E_SINCE] = f1
+        ev[e, E_NEXT] = ehead[b]
+        ehead[b] = e
+        ecnt[b] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _feed(n, t, v, s, f1, g, lid, nt, st, cost, ci, touched, dhead, dn):
+    """
+    Offer to cell ``n`` the label ``(t, v)`` of a neighbour one move of length ``s`` away.
+
+    Now when ``t + s == f1``, else deferred to the layer of ``t + s``; return nt.
+    """
+    nv = v + cost[n]
+    if t + s == f1:
+        return _relax(n, nv, lid, nt, ci, touched)
+    st[N_DEFER] += 1
+    e = _take(st, DN_USED, DN_FREE, DN_NFREE, dn, D_NEXT)
+    b = (t + s) // g
+    dn[e, D_CELL] = n
+    dn[e, D_VAL] = nv
+    dn[e, D_NEXT] = dhead[b]
+    dhead[b] = e
+    return nt
+
+
+@numba.njit(cache=True, nogil=True)
+def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, seed_g2,
+              lay_of, lay_f1, lay_src, lay_dif, src, dif_cell, dif_f1, dif_new, dif_oldp,
+              dif_prev, ehead, ecnt, ev, dhead, dn, alist, touched, pause):
+    """
+    Repair a two-objective database layer by layer until done, paused or out of room.
+
+    ``cost``, ``rec`` (may receive a label) and ``flat`` (padded -> flat
+    index) describe the new inputs; ``oo``, ``oc`` are the previous
+    database's CSR (read only).  ``seeds`` are the cells whose inputs
+    changed, activated at f1 = 0 with the state ``seed_g2`` (INF, or a goal's
+    new cost: a goal settles its one label at f1 = 0).  Layer ``nl`` of the
+    new values at f1 ``lay_f1[nl]`` (``lay_of[f1 // g]``) holds the sources
+    ``lay_src[nl - 1]:lay_src[nl]`` (rows ``(cell, f2)`` of the ring
+    ``src``, absolute positions) and the diffs ``lay_dif[nl - 1]:lay_dif[nl]``
+    (``dif_prev`` chains the diffs of a cell, ids + 1).  ``ehead`` /
+    ``dhead`` are per f1 index the lists of cursor steps (rows of ``ev``)
+    and of deferred candidates (rows of ``dn``).
+    """
+    nq = qstep.shape[0]
+    smax = qstep[nq - 1]
+    wmax = smax // g
+    rmask = src.shape[0] - 1
+    stop = st[WORK] + pause
+    moves_of = np.zeros(nq, dtype=np.int64)
+    for d in range(8):
+        moves_of[qof[d]] += 1
+    while True:
+        idx = st[IDX]
+        f1 = idx * g
+        nl = st[NL]
+        # Anything to do at this f1: seeds, source layers one step before, cursor steps,
+        # deferred candidates.
+        busy = idx == 0 and st[NSEED] > 0
+        acts = st[NSEED] if idx == 0 else 0
+        for q in range(nq):
+            j = idx - qstep[q] // g
+            if j >= 0 and j < lay_of.shape[0] and lay_of[j] >= 0:
+                busy = True
+                li = lay_of[j]
+                acts += moves_of[q] * (lay_dif[li] - (lay_dif[li - 1] if li > 0 else 0))
+        if idx < ehead.shape[0] and ehead[idx] >= 0:
+            busy = True
+        if idx < dhead.shape[0] and dhead[idx] >= 0:
+            busy = True
+        if not busy:
+            # Done when no difference can reach a cell any more and no active cell has
+            # anything left to receive.
+            if idx > st[LAST_IDX] + wmax and st[DN_USED] == st[DN_NFREE] and (
+                    st[NACT] == 0 or st[EV_USED] == st[EV_NFREE]):
+                return DONE
+            st[IDX] = idx + 1
+            continue
+        if acts > alist.shape[0]:
+            st[NEED_ACT] = acts
+            return GROW
+        if idx + wmax + 2 > lay_of.shape[0] or nl + 2 > lay_f1.shape[0] \
+                or idx + wmax + 2 > dhead.shape[0]:
+            st[NEED_LAYERS] = max(idx + wmax + 2, nl + 2)
+            return GROW
+        lid = st[LID] + 1
+        st[LID] = lid
+        # A. The cells to activate: the seeds at f1 = 0, then every receiving cell next
+        #    to a cell whose label differs at f1 - step (through a move of that step).
+        na = 0
+        if idx == 0:
+            for k in range(st[NSEED]):
+                alist[na] = seeds[k]
+                na += 1
+        for q in range(nq):
+            j = idx - qstep[q] // g
+            if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
+                continue
+            li = lay_of[j]
+            for k in range(lay_dif[li - 1] if li > 0 else 0, lay_dif[li]):
+                m = dif_cell[k]
+                for d in range(8):
+                    if qof[d] != q:
+                        continue
+                    n = m + off[d]
+                    if rec[n] and (ci[n, X_FLAGS] & (F_ACT | F_LISTED)) == 0:
+                        ci[n, X_FLAGS] |= F_LISTED
+                        alist[na] = n
+                        na += 1
+        # Room for the layer (nothing is done yet when a buffer must grow): a touched
+        # cell is active, a cursor step settles one source, an activation starts nine
+        # cursors and defers at most one label per f1 of the window from each neighbour.
+        deferred = 8 * wmax * na
+        events = (ecnt[idx] if idx < ecnt.shape[0] else 0) + 9 * na
+        touch_bound = st[NACT] + na
+        short = False
+        if touch_bound > touched.shape[0]:
+            st[NEED_TOUCH] = touch_bound
+            short = True
+        if st[NSRC] - st[SRC_KEEP] + events + touch_bound > src.shape[0]:
+            st[NEED_SRC] = st[NSRC] - st[SRC_KEEP] + events + touch_bound
+            short = True
+        if st[NDIF] + touch_bound > dif_cell.shape[0]:
+            st[NEED_DIF] = st[NDIF] + touch_bound
+            short = True
+        if st[EV_USED] + 9 * na > ev.shape[0]:
+            st[NEED_EV] = st[EV_USED] + 9 * na
+            short = True
+        if st[DN_USED] + deferred > dn.shape[0]:
+            st[NEED_DN] = st[DN_USED] + deferred
+            short = True
+        if short:
+            for a in range(na):
+                ci[alist[a], X_FLAGS] &= ~F_LISTED
+            return GROW
+        nt = 0
+        work = 0
+        src_n, dif_n = st[NSRC], st[NDIF]
+        for a in range(na):
+            n = alist[a]
+            seeded = idx == 0 and a < st[NSEED]
+            ci[n, X_FLAGS] = (ci[n, X_FLAGS] & ~F_LISTED) | F_ACT | (F_CHG if seeded else 0) \
+                | (F_REC if rec[n] else 0)
+            st[NACT] += 1
+            st[N_ACT] += 1
+            work += 1
+            # The cell's own cursor checks its old labels from here on; its state below
+            # f1 is the old one (its labels below f1 are old ones).
+            _watch(n, f1, g, st, oo, oc, flat, ci, ehead, ecnt, ev)
+            ci[n, X_G2] = seed_g2[a] if seeded else ci[n, X_OSTATE]
+            if seeded and seed_g2[a] != INF:
+                # A goal whose cost changed: its one label, at f1 = 0.
+                nt = _touch(n, lid, nt, ci, touched)
+                ci[n, X_FLAGS] |= F_LOW
+                continue
+            if not rec[n]:
+                continue
+            # Watch the neighbours, and feed this cell their labels of [f1 - s, f1) that
+            # no layer holds as sources (they reach it at f1 or in the next layers).
+            for d in range(8):
+                m = n - off[d]
+                s = step[d]
+                _watch(m, f1, g, st, oo, oc, flat, ci, ehead, ecnt, ev)
+                ml = flat[m]
+                if ml < 0 or ci[m, X_WSINCE] <= f1 - s:
+                    continue
+                st[N_WINDOW] += 1
+                # The new labels of m there: its old ones, as its diffs replace them...
+                mlo, mhi = oo[ml], oo[ml + 1]
+                j = _first_at(oc, mlo, mhi, f1 - s)
+                while j < mhi and oc[0, j] < f1:
+                    t = oc[0, j]
+                    v = oc[1, j]
+                    j += 1
+                    k = ci[m, X_LAST] - 1
+                    while k >= 0 and dif_f1[k] > t:
+                        k = dif_prev[k] - 1
+                    if k >= 0 and dif_f1[k] == t:
+                        v = dif_new[k]
+                    if v != NONE:
+                        nt = _feed(n, t, v, s, f1, g, lid, nt, st, cost, ci, touched, dhead,
+                                   dn)
+                # ... and the diffs that add a label at an f1 where it had none.
+                k = ci[m, X_LAST] - 1
+                while k >= 0 and dif_f1[k] >= f1 - s:
+                    if not dif_oldp[k] and dif_new[k] != NONE:
+                        nt = _feed(n, dif_f1[k], dif_new[k], s, f1, g, lid, nt, st, cost, ci,
+                                   touched, dhead, dn)
+                    k = dif_prev[k] - 1
+        # B. The cursor steps at f1: checks of active cells, sources of the others; a
+        #    cell with no active neighbour left stops being watched here.
+        if idx < ehead.shape[0]:
+            e = ehead[idx]
+            ehead[idx] = -1
+            ecnt[idx] = 0
+            while e >= 0:
+                nxt_e = ev[e, E_NEXT]
+                m = ev[e, E_CELL]
+                fl = ci[m, X_FLAGS]
+                if ev[e, E_SINCE] != ci[m, X_WSINCE] or (fl & F_WATCH) == 0:
+                    _give(st, EV_FREE, EV_NFREE, ev, E_NEXT, e)
+                    e = nxt_e
+                    continue
+                if (fl & F_ACT) == 0:
+                    near = False
+                    for d in range(8):
+                        if ci[m + off[d], X_FLAGS] & F_ACT:
+                            near = True
+                            break
+                    if not near:
+                        ci[m, X_FLAGS] = fl & ~F_WATCH
+                        _give(st, EV_FREE, EV_NFREE, ev, E_NEXT, e)
+                        e = nxt_e
+                        continue
+                work += 1
+                st[N_STEP] += 1
+                i = ci[m, X_OCUR]
+                v = oc[1, i]
+                if fl & F_ACT:
+                    nt = _touch(m, lid, nt, ci, touched)
+                    ci[m, X_OLDV] = v
+                else:
+                    p = src_n & rmask
+                    src[p, 0] = m
+                    src[p, 1] = v
+                    src_n += 1
+                ci[m, X_OCUR] = i + 1
+                ci[m, X_OSTATE] = v
+                if i + 1 < ci[m, X_OHI]:
+                    b = oc[0, i + 1] // g
+                    ev[e, E_NEXT] = ehead[b]
+                    ehead[b] = e
+                    ecnt[b] += 1
+                else:
+                    _give(st, EV_FREE, EV_NFREE, ev, E_NEXT, e)
+                e = nxt_e
+        # C. Candidates: the sources of the layers one step before, moved into the active
+        #    cells next to them, and the deferred ones.
+        for q in range(nq):
+            j = idx - qstep[q] // g
+            if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
+                continue
+            li = lay_of[j]
+            for k in range(lay_src[li - 1] if li > 0 else 0, lay_src[li]):
+                p = k & rmask
+                m = src[p, 0]
+                v = src[p, 1]
+                for d in range(8):
+                    if qof[d] != q:
+                        continue
+                    n = m + off[d]
+                    if (ci[n, X_FLAGS] & (F_ACT | F_REC)) == F_ACT | F_REC:
+                        nt = _relax(n, v + cost[n], lid, nt, ci, touched)
+        if idx < dhead.shape[0]:
+            e = dhead[idx]
+            dhead[idx] = -1
+            while e >= 0:
+                nxt_e = dn[e, D_NEXT]
+                n = dn[e, D_CELL]
+                if ci[n, X_FLAGS] & F_ACT:
+                    nt = _relax(n, dn[e, D_VAL], lid, nt, ci, touched)
+                _give(st, DN_FREE, DN_NFREE, dn, D_NEXT, e)
+                e = nxt_e
+        # D. Settle the touched cells: their labels become sources, their differences
+        #    diffs, and a cell whose state is the old one again leaves.
+        for a in range(nt):
+            n = touched[a]
+            fl = ci[n, X_FLAGS]
+            new = ci[n, X_G2] if fl & F_LOW else NONE
+            old = ci[n, X_OLDV]
+            if new != NONE:
+                p = src_n & rmask
+                src[p, 0] = n
+                src[p, 1] = new
+                src_n += 1
+                if new > st[TOP]:
+                    st[TOP] = new
+            if new != old:
+                dif_cell[dif_n] = n
+                dif_f1[dif_n] = f1
+                dif_new[dif_n] = new
+                dif_oldp[dif_n] = old != NONE
+                dif_prev[dif_n] = ci[n, X_LAST]
+                dif_n += 1
+                ci[n, X_LAST] = dif_n
+                if new != NONE:
+                    st[ADDED] += 1
+                if old != NONE:
+                    st[REMOVED] += 1
+            if (fl & F_CHG) == 0 and ci[n, X_G2] == ci[n, X_OSTATE]:
+                ci[n, X_FLAGS] &= ~F_ACT
+                st[NACT] -= 1
+        # An activated cell that nothing reached here kept the old state: it leaves too.
+        for a in range(na):
+            n = alist[a]
+            fl = ci[n, X_FLAGS]
+            if (fl >> TST_SHIFT) != lid and (fl & (F_ACT | F_CHG)) == F_ACT:
+                ci[n, X_FLAGS] = fl & ~F_ACT
+                st[NACT] -= 1
+        st[SETTLED] += nt
+        work += nt
+        if src_n > st[NSRC] or dif_n > st[NDIF]:
+            lay_of[idx] = nl
+            lay_f1[nl] = f1
+            lay_src[nl] = src_n
+            lay_dif[nl] = dif_n
+            st[NL] = nl + 1
+            st[LAST_IDX] = idx
+            if f1 > st[TOP]:
+                st[TOP] = f1
+        st[NSRC], st[NDIF] = src_n, dif_n
+        # The sources still needed: those of the layers less than one longest step ago.
+        for li in range(st[NL] - 1, -1, -1):
+            if lay_f1[li] + smax <= f1:
+                st[SRC_KEEP] = max(st[SRC_KEEP], lay_src[li])
+                break
+        st[IDX] = idx + 1
+        st[WORK] += work
+        if st[WORK] >= stop:
+            return PAUSE
+
+
+@numba.njit(cache=True, nogil=True)
+def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, delta):
+    """
+    Return ``(cells, start, f1, new)``: the diffs grouped by flat cell, f1 increasing.
+
+    ``pos`` and ``delta`` are zeroed int64 arrays over the flat cells (only
+    the pages of cells with diffs are touched); ``delta`` gets, per cell, the
+    labels it gains minus those it loses.  A counting sort: the diffs come in
+    f1 order and keep it within each cell.
+    """
+    ncell = 0
+    for k in range(ndif):
+        c = dif_flat[k]
+        if pos[c] == 0:
+            ncell += 1
+        pos[c] += 1
+        delta[c] += (1 if dif_new[k] != NONE else 0) - (1 if dif_oldp[k] else 0)
+    cells = np.empty(ncell, dtype=np.int64)
+    a = 0
+    for k in range(ndif):
+        c = dif_flat[k]
+        if pos[c] > 0:
+            cells[a] = c
+            a += 1
+            pos[c] = -pos[c]
+    cells.sort()
+    start = np.empty(ncell + 1, dtype=np.int64)
+    start[0] = 0
+    for a in range(ncell):
+        c = cells[a]
+        start[a + 1] = start[a] - pos[c]
+        pos[c] = start[a]
+    f1 = np.empty(ndif, dtype=np.int64)
+    new = np.empty(ndif, dtype=np.int64)
+    for k in range(ndif):
+        c = dif_flat[k]
+        p = pos[c]
+        pos[c] = p + 1
+        f1[p] = dif_f1[k]
+        new[p] = dif_new[k]
+    return cells, start, f1, new
+
+
+@numba.njit(cache=True, nogil=True)
+def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new, c0, c1, a0, a1):
+    """
+    Write the new CSR of flat cells ``c0:c1``: old labels, and the diffs of ``cells[a0:a1]``.
+
+    ``cells`` are the cells with diffs (sorted), ``start`` their ranges in
+    ``dif_f1`` / ``dif_new`` (f1 increasing); a cell without diffs keeps its
+    old labels (copied in blocks of cells), a cell with diffs merges its old
+    labels with them: a diff replaces the old label of its f1 or adds one.
+    """
+    nrow = oc.shape[0]
+    cur = c0
+    for a in range(a0, a1 + 1):
+        upto = cells[a] if a < a1 else c1
+        s_old, e_old, s_new = oo[cur], oo[upto], no[cur]
+        for r in range(nrow):
+            nc[r, s_new:s_new + e_old - s_old] = oc[r, s_old:e_old]
+        if a == a1:
+            break
+        c = upto
+        i, hi = oo[c], oo[c + 1]
+        k, k_end = start[a], start[a + 1]
+        o = no[c]
+        while i < hi or k < k_end:
+            if k == k_end or (i < hi and oc[0, i] < dif_f1[k]):
+                for r in range(nrow):
+                    nc[r, o] = oc[r, i]
+                o += 1
+                i += 1
+                continue
+            if i < hi and oc[0, i] == dif_f1[k]:
+                i += 1
+            if dif_new[k] != NONE:
+                nc[0, o] = dif_f1[k]
+                nc[1, o] = dif_new[k]
+                o += 1
+            k += 1
+        cur = c + 1

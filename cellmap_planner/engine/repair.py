@@ -1,0 +1,224 @@
+"""
+Exact incremental repair of a Pareto database after its costs or obstacles changed.
+
+(The method, its proof sketch and the fallback rule are written out below the API.)
+"""
+
+from dataclasses import dataclass
+import math
+import time
+
+import numpy as np
+
+from .common import storage_dtype
+
+try:
+    from . import _numba_repair as _r
+except Exception as exc:  # numba missing, or broken in this environment
+    _r = None
+    IMPORT_ERROR = f'{type(exc).__name__}: {exc}'
+else:
+    IMPORT_ERROR = None
+
+__all__ = ['Abandoned', 'RepairReport', 'changed_cells', 'repair']
+
+#: Units of work (cells activated, cursor steps, labels settled) between two polls.
+_PAUSE_WORK = 1 << 18
+_INT32_MAX = int(np.iinfo(np.int32).max)
+
+
+class Abandoned(Exception):
+    """The repair stopped because it would cost more than a full build (see the rule)."""
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """
+    How a database built with ``previous=`` was obtained.
+
+    Attributes
+    ----------
+    repaired : bool
+        True when it was repaired from the previous database, False when it
+        was built from scratch (``reason`` says why).
+    reason : str
+        ``'repaired'``, ``'unchanged'`` (the inputs were the same: the labels
+        are shared with the previous database), or why a full build was made.
+    previous : str
+        The fingerprint of the previous database.
+    changed_cells : int
+        Cells whose obstacle state or cost (any layer) differs from the previous inputs.
+    labels_settled : int
+        Labels the repair computed again (each cell and f1 it settled).
+    labels_added, labels_removed : int
+        Labels of the new database that the previous one does not hold, and the reverse.
+    cells_changed : int
+        Cells whose label set differs from the previous database's.
+    seconds : float
+        Wall-clock time of the repair, or of the attempt before a full build.
+
+    """
+
+    repaired: bool
+    reason: str
+    previous: str
+    changed_cells: int = 0
+    labels_settled: int = 0
+    labels_added: int = 0
+    labels_removed: int = 0
+    cells_changed: int = 0
+    seconds: float = 0.0
+
+
+def changed_cells(old, new):
+    """Return the flat indices of the cells whose obstacle state or cost differs."""
+    mask = (old.free != new.free) | (old.costs != new.costs).any(axis=0)
+    return np.flatnonzero(mask)
+
+
+def repair(old_problem, old_offsets, old_columns, graph, changed, watch, threads=1,
+           max_work=None):
+    """
+    Return ``(offsets, columns, stats)``: the database of ``graph`` repaired from the old one.
+
+    ``changed`` are the flat cells whose inputs differ (:func:`changed_cells`);
+    ``stats`` is a dict of the counts of :class:`RepairReport`.  Raises
+    :class:`Abandoned` once the work passes ``max_work`` units.
+    """
+    if graph.cost.shape[0] != 1:
+        raise NotImplementedError('the repair kernel handles two objectives')
+    return _repair_bi(old_problem, old_offsets, old_columns, graph, changed, watch, threads,
+                      max_work)
+
+
+def _repair_bi(old_problem, oo, oc, graph, changed, watch, threads, max_work):
+    g = math.gcd(graph.straight, graph.diagonal)
+    qstep = np.unique(graph.step).astype(np.int64)
+    qof = np.searchsorted(qstep, graph.step).astype(np.int64)
+    off = graph.offset.astype(np.int64)
+    step = graph.step.astype(np.int64)
+    wmax = int(qstep[-1]) // g
+    cost = graph.cost[0]
+    # The seeds: cells whose inputs changed; a goal among them settles its new cost.
+    seeds = graph.to_padded(changed)
+    seed_g2 = np.where(graph.is_goal[seeds], cost[seeds], _r.INF).astype(np.int64)
+    sizes = np.diff(oo)
+    last = oo[1:][sizes > 0] - 1
+    f1_top = int(oc[0, last].max()) if len(last) else 0
+    f_cells = f1_top // g + wmax + 2
+    ci = _zeros_rows(graph.size, 8)
+    buf = {
+        'lay_of': np.full(f_cells + 64, -1, dtype=np.int64),
+        'lay_f1': np.zeros(1024, dtype=np.int64),
+        'lay_src': np.zeros(1024, dtype=np.int64),
+        'lay_dif': np.zeros(1024, dtype=np.int64),
+        'src': np.empty((1 << 14, 2), dtype=np.int64),
+        'dif_cell': np.empty(1 << 14, dtype=np.int64),
+        'dif_f1': np.empty(1 << 14, dtype=np.int64),
+        'dif_new': np.empty(1 << 14, dtype=np.int64),
+        'dif_oldp': np.empty(1 << 14, dtype=np.bool_),
+        'dif_prev': np.empty(1 << 14, dtype=np.int64),
+        'ev': np.empty((1 << 14, 3), dtype=np.int64),
+        'dhead': np.full(f_cells + 64, -1, dtype=np.int64),
+        'dn': np.empty((1 << 12, 3), dtype=np.int64),
+        'alist': np.empty(max(1024, len(seeds)), dtype=np.int64),
+        'touched': np.empty(1024, dtype=np.int64),
+    }
+    ehead = np.full(f1_top // g + 1, -1, dtype=np.int64)
+    ecnt = np.zeros(f1_top // g + 1, dtype=np.int64)
+    st = np.zeros(_r.STATE_SLOTS, dtype=np.int64)
+    st[[_r.EV_FREE, _r.DN_FREE, _r.LAST_IDX]] = -1
+    st[_r.NSEED] = len(seeds)
+    labels_before = int(oc.shape[1])
+    b = buf
+    while True:
+        code = _r.bi_repair(st, g, qstep, qof, off, step, cost, graph.receives,
+                            graph.flat_of_padded, oo, oc, ci, seeds, seed_g2, b['lay_of'],
+                            b['lay_f1'], b['lay_src'], b['lay_dif'], b['src'], b['dif_cell'],
+                            b['dif_f1'], b['dif_new'], b['dif_oldp'], b['dif_prev'], ehead,
+                            ecnt, b['ev'], b['dhead'], b['dn'], b['alist'], b['touched'],
+                            _PAUSE_WORK)
+        if code == _r.GROW:
+            _grow(st, buf)
+            continue
+        watch.check(labels_before + int(st[_r.ADDED]) - int(st[_r.REMOVED]))
+        if max_work is not None and st[_r.WORK] > max_work:
+            raise Abandoned(f'the repair passed {max_work} units of work')
+        if code == _r.DONE:
+            break
+    del ci
+    ndif = int(st[_r.NDIF])
+    stats = {'labels_settled': int(st[_r.SETTLED]), 'labels_added': int(st[_r.ADDED]),
+             'labels_removed': int(st[_r.REMOVED]), 'work': int(st[_r.WORK]),
+             'activations': int(st[_r.N_ACT]), 'cursor_steps': int(st[_r.N_STEP]),
+             'deferred': int(st[_r.N_DEFER]), 'windows': int(st[_r.N_WINDOW])}
+    dflat = graph.flat_of_padded[buf['dif_cell'][:ndif]].astype(np.int64)
+    delta = np.zeros(len(sizes), dtype=np.int64)
+    cells, start, dif_f1, dif_new = _r.group_diffs(
+        dflat, buf['dif_f1'], buf['dif_new'], buf['dif_oldp'], ndif,
+        np.zeros(len(sizes), dtype=np.int64), delta)
+    buf.clear()
+    stats['cells_changed'] = len(cells)
+    offsets = np.empty(len(oo), dtype=np.int64)
+    offsets[0] = 0
+    np.cumsum(sizes + delta, out=offsets[1:])
+    del delta
+    n = int(offsets[-1])
+    top = int(st[_r.TOP])
+    dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
+    watch.label_bytes = 2 * np.dtype(dtype).itemsize
+    watch.check(n)
+    columns = np.empty((2, n), dtype=dtype)
+    _r.fill(oo, oc, offsets, columns, cells, start, dif_f1, dif_new, 0, len(sizes), 0,
+            len(cells))
+    if dtype == np.int64 and n and int(columns.max()) <= _INT32_MAX:
+        columns = columns.astype(np.int32)
+    return offsets, columns, stats
+
+
+def _zeros_rows(rows, width):
+    """Return zeroed int64 rows ``(rows, width)`` starting on a 64-byte boundary (lazy pages)."""
+    raw = np.zeros(rows * width + 8, dtype=np.int64)
+    skip = (-raw.ctypes.data % 64) // 8
+    return raw[skip:skip + rows * width].reshape(rows, width)
+
+
+def _grow(st, buf):
+    """Enlarge every buffer the kernel asked for (``st[NEED_*]``), keeping its contents."""
+    def bigger(a, need, fill=None):
+        size = max(2 * a.shape[0], int(need))
+        out = np.empty((size,) + a.shape[1:], dtype=a.dtype) if fill is None else \
+            np.full((size,) + a.shape[1:], fill, dtype=a.dtype)
+        out[:a.shape[0]] = a
+        return out
+
+    r = _r
+    if st[r.NEED_ACT] > buf['alist'].shape[0]:
+        buf['alist'] = bigger(buf['alist'], st[r.NEED_ACT])
+    if st[r.NEED_TOUCH] > buf['touched'].shape[0]:
+        buf['touched'] = bigger(buf['touched'], st[r.NEED_TOUCH])
+    if st[r.NEED_DIF] > buf['dif_cell'].shape[0]:
+        for key in ('dif_cell', 'dif_f1', 'dif_new', 'dif_oldp', 'dif_prev'):
+            buf[key] = bigger(buf[key], st[r.NEED_DIF])
+    if st[r.NEED_EV] > buf['ev'].shape[0]:
+        buf['ev'] = bigger(buf['ev'], st[r.NEED_EV])
+    if st[r.NEED_DN] > buf['dn'].shape[0]:
+        buf['dn'] = bigger(buf['dn'], st[r.NEED_DN])
+    need = st[r.NEED_LAYERS] + 2
+    if need > buf['lay_of'].shape[0]:
+        buf['lay_of'] = bigger(buf['lay_of'], need, -1)
+    if need > buf['dhead'].shape[0]:
+        buf['dhead'] = bigger(buf['dhead'], need, -1)
+    if need > buf['lay_f1'].shape[0]:
+        for key in ('lay_f1', 'lay_src', 'lay_dif'):
+            buf[key] = bigger(buf[key], need)
+    if st[r.NEED_SRC] > buf['src'].shape[0]:
+        cap = buf['src'].shape[0]
+        new_cap = max(2 * cap, 1 << (int(st[r.NEED_SRC]) - 1).bit_length())
+        pos = np.arange(int(st[r.SRC_KEEP]), int(st[r.NSRC]))
+        grown = np.empty((new_cap, 2), dtype=np.int64)
+        grown[pos & (new_cap - 1)] = buf['src'][pos & (cap - 1)]
+        buf['src'] = grown
+    for slot in (r.NEED_ACT, r.NEED_TOUCH, r.NEED_DIF, r.NEED_EV, r.NEED_DN, r.NEED_LAYERS,
+                 r.NEED_SRC):
+        st[slot] = 0
