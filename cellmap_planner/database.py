@@ -31,6 +31,7 @@ import numpy as np
 
 from .alternatives import choose_alternatives, validate_alternatives
 from .engine import approx, get_engine, iterative, METHODS
+from .engine import repair as incremental
 from .engine.common import LabelEstimate, Watch
 from .errors import BuildCancelled, CountsUnavailable, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
@@ -138,7 +139,7 @@ def database_fingerprint(free, costs, goals, straight=10, diagonal=14, epsilon=0
 
 def build_database(free, costs, goals, *, straight=10, diagonal=14, method='label_setting',
                    max_labels=None, cancel=None, progress=None, kernel='auto',
-                   threads=None, max_bytes=None, epsilon=0.0):
+                   threads=None, max_bytes=None, epsilon=0.0, previous=None):
     """
     Build the global Pareto database of a grid map for a goal set.
 
@@ -199,6 +200,17 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         every objective (see :mod:`cellmap_planner.engine.approx`); needs
         ``method='label_setting'`` and builds on one thread.  ``max_labels``
         then bounds the vectors the build creates.
+    previous : ParetoDatabase, optional
+        A database of the same map size, goal set and step lengths, e.g.
+        the one being served before a costmap update: the new database is
+        then repaired from it, following only the labels the changed cells
+        reach (:mod:`cellmap_planner.engine.repair`).  It is identical to a
+        fresh build (:meth:`ParetoDatabase.same_labels`), obeys the same
+        limits, and ``previous`` is only read.  When the change is too large
+        to pay (another goal set, size or step lengths, most of the map
+        changed, the numpy kernel, an approximate database...) it is built
+        from scratch by itself; :attr:`ParetoDatabase.repair` says which path
+        was taken and why.
 
     Returns
     -------
@@ -227,11 +239,15 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         if fn is not None and not callable(fn):
             raise InvalidParameter(f'{name}: expected a callable or None, got {fn!r}')
     epsilon = approx.validate_epsilon(epsilon, method)
+    if previous is not None and not isinstance(previous, ParetoDatabase):
+        raise InvalidParameter(f'previous: expected a ParetoDatabase or None, got '
+                               f'{type(previous).__name__}')
     engine = get_engine(kernel)
     t0 = time.perf_counter()
     watch = Watch(int(max_labels), cancel, progress,
                   max_bytes=None if max_bytes is None else int(max_bytes))
     graph = None
+    report = None
     try:
         # The validated copies of the inputs, the graph over them and the index of the
         # database: refused before the build allocates anything when those pass the budget.
@@ -241,6 +257,17 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         graph = GridGraph(problem)
         if max_bytes is not None:
             watch.estimator = LabelEstimate(graph, engine.reachable)
+        if previous is not None:
+            outcome = incremental.attempt(previous._previous(), problem, graph, watch,
+                                          engine.name, epsilon, int(threads))
+            if outcome.offsets is not None:
+                if progress is not None:
+                    progress(outcome.columns.shape[1])
+                return ParetoDatabase(problem, outcome.offsets, outcome.columns, method=method,
+                                      build_seconds=time.perf_counter() - t0,
+                                      kernel=engine.name, repair=outcome.report,
+                                      build_bytes=watch.peak)
+            report = outcome.report
         if epsilon > 0:
             store = approx.build(graph, watch, epsilon, engine.name)
             if progress is not None:
@@ -248,7 +275,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
             return ParetoDatabase(problem, store.offsets, store.columns, method=method,
                                   build_seconds=time.perf_counter() - t0, kernel=engine.name,
                                   epsilon=epsilon, visible=store.visible, moves=store.moves,
-                                  build_bytes=watch.peak)
+                                  repair=report, build_bytes=watch.peak)
         if method == 'label_setting':
             offsets, columns, successors = engine.build(graph, watch, threads=int(threads))
         else:
@@ -281,7 +308,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
                           build_seconds=time.perf_counter() - t0, kernel=engine.name,
-                          build_bytes=watch.peak, successors=successors)
+                          build_bytes=watch.peak, successors=successors, repair=report)
 
 
 def _inputs_bytes(problem):
@@ -340,7 +367,8 @@ class ParetoDatabase:
     """
 
     def __init__(self, problem, offsets, columns, *, method, build_seconds, kernel='auto',
-                 epsilon=0.0, visible=None, moves=None, build_bytes=None, successors=None):
+                 epsilon=0.0, visible=None, moves=None, build_bytes=None, successors=None,
+                 repair=None):
         self._problem = problem
         self._engine = get_engine(kernel)
         self._offsets = offsets
@@ -363,6 +391,7 @@ class ParetoDatabase:
         self._graph = None
         self._graph_lock = threading.Lock()
         self._fingerprint = None
+        self._repair = repair
 
     # -- description -------------------------------------------------------------------
 
@@ -413,6 +442,28 @@ class ParetoDatabase:
         view = self._successors.view()
         view.setflags(write=False)
         return view
+
+    @property
+    def repair(self):
+        """
+        Return how a build with ``previous=`` got this database, or None (no ``previous``).
+
+        A :class:`~cellmap_planner.engine.repair.RepairReport`: repaired
+        (``repaired``, ``reason``, labels settled, added and removed) or built
+        from scratch and why.
+        """
+        return self._repair
+
+    @property
+    def repaired_from(self):
+        """Return the fingerprint of the database this one was repaired from, or None."""
+        return self._repair.previous if self._repair is not None and self._repair.repaired \
+            else None
+
+    def _previous(self):
+        """Return what a repair reads of this database."""
+        return incremental.Previous(self._problem, self._offsets, self._columns, self._epsilon,
+                               self.fingerprint)
 
     @property
     def shape(self):

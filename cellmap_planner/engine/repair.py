@@ -20,11 +20,20 @@ except Exception as exc:  # numba missing, or broken in this environment
 else:
     IMPORT_ERROR = None
 
-__all__ = ['Abandoned', 'RepairReport', 'changed_cells', 'repair']
+__all__ = ['Outcome', 'Previous', 'RepairReport', 'attempt', 'changed_cells']
 
 #: Units of work (cells activated, cursor steps, labels settled) between two polls.
 _PAUSE_WORK = 1 << 18
 _INT32_MAX = int(np.iinfo(np.int32).max)
+#: Above this fraction of the free cells changed, a full build is made without trying.
+MAX_CHANGED_FRACTION = 0.2
+#: The repair gives up once its work passes this many units per label of the previous
+#: database (about a third of a one-thread build's time here, see the rule).
+MAX_WORK_PER_LABEL = 0.25
+#: The largest number of distinct f1 values (``max f1 / gcd(straight, diagonal)``) and of
+#: f1 values within one longest step that the repair's layer tables take.
+MAX_F1_VALUES = 1 << 26
+MAX_WINDOW = 1 << 10
 
 
 class Abandoned(Exception):
@@ -39,11 +48,12 @@ class RepairReport:
     Attributes
     ----------
     repaired : bool
-        True when it was repaired from the previous database, False when it
-        was built from scratch (``reason`` says why).
+        True when it was computed from the previous database (repaired, or
+        its labels shared when nothing changed), False when it was built
+        from scratch (``reason`` says why).
     reason : str
-        ``'repaired'``, ``'unchanged'`` (the inputs were the same: the labels
-        are shared with the previous database), or why a full build was made.
+        ``'repaired'``, ``'unchanged'`` (the inputs are the previous ones:
+        the new database shares its labels), or why a full build was made.
     previous : str
         The fingerprint of the previous database.
     changed_cells : int
@@ -54,6 +64,9 @@ class RepairReport:
         Labels of the new database that the previous one does not hold, and the reverse.
     cells_changed : int
         Cells whose label set differs from the previous database's.
+    work : int
+        Units of work of the repair (cells activated, cursor steps, labels
+        settled), the measure the rule bounds.
     seconds : float
         Wall-clock time of the repair, or of the attempt before a full build.
 
@@ -67,7 +80,28 @@ class RepairReport:
     labels_added: int = 0
     labels_removed: int = 0
     cells_changed: int = 0
+    work: int = 0
     seconds: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class Previous:
+    """What the repair reads of the previous database (never written)."""
+
+    problem: object
+    offsets: np.ndarray
+    columns: np.ndarray
+    epsilon: float
+    fingerprint: str
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """The repaired CSR (None: build from scratch) and the report."""
+
+    offsets: np.ndarray
+    columns: np.ndarray
+    report: RepairReport
 
 
 def changed_cells(old, new):
@@ -76,22 +110,84 @@ def changed_cells(old, new):
     return np.flatnonzero(mask)
 
 
-def repair(old_problem, old_offsets, old_columns, graph, changed, watch, threads=1,
-           max_work=None):
+def _full_build_reason(previous, problem, kernel, epsilon):
+    """Return why ``previous`` cannot be repaired into the database of ``problem``, or None."""
+    old = previous.problem
+    if epsilon > 0 or previous.epsilon > 0:
+        return 'approximate databases (epsilon > 0) are built from scratch'
+    if old.shape != problem.shape:
+        return f'the map changed size ({old.shape[0]} x {old.shape[1]} -> ' \
+               f'{problem.shape[0]} x {problem.shape[1]})'
+    if not np.array_equal(old.goals, problem.goals):
+        return 'the goal set changed'
+    if (old.straight, old.diagonal) != (problem.straight, problem.diagonal):
+        return 'the step lengths changed'
+    if old.costs.shape[0] != problem.costs.shape[0]:
+        return 'the number of cost layers changed'
+    if kernel != 'numba' or _r is None:
+        return 'the repair needs the numba kernels' + (f' ({IMPORT_ERROR})' if _r is None
+                                                       else " (kernel='numpy')")
+    if problem.costs.shape[0] != 1:
+        return 'the repair kernel handles two objectives (one cost layer)'
+    g = math.gcd(problem.straight, problem.diagonal)
+    if max(problem.straight, problem.diagonal) // g > MAX_WINDOW:
+        return 'the step lengths are too far apart for the repair\'s layer tables'
+    return None
+
+
+def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
     """
-    Return ``(offsets, columns, stats)``: the database of ``graph`` repaired from the old one.
+    Return the :class:`Outcome` of repairing ``previous`` into the database of ``problem``.
 
-    ``changed`` are the flat cells whose inputs differ (:func:`changed_cells`);
-    ``stats`` is a dict of the counts of :class:`RepairReport`.  Raises
-    :class:`Abandoned` once the work passes ``max_work`` units.
+    ``graph`` is the padded view of ``problem``, ``watch`` the build's
+    limits; ``kernel`` the engine's name.  The outcome's arrays are None
+    when the rule asks for a full build (its report says why).
     """
-    if graph.cost.shape[0] != 1:
-        raise NotImplementedError('the repair kernel handles two objectives')
-    return _repair_bi(old_problem, old_offsets, old_columns, graph, changed, watch, threads,
-                      max_work)
+    t0 = time.perf_counter()
+
+    def full(reason, **counts):
+        return Outcome(None, None, RepairReport(False, reason, previous.fingerprint,
+                                                seconds=time.perf_counter() - t0, **counts))
+
+    reason = _full_build_reason(previous, problem, kernel, epsilon)
+    if reason is not None:
+        return full(reason)
+    changed = changed_cells(previous.problem, problem)
+    if len(changed) == 0:
+        # The same inputs: the same labels (a database never changes, so they are shared).
+        watch.label_bytes = previous.columns.shape[0] * previous.columns.dtype.itemsize
+        watch.check(previous.columns.shape[1])
+        return Outcome(previous.offsets, previous.columns, RepairReport(
+            True, 'unchanged', previous.fingerprint, seconds=time.perf_counter() - t0))
+    free = max(1, int(problem.free.sum()))
+    if len(changed) > MAX_CHANGED_FRACTION * free:
+        return full(f'{len(changed)} cells changed, more than {MAX_CHANGED_FRACTION:.0%} of '
+                    f'the {free} free cells', changed_cells=len(changed))
+    sizes = np.diff(previous.offsets)
+    last = previous.offsets[1:][sizes > 0] - 1
+    f1_top = int(previous.columns[0, last].max()) if len(last) else 0
+    if f1_top // math.gcd(problem.straight, problem.diagonal) > MAX_F1_VALUES:
+        return full("the previous database's path lengths span too many values for the "
+                    "repair's layer tables", changed_cells=len(changed))
+    budget = MAX_WORK_PER_LABEL * previous.columns.shape[1] + 1024
+    budget = None if math.isinf(budget) else int(budget)
+    try:
+        offsets, columns, stats = _repair_bi(previous.offsets, previous.columns, graph,
+                                             changed, watch, threads, budget, f1_top)
+    except Abandoned as exc:
+        return full(f'the repair gave up after {exc.args[0]} units of work (more than '
+                    f'{MAX_WORK_PER_LABEL:g} per label of the previous database): the change '
+                    'reaches too many labels', changed_cells=len(changed), work=exc.args[0])
+    keep = ('labels_settled', 'labels_added', 'labels_removed', 'cells_changed', 'work')
+    return Outcome(offsets, columns, RepairReport(
+        True, 'repaired', previous.fingerprint, changed_cells=len(changed),
+        seconds=time.perf_counter() - t0, **{k: stats[k] for k in keep}))
 
 
-def _repair_bi(old_problem, oo, oc, graph, changed, watch, threads, max_work):
+def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
+    """Return ``(offsets, columns, stats)``: the two-objective database repaired."""
+    # Read-only views: a kernel that wrote into the previous database would not compile.
+    oo, oc = _read_only(oo), _read_only(oc)
     g = math.gcd(graph.straight, graph.diagonal)
     qstep = np.unique(graph.step).astype(np.int64)
     qof = np.searchsorted(qstep, graph.step).astype(np.int64)
@@ -103,8 +199,6 @@ def _repair_bi(old_problem, oo, oc, graph, changed, watch, threads, max_work):
     seeds = graph.to_padded(changed)
     seed_g2 = np.where(graph.is_goal[seeds], cost[seeds], _r.INF).astype(np.int64)
     sizes = np.diff(oo)
-    last = oo[1:][sizes > 0] - 1
-    f1_top = int(oc[0, last].max()) if len(last) else 0
     f_cells = f1_top // g + wmax + 2
     ci = _zeros_rows(graph.size, 8)
     buf = {
@@ -143,7 +237,7 @@ def _repair_bi(old_problem, oo, oc, graph, changed, watch, threads, max_work):
             continue
         watch.check(labels_before + int(st[_r.ADDED]) - int(st[_r.REMOVED]))
         if max_work is not None and st[_r.WORK] > max_work:
-            raise Abandoned(f'the repair passed {max_work} units of work')
+            raise Abandoned(int(st[_r.WORK]))
         if code == _r.DONE:
             break
     del ci
@@ -174,6 +268,12 @@ def _repair_bi(old_problem, oo, oc, graph, changed, watch, threads, max_work):
     if dtype == np.int64 and n and int(columns.max()) <= _INT32_MAX:
         columns = columns.astype(np.int32)
     return offsets, columns, stats
+
+
+def _read_only(array):
+    view = array.view()
+    view.setflags(write=False)
+    return view
 
 
 def _zeros_rows(rows, width):
