@@ -57,109 +57,6 @@ NONE = -1
 INF = np.int64(1) << np.int64(62)
 
 
-@numba.njit(cache=True, nogil=True, inline='always')
-def _first_at(oc, lo, hi, f1):
-    """Return the first index in ``[lo, hi)`` whose label has path length ``f1`` or more."""
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if oc[0, mid] < f1:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _touch(n, lid, nt, ci, touched):
-    """Put cell ``n`` on the layer's touched list (once); return the list's new length."""
-    fl = ci[n, X_FLAGS]
-    if (fl >> TST_SHIFT) != lid:
-        ci[n, X_FLAGS] = (fl & LOW_BITS & ~F_LOW) | (lid << TST_SHIFT)
-        ci[n, X_OLDV] = NONE
-        touched[nt] = n
-        nt += 1
-    return nt
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _relax(n, nv, lid, nt, ci, touched):
-    """Offer candidate cost ``nv`` to active cell ``n`` in this layer; return nt."""
-    if nv < ci[n, X_G2]:
-        ci[n, X_G2] = nv
-        nt = _touch(n, lid, nt, ci, touched)
-        ci[n, X_FLAGS] |= F_LOW
-    return nt
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _take(st, used, free, nfree, pool, nxt):
-    """Return a free row of a pool (its free list first, else a new one)."""
-    e = st[free]
-    if e >= 0:
-        st[free] = pool[e, nxt]
-        st[nfree] -= 1
-    else:
-        e = st[used]
-        st[used] = e + 1
-    return e
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _give(st, free, nfree, pool, nxt, e):
-    """Put row ``e`` back on its pool's free list."""
-    pool[e, nxt] = st[free]
-    st[free] = e
-    st[nfree] += 1
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _watch(m, f1, g, st, oo, oc, flat, ci, ehead, ecnt, ev):
-    """Start watching cell ``m`` at ``f1`` unless it is watched: its cursor at f1 or after."""
-    if ci[m, X_FLAGS] & F_WATCH:
-        return
-    ci[m, X_FLAGS] |= F_WATCH
-    ci[m, X_WSINCE] = f1
-    ml = flat[m]
-    if ml < 0:
-        ci[m, X_OCUR] = 0
-        ci[m, X_OHI] = 0
-        ci[m, X_OSTATE] = INF
-        return
-    lo, hi = oo[ml], oo[ml + 1]
-    i = _first_at(oc, lo, hi, f1)
-    ci[m, X_OCUR] = i
-    ci[m, X_OHI] = hi
-    ci[m, X_OSTATE] = oc[1, i - 1] if i > lo else INF
-    if i < hi:
-        e = _take(st, EV_USED, EV_FREE, EV_NFREE, ev, E_NEXT)
-        b = oc[0, i] // g
-        ev[e, E_CELL] = m
-        ev[e, E_SINCE] = f1
-        ev[e, E_NEXT] = ehead[b]
-        ehead[b] = e
-        ecnt[b] += 1
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _feed(n, t, v, s, f1, g, lid, nt, st, cost, ci, touched, dhead, dn):
-    """
-    Offer to cell ``n`` the label ``(t, v)`` of a neighbour one move of length ``s`` away.
-
-    Now when ``t + s == f1``, else deferred to the layer of ``t + s``; return nt.
-    """
-    nv = v + cost[n]
-    if t + s == f1:
-        return _relax(n, nv, lid, nt, ci, touched)
-    st[N_DEFER] += 1
-    e = _take(st, DN_USED, DN_FREE, DN_NFREE, dn, D_NEXT)
-    b = (t + s) // g
-    dn[e, D_CELL] = n
-    dn[e, D_VAL] = nv
-    dn[e, D_NEXT] = dhead[b]
-    dhead[b] = e
-    return nt
-
-
 @numba.njit(cache=True, nogil=True)
 def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, seed_g2,
               lay_of, lay_f1, lay_src, lay_dif, src, dif_cell, dif_f1, dif_new, dif_oldp,
@@ -178,6 +75,9 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
     (``dif_prev`` chains the diffs of a cell, ids + 1).  ``ehead`` /
     ``dhead`` are per f1 index the lists of cursor steps (rows of ``ev``)
     and of deferred candidates (rows of ``dn``).
+
+    No helper is called in the loops (the code is written out instead): an
+    array passed to a call costs atomic reference counting, inlined or not.
     """
     nq = qstep.shape[0]
     smax = qstep[nq - 1]
@@ -220,8 +120,6 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                 or idx + wmax + 2 > dhead.shape[0]:
             st[NEED_LAYERS] = max(idx + wmax + 2, nl + 2)
             return GROW
-        lid = st[LID] + 1
-        st[LID] = lid
         # A. The cells to activate: the seeds at f1 = 0, then every receiving cell next
         #    to a cell whose label differs at f1 - step (through a move of that step).
         na = 0
@@ -247,7 +145,6 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
         # Room for the layer (nothing is done yet when a buffer must grow): a touched
         # cell is active, a cursor step settles one source, an activation starts nine
         # cursors and defers at most one label per f1 of the window from each neighbour.
-        deferred = 8 * wmax * na
         events = (ecnt[idx] if idx < ecnt.shape[0] else 0) + 9 * na
         touch_bound = st[NACT] + na
         short = False
@@ -263,67 +160,142 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
         if st[EV_USED] + 9 * na > ev.shape[0]:
             st[NEED_EV] = st[EV_USED] + 9 * na
             short = True
-        if st[DN_USED] + deferred > dn.shape[0]:
-            st[NEED_DN] = st[DN_USED] + deferred
+        if st[DN_USED] + 8 * wmax * na + na > dn.shape[0]:
+            st[NEED_DN] = st[DN_USED] + 8 * wmax * na + na
             short = True
         if short:
             for a in range(na):
                 ci[alist[a], X_FLAGS] &= ~F_LISTED
             return GROW
+        lid = st[LID] + 1
+        st[LID] = lid
         nt = 0
         work = 0
         src_n, dif_n = st[NSRC], st[NDIF]
         for a in range(na):
             n = alist[a]
             seeded = idx == 0 and a < st[NSEED]
+            receives = rec[n] != 0
             ci[n, X_FLAGS] = (ci[n, X_FLAGS] & ~F_LISTED) | F_ACT | (F_CHG if seeded else 0) \
-                | (F_REC if rec[n] else 0)
+                | (F_REC if receives else 0)
             st[NACT] += 1
             st[N_ACT] += 1
             work += 1
-            # The cell's own cursor checks its old labels from here on; its state below
-            # f1 is the old one (its labels below f1 are old ones).
-            _watch(n, f1, g, st, oo, oc, flat, ci, ehead, ecnt, ev)
-            ci[n, X_G2] = seed_g2[a] if seeded else ci[n, X_OSTATE]
-            if seeded and seed_g2[a] != INF:
-                # A goal whose cost changed: its one label, at f1 = 0.
-                nt = _touch(n, lid, nt, ci, touched)
-                ci[n, X_FLAGS] |= F_LOW
-                continue
-            if not rec[n]:
-                continue
-            # Watch the neighbours, and feed this cell their labels of [f1 - s, f1) that
-            # no layer holds as sources (they reach it at f1 or in the next layers).
-            for d in range(8):
-                m = n - off[d]
-                s = step[d]
-                _watch(m, f1, g, st, oo, oc, flat, ci, ehead, ecnt, ev)
+            # The cell itself (d = 8: its cursor checks its old labels from here on), then
+            # its neighbours if it receives: watched, they feed it their labels of
+            # [f1 - s, f1) that no layer holds as sources (deferred to f1 or later).
+            for dd in range(9):
+                d = 8 - dd
+                if d == 8:
+                    m, s = n, 0
+                elif not receives or (seeded and seed_g2[a] != INF):
+                    break
+                else:
+                    m, s = n - off[d], step[d]
+                if (ci[m, X_FLAGS] & F_WATCH) == 0:
+                    # Start watching m: its cursor at its first old label at f1 or after.
+                    ci[m, X_FLAGS] |= F_WATCH
+                    ci[m, X_WSINCE] = f1
+                    ml = flat[m]
+                    lo, hi = (oo[ml], oo[ml + 1]) if ml >= 0 else (0, 0)
+                    b_lo, b_hi = lo, hi
+                    while b_lo < b_hi:
+                        mid = (b_lo + b_hi) >> 1
+                        if oc[0, mid] < f1:
+                            b_lo = mid + 1
+                        else:
+                            b_hi = mid
+                    ci[m, X_OCUR] = b_lo
+                    ci[m, X_OHI] = hi
+                    ci[m, X_OSTATE] = oc[1, b_lo - 1] if b_lo > lo else INF
+                    if b_lo < hi:
+                        e = st[EV_FREE]
+                        if e >= 0:
+                            st[EV_FREE] = ev[e, E_NEXT]
+                            st[EV_NFREE] -= 1
+                        else:
+                            e = st[EV_USED]
+                            st[EV_USED] = e + 1
+                        b = oc[0, b_lo] // g
+                        ev[e, E_CELL] = m
+                        ev[e, E_SINCE] = f1
+                        ev[e, E_NEXT] = ehead[b]
+                        ehead[b] = e
+                        ecnt[b] += 1
+                if d == 8:
+                    # Its state below f1 is the old one (its labels below f1 are old ones);
+                    # a goal whose cost changed gets its one label, at f1 = 0.
+                    if seeded:
+                        ci[n, X_G2] = INF
+                        if seed_g2[a] != INF:
+                            e = st[DN_FREE]
+                            if e >= 0:
+                                st[DN_FREE] = dn[e, D_NEXT]
+                                st[DN_NFREE] -= 1
+                            else:
+                                e = st[DN_USED]
+                                st[DN_USED] = e + 1
+                            dn[e, D_CELL] = n
+                            dn[e, D_VAL] = seed_g2[a]
+                            dn[e, D_NEXT] = dhead[0]
+                            dhead[0] = e
+                    else:
+                        ci[n, X_G2] = ci[n, X_OSTATE]
+                    continue
+                if ci[m, X_WSINCE] <= f1 - s:
+                    continue
                 ml = flat[m]
-                if ml < 0 or ci[m, X_WSINCE] <= f1 - s:
+                if ml < 0:
                     continue
                 st[N_WINDOW] += 1
-                # The new labels of m there: its old ones, as its diffs replace them...
+                # The new labels of m in the window: its old ones there, as its diffs
+                # replace them (phase 0), then the diffs that add a label at an f1 where it
+                # had none (phase 1).
                 mlo, mhi = oo[ml], oo[ml + 1]
-                j = _first_at(oc, mlo, mhi, f1 - s)
-                while j < mhi and oc[0, j] < f1:
-                    t = oc[0, j]
-                    v = oc[1, j]
-                    j += 1
-                    k = ci[m, X_LAST] - 1
-                    while k >= 0 and dif_f1[k] > t:
-                        k = dif_prev[k] - 1
-                    if k >= 0 and dif_f1[k] == t:
-                        v = dif_new[k]
-                    if v != NONE:
-                        nt = _feed(n, t, v, s, f1, g, lid, nt, st, cost, ci, touched, dhead,
-                                   dn)
-                # ... and the diffs that add a label at an f1 where it had none.
-                k = ci[m, X_LAST] - 1
-                while k >= 0 and dif_f1[k] >= f1 - s:
-                    if not dif_oldp[k] and dif_new[k] != NONE:
-                        nt = _feed(n, dif_f1[k], dif_new[k], s, f1, g, lid, nt, st, cost, ci,
-                                   touched, dhead, dn)
-                    k = dif_prev[k] - 1
+                j, b_hi = mlo, mhi
+                while j < b_hi:
+                    mid = (j + b_hi) >> 1
+                    if oc[0, mid] < f1 - s:
+                        j = mid + 1
+                    else:
+                        b_hi = mid
+                k2 = ci[m, X_LAST] - 1
+                phase = 0
+                while True:
+                    if phase == 0:
+                        if j < mhi and oc[0, j] < f1:
+                            t = oc[0, j]
+                            v = oc[1, j]
+                            j += 1
+                            k = ci[m, X_LAST] - 1
+                            while k >= 0 and dif_f1[k] > t:
+                                k = dif_prev[k] - 1
+                            if k >= 0 and dif_f1[k] == t:
+                                v = dif_new[k]
+                        else:
+                            phase = 1
+                            continue
+                    elif k2 >= 0 and dif_f1[k2] >= f1 - s:
+                        t = dif_f1[k2]
+                        v = NONE if dif_oldp[k2] else dif_new[k2]
+                        k2 = dif_prev[k2] - 1
+                    else:
+                        break
+                    if v == NONE:
+                        continue
+                    st[N_DEFER] += 1
+                    e = st[DN_FREE]
+                    if e >= 0:
+                        st[DN_FREE] = dn[e, D_NEXT]
+                        st[DN_NFREE] -= 1
+                    else:
+                        e = st[DN_USED]
+                        st[DN_USED] = e + 1
+                    b = (t + s) // g
+                    dn[e, D_CELL] = n
+                    dn[e, D_VAL] = v + cost[n]
+                    dn[e, D_NEXT] = dhead[b]
+                    dhead[b] = e
         # B. The cursor steps at f1: checks of active cells, sources of the others; a
         #    cell with no active neighbour left stops being watched here.
         if idx < ehead.shape[0]:
@@ -334,70 +306,97 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                 nxt_e = ev[e, E_NEXT]
                 m = ev[e, E_CELL]
                 fl = ci[m, X_FLAGS]
-                if ev[e, E_SINCE] != ci[m, X_WSINCE] or (fl & F_WATCH) == 0:
-                    _give(st, EV_FREE, EV_NFREE, ev, E_NEXT, e)
-                    e = nxt_e
-                    continue
-                if (fl & F_ACT) == 0:
-                    near = False
+                keep = ev[e, E_SINCE] == ci[m, X_WSINCE] and (fl & F_WATCH) != 0
+                if keep and (fl & F_ACT) == 0:
+                    keep = False
                     for d in range(8):
                         if ci[m + off[d], X_FLAGS] & F_ACT:
-                            near = True
+                            keep = True
                             break
-                    if not near:
+                    if not keep:
                         ci[m, X_FLAGS] = fl & ~F_WATCH
-                        _give(st, EV_FREE, EV_NFREE, ev, E_NEXT, e)
-                        e = nxt_e
-                        continue
-                work += 1
-                st[N_STEP] += 1
-                i = ci[m, X_OCUR]
-                v = oc[1, i]
-                if fl & F_ACT:
-                    nt = _touch(m, lid, nt, ci, touched)
-                    ci[m, X_OLDV] = v
-                else:
-                    p = src_n & rmask
-                    src[p, 0] = m
-                    src[p, 1] = v
-                    src_n += 1
-                ci[m, X_OCUR] = i + 1
-                ci[m, X_OSTATE] = v
-                if i + 1 < ci[m, X_OHI]:
-                    b = oc[0, i + 1] // g
-                    ev[e, E_NEXT] = ehead[b]
-                    ehead[b] = e
-                    ecnt[b] += 1
-                else:
-                    _give(st, EV_FREE, EV_NFREE, ev, E_NEXT, e)
+                if keep:
+                    work += 1
+                    st[N_STEP] += 1
+                    i = ci[m, X_OCUR]
+                    v = oc[1, i]
+                    if fl & F_ACT:
+                        if (fl >> TST_SHIFT) != lid:
+                            ci[m, X_FLAGS] = (fl & LOW_BITS & ~F_LOW) | (lid << TST_SHIFT)
+                            touched[nt] = m
+                            nt += 1
+                        ci[m, X_OLDV] = v
+                    else:
+                        p = src_n & rmask
+                        src[p, 0] = m
+                        src[p, 1] = v
+                        src_n += 1
+                    ci[m, X_OCUR] = i + 1
+                    ci[m, X_OSTATE] = v
+                    keep = i + 1 < ci[m, X_OHI]
+                    if keep:
+                        b = oc[0, i + 1] // g
+                        ev[e, E_NEXT] = ehead[b]
+                        ehead[b] = e
+                        ecnt[b] += 1
+                if not keep:
+                    ev[e, E_NEXT] = st[EV_FREE]
+                    st[EV_FREE] = e
+                    st[EV_NFREE] += 1
                 e = nxt_e
         # C. Candidates: the sources of the layers one step before, moved into the active
-        #    cells next to them, and the deferred ones.
-        for q in range(nq):
-            j = idx - qstep[q] // g
-            if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
-                continue
-            li = lay_of[j]
-            for k in range(lay_src[li - 1] if li > 0 else 0, lay_src[li]):
-                p = k & rmask
-                m = src[p, 0]
-                v = src[p, 1]
-                for d in range(8):
-                    if qof[d] != q:
-                        continue
-                    n = m + off[d]
-                    if (ci[n, X_FLAGS] & (F_ACT | F_REC)) == F_ACT | F_REC:
-                        nt = _relax(n, v + cost[n], lid, nt, ci, touched)
-        if idx < dhead.shape[0]:
-            e = dhead[idx]
-            dhead[idx] = -1
-            while e >= 0:
-                nxt_e = dn[e, D_NEXT]
-                n = dn[e, D_CELL]
-                if ci[n, X_FLAGS] & F_ACT:
-                    nt = _relax(n, dn[e, D_VAL], lid, nt, ci, touched)
-                _give(st, DN_FREE, DN_NFREE, dn, D_NEXT, e)
-                e = nxt_e
+        #    cells next to them, then the deferred ones.
+        for q in range(nq + 1):
+            if q < nq:
+                j = idx - qstep[q] // g
+                if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
+                    continue
+                li = lay_of[j]
+                k, k_end = lay_src[li - 1] if li > 0 else 0, lay_src[li]
+                e = -1
+            else:
+                k, k_end = 0, 0
+                e = dhead[idx] if idx < dhead.shape[0] else -1
+                if idx < dhead.shape[0]:
+                    dhead[idx] = -1
+            while k < k_end or e >= 0:
+                if k < k_end:
+                    p = k & rmask
+                    m = src[p, 0]
+                    v = src[p, 1]
+                    k += 1
+                    moves = 8
+                else:
+                    nxt_e = dn[e, D_NEXT]
+                    m = dn[e, D_CELL]
+                    v = dn[e, D_VAL]
+                    dn[e, D_NEXT] = st[DN_FREE]
+                    st[DN_FREE] = e
+                    st[DN_NFREE] += 1
+                    e = nxt_e
+                    moves = 1
+                for d in range(moves):
+                    if moves == 8:
+                        if qof[d] != q:
+                            continue
+                        n = m + off[d]
+                        if (ci[n, X_FLAGS] & (F_ACT | F_REC)) != F_ACT | F_REC:
+                            continue
+                        nv = v + cost[n]
+                    else:
+                        n = m
+                        if (ci[n, X_FLAGS] & F_ACT) == 0:
+                            continue
+                        nv = v
+                    if nv < ci[n, X_G2]:
+                        ci[n, X_G2] = nv
+                        fl = ci[n, X_FLAGS]
+                        if (fl >> TST_SHIFT) != lid:
+                            fl = (fl & LOW_BITS) | (lid << TST_SHIFT)
+                            ci[n, X_OLDV] = NONE
+                            touched[nt] = n
+                            nt += 1
+                        ci[n, X_FLAGS] = fl | F_LOW
         # D. Settle the touched cells: their labels become sources, their differences
         #    diffs, and a cell whose state is the old one again leaves.
         for a in range(nt):
@@ -425,7 +424,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                 if old != NONE:
                     st[REMOVED] += 1
             if (fl & F_CHG) == 0 and ci[n, X_G2] == ci[n, X_OSTATE]:
-                ci[n, X_FLAGS] &= ~F_ACT
+                ci[n, X_FLAGS] = fl & ~F_ACT
                 st[NACT] -= 1
         # An activated cell that nothing reached here kept the old state: it leaves too.
         for a in range(na):
@@ -458,14 +457,24 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
 
 
 @numba.njit(cache=True, nogil=True)
-def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, delta):
-    """
-    Return ``(cells, start, f1, new)``: the diffs grouped by flat cell, f1 increasing.
+def top_f1(oo, oc):
+    """Return the largest path length of a CSR database (its cells' last labels)."""
+    top = 0
+    for c in range(oo.shape[0] - 1):
+        if oo[c + 1] > oo[c] and oc[0, oo[c + 1] - 1] > top:
+            top = oc[0, oo[c + 1] - 1]
+    return top
 
-    ``pos`` and ``delta`` are zeroed int64 arrays over the flat cells (only
-    the pages of cells with diffs are touched); ``delta`` gets, per cell, the
-    labels it gains minus those it loses.  A counting sort: the diffs come in
-    f1 order and keep it within each cell.
+
+@numba.njit(cache=True, nogil=True)
+def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, oo):
+    """
+    Return ``(cells, start, f1, new, offsets)``: the diffs grouped by flat cell, and the new index.
+
+    ``pos`` is a zeroed int64 array over the flat cells (only the pages of
+    cells with diffs are touched).  A counting sort: the diffs come in f1
+    order and keep it within each cell.  ``offsets`` is the CSR index of the
+    new database: the old one shifted by the labels each cell gains and loses.
     """
     ncell = 0
     for k in range(ndif):
@@ -473,7 +482,6 @@ def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, delta):
         if pos[c] == 0:
             ncell += 1
         pos[c] += 1
-        delta[c] += (1 if dif_new[k] != NONE else 0) - (1 if dif_oldp[k] else 0)
     cells = np.empty(ncell, dtype=np.int64)
     a = 0
     for k in range(ndif):
@@ -491,13 +499,26 @@ def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, delta):
         pos[c] = start[a]
     f1 = np.empty(ndif, dtype=np.int64)
     new = np.empty(ndif, dtype=np.int64)
+    gain = np.empty(ndif, dtype=np.int64)
     for k in range(ndif):
         c = dif_flat[k]
         p = pos[c]
         pos[c] = p + 1
         f1[p] = dif_f1[k]
         new[p] = dif_new[k]
-    return cells, start, f1, new
+        gain[p] = (1 if dif_new[k] != NONE else 0) - (1 if dif_oldp[k] else 0)
+    ncells = oo.shape[0] - 1
+    offsets = np.empty(ncells + 1, dtype=np.int64)
+    offsets[0] = 0
+    a = 0
+    shift = 0
+    for c in range(ncells):
+        if a < ncell and cells[a] == c:
+            for k in range(start[a], start[a + 1]):
+                shift += gain[k]
+            a += 1
+        offsets[c + 1] = oo[c + 1] + shift
+    return cells, start, f1, new, offsets
 
 
 @numba.njit(cache=True, nogil=True)

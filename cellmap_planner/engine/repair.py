@@ -163,9 +163,7 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
     if len(changed) > MAX_CHANGED_FRACTION * free:
         return full(f'{len(changed)} cells changed, more than {MAX_CHANGED_FRACTION:.0%} of '
                     f'the {free} free cells', changed_cells=len(changed))
-    sizes = np.diff(previous.offsets)
-    last = previous.offsets[1:][sizes > 0] - 1
-    f1_top = int(previous.columns[0, last].max()) if len(last) else 0
+    f1_top = int(_r.top_f1(previous.offsets, previous.columns))
     if f1_top // math.gcd(problem.straight, problem.diagonal) > MAX_F1_VALUES:
         return full("the previous database's path lengths span too many values for the "
                     "repair's layer tables", changed_cells=len(changed))
@@ -198,7 +196,6 @@ def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
     # The seeds: cells whose inputs changed; a goal among them settles its new cost.
     seeds = graph.to_padded(changed)
     seed_g2 = np.where(graph.is_goal[seeds], cost[seeds], _r.INF).astype(np.int64)
-    sizes = np.diff(oo)
     f_cells = f1_top // g + wmax + 2
     ci = _zeros_rows(graph.size, 8)
     buf = {
@@ -247,23 +244,18 @@ def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
              'activations': int(st[_r.N_ACT]), 'cursor_steps': int(st[_r.N_STEP]),
              'deferred': int(st[_r.N_DEFER]), 'windows': int(st[_r.N_WINDOW])}
     dflat = graph.flat_of_padded[buf['dif_cell'][:ndif]].astype(np.int64)
-    delta = np.zeros(len(sizes), dtype=np.int64)
-    cells, start, dif_f1, dif_new = _r.group_diffs(
+    cells, start, dif_f1, dif_new, offsets = _r.group_diffs(
         dflat, buf['dif_f1'], buf['dif_new'], buf['dif_oldp'], ndif,
-        np.zeros(len(sizes), dtype=np.int64), delta)
+        np.zeros(len(oo) - 1, dtype=np.int64), oo)
     buf.clear()
     stats['cells_changed'] = len(cells)
-    offsets = np.empty(len(oo), dtype=np.int64)
-    offsets[0] = 0
-    np.cumsum(sizes + delta, out=offsets[1:])
-    del delta
     n = int(offsets[-1])
     top = int(st[_r.TOP])
     dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
     watch.label_bytes = 2 * np.dtype(dtype).itemsize
     watch.check(n)
     columns = np.empty((2, n), dtype=dtype)
-    _r.fill(oo, oc, offsets, columns, cells, start, dif_f1, dif_new, 0, len(sizes), 0,
+    _r.fill(oo, oc, offsets, columns, cells, start, dif_f1, dif_new, 0, len(oo) - 1, 0,
             len(cells))
     if dtype == np.int64 and n and int(columns.max()) <= _INT32_MAX:
         columns = columns.astype(np.int32)
