@@ -114,8 +114,9 @@ def run_size(n, args, rng):
     for kind in ('appear', 'move', 'vanish', None):
         sel = [row for row in rows if kind is None or row[0] == kind]
         if sel:
-            print(f'  {kind or "all":<7} median repair / fresh {statistics.median(r[1] for r in sel):.3f}'
-                  f', median repair {statistics.median(r[2] for r in sel):.3f} s '
+            ratio = statistics.median(r[1] for r in sel)
+            print(f'  {kind or "all":<7} median repair / fresh {ratio:.3f}, median repair '
+                  f'{statistics.median(r[2] for r in sel):.3f} s '
                   f'({len(sel)} events)')
     return mismatches
 

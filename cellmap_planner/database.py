@@ -462,8 +462,8 @@ class ParetoDatabase:
 
     def _previous(self):
         """Return what a repair reads of this database."""
-        return incremental.Previous(self._problem, self._offsets, self._columns, self._epsilon,
-                               self.fingerprint)
+        return incremental.Previous(self._problem, self._offsets, self._columns,
+                                    self._epsilon, self.fingerprint)
 
     @property
     def shape(self):

@@ -1,5 +1,5 @@
 """
-Compiled (numba) kernels of the incremental repair (see :mod:`.repair` for the method and its proof).
+Compiled (numba) kernels of the incremental repair (:mod:`.repair`: the method, its proof).
 
 Imported only when numba imports, as :mod:`._numba_kernels`.  The repair
 walks the f1 values a database can hold (multiples of ``g``, the gcd of the

@@ -1,7 +1,106 @@
 """
 Exact incremental repair of a Pareto database after its costs or obstacles changed.
 
-(The method, its proof sketch and the fallback rule are written out below the API.)
+``build_database(free, costs, goals, previous=db)`` computes the database of
+the new inputs from ``db`` (same map size, goal set and step lengths),
+settling again only the labels that the changed cells reach; the result is
+identical to a fresh build, array for array.  This module decides whether to
+repair (:func:`attempt`, the rule below) and drives the numba kernel
+(:mod:`._numba_repair`); the numpy kernel has no repair and builds from
+scratch.  Two objectives (one cost layer) are repaired; three or more build
+from scratch.
+
+The fixed point
+---------------
+For a cell ``n`` that may receive labels (free, not a goal) the database
+holds ``L(n) = ND( U_d L(n - off_d) + (s_d, c(n)) )``, the non-dominated
+extensions of its neighbours' labels by one move (step ``s_d``, the cost
+``c(n)`` of ``n``); a goal holds ``{(0, c(g))}``, an obstacle nothing
+(the paper's ``B_k`` at its fixed point).  Write ``L(n)|f`` for the labels of
+``n`` with path length ``f`` (one at most with two objectives).  Since every
+step is positive, the layered form is well founded:
+
+    (L) ``L(n)|f = R(c(n), S(n, f), L(m_d)|(f - s_d) for the 8 moves d)``
+
+where ``S(n, f)``, the state, is the least cost component of ``L(n)|<f``
+(``R`` keeps the least candidate ``v + c(n)`` when it is below the state).
+The old and the new database are the fixed points of (L) for the old and
+the new inputs.
+
+The repair
+----------
+It walks the f1 values upwards (multiples of the gcd of the step lengths).
+At each one it settles the labels of the *active* cells only: the cells
+whose inputs changed (the seeds, active for good), and a receiving cell ``n``
+from the f1 at which a neighbour ``m`` has a *diff* at ``f - s`` (its new
+label there differs from its old one: added, removed or another value).  An
+active cell leaves once its state is the old one again.  A cell is
+*watched* while it or a neighbour is active: its cursor passes its old
+labels layer by layer, a check for an active cell, a *source* for its
+active neighbours otherwise; the settled labels of active cells are sources
+too.  A cell activated at ``f`` is handed the labels its neighbours hold in
+``[f - s, f)`` (their *window*: old labels, replaced by their diffs) unless
+they were watched all that time.
+
+Proof sketch (why the repaired sets are those of the new inputs).  By
+induction on ``f``, with the invariant (I): after the layer of ``f`` the
+labels the repair holds for every cell at every ``f' <= f`` (its old labels
+with its diffs applied) are the new database's.
+
+* An inactive cell's labels at ``f`` are its old ones.  It is not a seed,
+  so ``c(n)`` is unchanged; its state is the old one (it left with the old
+  state, or never was active, and since then its labels were the old ones);
+  and no neighbour has a diff at ``f - s_d``, or step A would have activated
+  it at ``f``.  All arguments of (L) are the old ones, hence so is the result.
+* An active cell gets every candidate of (L): each neighbour's new labels
+  at ``f - s_d``.  The cell was activated at some ``f_a <= f`` and watches
+  its neighbours from then on (a neighbour stops only when no neighbour of
+  it is active); a watched neighbour's labels are sources of their layer
+  (settled values if it is active, else its old labels, which are its new
+  ones by the first point); those in ``[f_a - s_d, f_a)`` came with its
+  window, by (I).  Labels offered twice do not change a minimum.  Its state
+  is exact: the old one at activation (its labels below ``f_a`` are old
+  ones), then updated by the labels it settles.  So it settles exactly
+  ``R`` of the new inputs, and a difference from its old label is a diff.
+* Leaving is safe by the first point: a cell whose state is the old one and
+  that no diff reaches settles its old labels; a diff reactivates it.
+
+The walk ends when no active cell is left and no diff lies within one
+longest step behind (nothing can be activated again), or when nothing is
+pending.  The new CSR is the old one with every diff applied, cell by cell
+in f1 order (the order a build stores them in), in the storage dtype of the
+same rule (int32 whenever the largest value fits).  Tests compare every
+repaired database with a fresh build (``test/unit/test_repair.py``).
+
+The rule: repair or build from scratch
+--------------------------------------
+A full build, by itself, when: the previous database is approximate or an
+approximate one is asked for; the map size, goal set, step lengths or the
+number of cost layers differ; the kernel is numpy (or numba is missing);
+there are three or more objectives; the step lengths are more than
+``MAX_WINDOW`` f1 values apart or the old path lengths span more than
+``MAX_F1_VALUES`` of them (the layer tables); more than
+``MAX_CHANGED_FRACTION`` (20 %) of the free cells changed; or the repair
+gives up: its work (cells activated, cursor steps, labels settled) passes
+``MAX_WORK_PER_LABEL`` (0.4) units per label of the previous database.
+Measured here (Nav2-like warehouses, 1000 x 1000 and 2000 x 2000) a repair
+costs about ``0.03 + 1.5 * work / labels`` of a one-thread build, so it gives
+up at about 0.65 of a build and a change it gives up costs about 1.65 builds
+in all.  Unchanged inputs give a database that shares the previous labels
+(a database never changes).  :class:`RepairReport` says which path was
+taken and why (``ParetoDatabase.repair``).
+
+Where the repair loses: changes that reach most labels.  A change at or next
+to the goal (every label of the map depends on the goal's cost), an obstacle
+that closes the aisle most routes take, a costmap shifted as a whole (a new
+localisation) all cost as much as a build or more, and are built from scratch
+once the rule sees it.
+
+Memory: besides the new database, one 64-byte row per padded cell whose
+pages only the cells the repair reaches touch (zero-filled lazily), the
+diffs (40 bytes per label added or removed), the sources of the last longest
+step of layers, and a cursor (24 bytes) per watched cell; the previous
+database is only read (the kernel gets read-only views of it).
 """
 
 from dataclasses import dataclass
@@ -9,8 +108,6 @@ import math
 import time
 
 import numpy as np
-
-from .common import storage_dtype
 
 try:
     from . import _numba_repair as _r
@@ -20,7 +117,7 @@ except Exception as exc:  # numba missing, or broken in this environment
 else:
     IMPORT_ERROR = None
 
-__all__ = ['Outcome', 'Previous', 'RepairReport', 'attempt', 'changed_cells']
+__all__ = ['Outcome', 'Previous', 'RepairReport', 'attempt', 'changed_cells', 'warmup']
 
 #: Units of work (cells activated, cursor steps, labels settled) between two polls.
 _PAUSE_WORK = 1 << 18
@@ -29,7 +126,7 @@ _INT32_MAX = int(np.iinfo(np.int32).max)
 MAX_CHANGED_FRACTION = 0.2
 #: The repair gives up once its work passes this many units per label of the previous
 #: database (about a third of a one-thread build's time here, see the rule).
-MAX_WORK_PER_LABEL = 0.25
+MAX_WORK_PER_LABEL = 0.4
 #: The largest number of distinct f1 values (``max f1 / gcd(straight, diagonal)``) and of
 #: f1 values within one longest step that the repair's layer tables take.
 MAX_F1_VALUES = 1 << 26
@@ -128,10 +225,10 @@ def _full_build_reason(previous, problem, kernel, epsilon):
         return 'the repair needs the numba kernels' + (f' ({IMPORT_ERROR})' if _r is None
                                                        else " (kernel='numpy')")
     if problem.costs.shape[0] != 1:
-        return 'the repair kernel handles two objectives (one cost layer)'
+        return 'the repair handles two objectives (one cost layer)'
     g = math.gcd(problem.straight, problem.diagonal)
     if max(problem.straight, problem.diagonal) // g > MAX_WINDOW:
-        return 'the step lengths are too far apart for the repair\'s layer tables'
+        return "the step lengths are too far apart for the repair's layer tables"
     return None
 
 
@@ -314,3 +411,24 @@ def _grow(st, buf):
     for slot in (r.NEED_ACT, r.NEED_TOUCH, r.NEED_DIF, r.NEED_EV, r.NEED_DN, r.NEED_LAYERS,
                  r.NEED_SRC):
         st[slot] = 0
+
+
+def warmup():
+    """Compile the repair kernels on a tiny grid (both storage dtypes); nothing without numba."""
+    if _r is None:
+        return
+    from ..graph import GridGraph
+    from ..grid import validate_problem
+    from .compiled import CompiledEngine
+    from .common import Watch
+    free = np.ones((4, 5), dtype=bool)
+    layer = np.arange(20).reshape(4, 5) % 3
+    for big in (1, 2 ** 33):
+        old = validate_problem(free, layer * big, [(0, 4)])
+        offsets, columns = CompiledEngine().build(GridGraph(old), Watch(10 ** 6))
+        new_free = free.copy()
+        new_free[2, 2] = False
+        new = validate_problem(new_free, (layer + 1) * big, [(0, 4)])
+        graph = GridGraph(new)
+        _repair_bi(offsets, columns, graph, changed_cells(old, new), Watch(10 ** 6), 1, None,
+                   int(_r.top_f1(offsets, columns)))
