@@ -419,13 +419,13 @@ def warmup():
         return
     from ..graph import GridGraph
     from ..grid import validate_problem
-    from .compiled import CompiledEngine
     from .common import Watch
+    from .label_setting import build
     free = np.ones((4, 5), dtype=bool)
     layer = np.arange(20).reshape(4, 5) % 3
     for big in (1, 2 ** 33):
         old = validate_problem(free, layer * big, [(0, 4)])
-        offsets, columns = CompiledEngine().build(GridGraph(old), Watch(10 ** 6))
+        offsets, columns = build(GridGraph(old), Watch(10 ** 6))
         new_free = free.copy()
         new_free[2, 2] = False
         new = validate_problem(new_free, (layer + 1) * big, [(0, 4)])
