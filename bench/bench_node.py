@@ -25,9 +25,13 @@ domain of its own and prints its figures:
 * ``costmap``: the robot's world: a 1000 x 1000 Nav2-like warehouse
   (0.05 m cells) as ``map``, its global costmap (100 lethal, 99 inscribed,
   0..98 inflation; ``cost_format: nav2_costmap``) republished every second
-  with a moving pallet, whole-answer ``path_request`` and ``get_plan`` calls
-  meanwhile: first database, builds, latencies, a sample of the answers
-  checked against the library database of the costmap each names;
+  with a 0.5 m box walking the aisles at 0.5 m/s (``--costmap-motion
+  jump``: jumping between random places of open floor), whole-answer
+  ``path_request`` and ``get_plan`` calls meanwhile, once with
+  ``repair_updates`` on and once off (``--costmap-repair``): the node's CPU
+  per wall second, builds and repairs, latencies, how many costmaps behind
+  the latest an answer's was, a sample of the answers checked against the
+  library database of the costmap each names;
 * ``delivery``: whole answers on an N x N Nav2-like warehouse costmap (800
   by default) with and without an RViz-like ``pareto_set`` subscriber (a
   process of its own that takes the grids with RViz's map QoS and decodes
@@ -470,27 +474,81 @@ def planner_view(costmap):
     return ~blocked, np.where(blocked, 0, costmap).astype(np.int64)
 
 
+def open_footprints(m, side):
+    """Return bool (H - side + 1, W - side + 1): where a ``side`` box covers open floor only."""
+    open_floor = m.free & (m.cost == 0)
+    s = np.zeros((open_floor.shape[0] + 1, open_floor.shape[1] + 1), dtype=np.int64)
+    s[1:, 1:] = open_floor.cumsum(0).cumsum(1)
+    inside = s[side:, side:] - s[:-side, side:] - s[side:, :-side] + s[:-side, :-side]
+    return inside == side * side
+
+
+def box_places(m, side, count, rng):
+    """Return ``count`` random (row, col) whose ``side`` x ``side`` footprint is open floor."""
+    cells = np.argwhere(open_footprints(m, side))
+    return [tuple(int(v) for v in cells[i]) for i in rng.choice(len(cells), count, False)]
+
+
+def box_walk(m, side, count, step, rng):
+    """
+    Return ``count`` places of a box walking the aisles, ``step`` cells a move.
+
+    It starts at a random place of open floor and goes straight on while the
+    floor ahead is open; otherwise it turns to a random open direction (back
+    only in a dead end).
+    """
+    ok = open_footprints(m, side)
+    cells = np.argwhere(ok)
+    place = tuple(int(v) for v in cells[rng.integers(len(cells))])
+    moves = [(0, 1), (0, -1), (1, 0), (-1, 0)]
+    heading = moves[int(rng.integers(4))]
+
+    def free_at(p, d):
+        r, c = p[0] + d[0] * step, p[1] + d[1] * step
+        return 0 <= r < ok.shape[0] and 0 <= c < ok.shape[1] and ok[r, c]
+
+    places = [place]
+    while len(places) < count:
+        if not free_at(place, heading):
+            back = (-heading[0], -heading[1])
+            turns = [d for d in moves if d not in (heading, back) and free_at(place, d)]
+            heading = turns[int(rng.integers(len(turns)))] if turns else back
+        if free_at(place, heading):
+            place = (place[0] + heading[0] * step, place[1] + heading[1] * step)
+        places.append(place)
+    return places
+
+
 def bench_costmap(args, domain, work):
     """Serve a Nav2-like warehouse (0.05 m cells) whose global costmap is republished."""
-    from cellmap_planner import build_database, database_fingerprint
+    from cellmap_planner import build_database
     from cellmap_planner.io.robot_maps import nav2_costmap_grid, warehouse_map
 
     n = args.costmap_size
     print(f'\n== costmap: a {n} x {n} Nav2-like warehouse (0.05 m cells), its global costmap '
-          f'(cost_format nav2_costmap) republished every {args.live_period:g} s with a moving '
-          f'pallet, {args.costmap_rate:g} path_request/s and get_plan calls for '
-          f'{args.live_seconds:g} s')
+          f'(cost_format nav2_costmap) republished every {args.live_period:g} s with a '
+          f'{args.costmap_box:g} m box moving ({args.costmap_motion}), '
+          f'{args.costmap_rate:g} path_request/s and '
+          f'get_plan calls for {args.live_seconds:g} s; repair_updates '
+          f'{" and ".join(args.costmap_repair)}')
     rng = np.random.default_rng(args.seed + 50)
     m = warehouse_map((n, n), seed=args.seed)
     res = m.resolution
     obstacles = ~m.free
-    # The moving pallet (0.8 m square) visits a few open places: one costmap each.
+    # The moving box: it walks the aisles (one costmap a period) or jumps between a few
+    # places of open floor (one costmap each, in turn).
     t0 = time.perf_counter()
-    open_cells = np.argwhere(m.cost == 0)
-    box = int(round(0.8 / res))
+    box = max(1, int(round(args.costmap_box / res)))
     variants = []
-    for _ in range(args.costmap_variants):
-        r, c = (int(v) for v in open_cells[rng.integers(len(open_cells))])
+    if args.costmap_motion == 'walk':
+        step = max(1, int(round(args.costmap_speed * args.live_period / res)))
+        places = box_walk(m, box, int(args.live_seconds / args.live_period) + 2, step, rng)
+        print(f'  the box walks {step} cells a period: {places[0]} -> {places[-1]}, '
+              f'{len(set(places))} places')
+    else:
+        places = box_places(m, box, args.costmap_variants, rng)
+        print(f'  the box jumps between {places}')
+    for r, c in places:
         moved = obstacles.copy()
         moved[r:r + box, c:c + box] = True
         values = nav2_costmap_grid(moved, res)
@@ -510,18 +568,42 @@ def bench_costmap(args, domain, work):
     cells = np.argwhere(free0)
     far = [tuple(int(v) for v in cells[i]) for i in rng.choice(len(cells), 400, replace=False)]
     starts = [cell for cell in far if len(db0.front(cell))][:40]
-    proc = PlannerProcess(domain, work / 'costmap', parameters=dict(
+    db0 = None
+    library = {}
+
+    def library_of(v):
+        if v not in library:
+            free, cost = planner_view(variants[v])
+            library[v] = (free, cost, build_database(free, cost, [goal], max_labels=2 ** 40))
+        return library[v]
+
+    lat = []
+    for mode in args.costmap_repair:
+        lat += _costmap_run(args, domain, work, mode, static, variants, goal, starts,
+                            library_of)
+    return lat
+
+
+def _costmap_run(args, domain, work, mode, static, variants, goal, starts, library_of):
+    """Run the node on the costmap world once (``repair_updates`` on, off, static)."""
+    from cellmap_planner import database_fingerprint
+
+    res = static.resolution
+    free0, cost0 = planner_view(variants[0])
+    proc = PlannerProcess(domain, work / f'costmap-{mode}', parameters=dict(
         BASE, cost_format='nav2_costmap', max_queued_requests=1000,
-        request_timeout=120.0, get_plan_timeout=120.0)).start()
+        request_timeout=120.0, get_plan_timeout=120.0,
+        repair_updates=mode != 'off')).start()
     fronts = []
     plans = []                          # (latency [s], start, number of poses)
     published = {}                      # cost_map stamp (sec) -> variant index
     samples = []                        # (seconds, requests sent, node RSS)
 
     def costmap_msg(k):
-        msg = World(static.occupancy, variants[k % len(variants)], res, (0.0, 0.0)).cost_msg()
+        v = 0 if mode == 'static' else k % len(variants)
+        msg = World(static.occupancy, variants[v], res, (0.0, 0.0)).cost_msg()
         msg.header.stamp.sec = 10_000 + k
-        published[10_000 + k] = k % len(variants)
+        published[10_000 + k] = v
         return msg
     try:
         with GraphClient(domain, raw_answers=True) as c:
@@ -553,8 +635,11 @@ def bench_costmap(args, domain, work):
                                              timeout=LONG, process=proc)
                     plans.append((time.monotonic() - t1, other, len(answer.plan.poses)))
 
+            cpu0, wall0 = proc.resources().cpu, time.monotonic()
             live.run(args.live_seconds, args.live_period, args.costmap_rate,
                      lambda k: c.publish_grid('cost_map', costmap_msg(k)), send, extra)
+            # The node's CPU over the run (its answers to the last requests included).
+            cpu, wall = proc.resources().cpu - cpu0, time.monotonic() - wall0
             values = c.last_values()
             builds = statuses_of(c, 'build_seconds')
             rss = proc.resources()
@@ -562,26 +647,34 @@ def bench_costmap(args, domain, work):
         t_stop = time.monotonic()
         code = proc.stop()      # SIGINT while builds and answers run
         stop_seconds = time.monotonic() - t_stop
-    library = {}
-
-    def library_of(sec):
-        v = published[sec]
-        if v not in library:
-            free, cost = planner_view(variants[v])
-            library[v] = (free, cost, build_database(free, cost, [goal], max_labels=2 ** 40))
-        return library[v]
-    checked = live.check(fronts, goal, library_of, args.live_check)
+    checked = live.check(fronts, goal, lambda sec: library_of(published[sec]),
+                         args.live_check)
     lat = live.latencies_ms()
     sizes = list(live.answers.routes.values())
-    print(f'  first database: {first_labels} labels, ready '
+    sent, received, k, t0 = live.sent, live.received, live.published, live.t0
+
+    def published_at(t):
+        """Return the number of the latest costmap published before time ``t``."""
+        return min(k, int((t - t0) / args.live_period) + 1)
+
+    used = [parse_inputs(front_inputs(f)).get('cost_map') for f in fronts]
+    behind = [max(0, published_at(received[s]) - (u.sec - 10_000))
+              for s, u in zip(live.answers.routes, used) if u is not None and s in received]
+    print(f'  -- repair_updates {mode}: first database {first_labels} labels, ready '
           f'{first_ready:.2f} s after the map, costmap and goal were published '
           f'({warm["kernel"]})')
-    print(f'  costmaps published: {live.published}; builds {values["builds"]}, cancelled '
-          f'{values["cancelled_builds"]}, build time p50 {percentile(builds, 50):.2f} s, max '
-          f'{max(builds, default=float("nan")):.2f} s')
-    print(f'  path_request: {len(live.sent)} sent, {len(live.received)} answered (whole '
+    print(f'  node CPU: {cpu:.1f} s over {wall:.1f} s = {cpu / wall:.2f} of a core on average')
+    print(f'  costmaps published: {k}; builds {values["builds"]}, repairs '
+          f'{values.get("repairs", "-")} (full builds instead: '
+          f'{values.get("repair_fallbacks", "-")}), cancelled {values["cancelled_builds"]}, '
+          f'time p50 {percentile(builds, 50):.2f} s, max '
+          f'{max(builds, default=float("nan")):.2f} s; last repair: '
+          f'{values.get("last_repair", "-") or "-"}')
+    print(f'  path_request: {len(sent)} sent, {len(received)} answered (whole '
           f'answers: {percentile(sizes, 50):.0f} routes p50, {max(sizes, default=0)} max), '
           f'{checked} checked against the library database of the costmap they name')
+    print(f'  costmap of an answer: p50 {percentile(behind, 50):.0f}, max '
+          f'{max(behind, default=0)} costmaps behind the latest published when it arrived')
     print(f'  path_request latency [ms]: p50 {percentile(lat, 50):.1f}, p99 '
           f'{percentile(lat, 99):.1f}, max {max(lat, default=float("nan")):.1f}')
     pl = [p[0] * 1e3 for p in plans]
@@ -590,7 +683,7 @@ def bench_costmap(args, domain, work):
           f'{max(pl, default=float("nan")):.1f}')
     print(f'  node with its first database: {rss_ready}; at the end: {rss}')
     print('  node RSS [MiB] over time (s, requests sent): ' + ', '.join(
-        f'{t:.0f} s ({k}): {r / 2 ** 20:.0f}' for t, k, r in samples))
+        f'{t:.0f} s ({n}): {r / 2 ** 20:.0f}' for t, n, r in samples))
     print(f'  SIGINT during builds and answers: exit {code} after {stop_seconds:.2f} s')
     print(f'  crashes: {0 if code == 0 else 1}')
     return lat
@@ -1065,8 +1158,20 @@ def main(argv=None):
                     help='costmap: warehouse side [cells of 0.05 m]')
     ap.add_argument('--costmap-rate', type=float, default=2.0,
                     help='costmap: path_request/s (whole answers: every route)')
+    ap.add_argument('--costmap-motion', default='walk', choices=['walk', 'jump'],
+                    help='costmap: the box walks the aisles, or jumps between '
+                    '--costmap-variants random places')
+    ap.add_argument('--costmap-speed', type=float, default=0.5,
+                    help='costmap: speed of the walking box [m/s]')
     ap.add_argument('--costmap-variants', type=int, default=6,
-                    help='costmap: costmaps (pallet places) published in turn')
+                    help='costmap: places the jumping box visits in turn')
+    ap.add_argument('--costmap-box', type=float, default=0.5,
+                    help='costmap: side of the moving box [m]')
+    ap.add_argument('--costmap-repair', nargs='+', default=['on', 'off'],
+                    choices=['on', 'off', 'static'],
+                    help='costmap: repair_updates of the node, one run each, in this order '
+                    '(static: on, and the box does not move: the cost of all but the '
+                    'repairs)')
     ap.add_argument('--delivery-size', type=int, default=800,
                     help='delivery: warehouse side [cells of 0.05 m]')
     ap.add_argument('--delivery-rate', type=float, default=2.0,

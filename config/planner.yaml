@@ -72,6 +72,10 @@
     # length and every cost, far fewer labels, no path counts. Try 0.05 when the exact
     # database is refused for size or builds too slowly.
     epsilon: 0.0
+    # Repair the served database after a cost or obstacle change on the same map geometry and
+    # goal instead of building it again (an identical database at the cost of what changed;
+    # a full build by itself when the change is too large); false = always build.
+    repair_updates: true
     max_cells: 16777216
     # Requests waiting for a database of the current map and goal (the oldest is dropped
     # when full).

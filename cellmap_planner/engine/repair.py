@@ -79,14 +79,15 @@ approximate one is asked for; the map size, goal set, step lengths or the
 number of cost layers differ; the kernel is numpy (or numba is missing);
 there are three or more objectives; the step lengths are more than
 ``MAX_WINDOW`` f1 values apart or the old path lengths span more than
-``MAX_F1_VALUES`` of them (the layer tables); more than
-``MAX_CHANGED_FRACTION`` (20 %) of the free cells changed; or the repair
-gives up: its work (cells activated, cursor steps, labels settled) passes
-``MAX_WORK_PER_LABEL`` (0.4) units per label of the previous database.
-Measured here (Nav2-like warehouses, 1000 x 1000 and 2000 x 2000) a repair
-costs about ``0.03 + 1.5 * work / labels`` of a one-thread build, so it gives
-up at about 0.65 of a build and a change it gives up costs about 1.65 builds
-in all.  Unchanged inputs give a database that shares the previous labels
+``MAX_F1_VALUES`` of them (the layer tables); the cost of every goal cell
+changed (every label changes); more than ``MAX_CHANGED_FRACTION`` (20 %) of
+the free cells changed; or the repair gives up: its work (cells activated,
+cursor steps, labels settled) passes ``MAX_WORK_PER_LABEL`` (0.6) units per
+label of the previous database.  Measured here (Nav2-like warehouses, 1000 x
+1000) a repair costs 1.3 to 1.6 times ``work / labels`` of a one-thread
+build (0.3 to 0.5 of a build at 0.3 units per label, 0.6 to 1.0 at 0.55),
+so a repair that would cost more than a build is given up at about 0.8 to
+0.95 of one, and such a change costs about 1.9 builds in all.  Unchanged inputs give a database that shares the previous labels
 (a database never changes).  :class:`RepairReport` says which path was
 taken and why (``ParetoDatabase.repair``).
 
@@ -125,8 +126,8 @@ _INT32_MAX = int(np.iinfo(np.int32).max)
 #: Above this fraction of the free cells changed, a full build is made without trying.
 MAX_CHANGED_FRACTION = 0.2
 #: The repair gives up once its work passes this many units per label of the previous
-#: database (about a third of a one-thread build's time here, see the rule).
-MAX_WORK_PER_LABEL = 0.4
+#: database (about 0.8 of a one-thread build's time here, see the rule).
+MAX_WORK_PER_LABEL = 0.6
 #: The largest number of distinct f1 values (``max f1 / gcd(straight, diagonal)``) and of
 #: f1 values within one longest step that the repair's layer tables take.
 MAX_F1_VALUES = 1 << 26
@@ -257,6 +258,11 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
         return Outcome(previous.offsets, previous.columns, RepairReport(
             True, 'unchanged', previous.fingerprint, seconds=time.perf_counter() - t0))
     free = max(1, int(problem.free.sum()))
+    goal_changed = np.isin(problem.goals, changed)
+    if goal_changed.all() and MAX_WORK_PER_LABEL < 1:
+        # Every path ends at a goal whose cost changed: every label changes.
+        return full('the cost of every goal cell changed: every label changes',
+                    changed_cells=len(changed))
     if len(changed) > MAX_CHANGED_FRACTION * free:
         return full(f'{len(changed)} cells changed, more than {MAX_CHANGED_FRACTION:.0%} of '
                     f'the {free} free cells', changed_cells=len(changed))
@@ -413,8 +419,13 @@ def _grow(st, buf):
         st[slot] = 0
 
 
-def warmup():
-    """Compile the repair kernels on a tiny grid (both storage dtypes); nothing without numba."""
+def warmup(scales=(1, 2 ** 33)):
+    """
+    Compile the repair kernels on a tiny grid; nothing without numba.
+
+    ``scales`` multiply its costs: 1 gives int32 labels, ``2 ** 33`` int64
+    ones (the default compiles both variants).
+    """
     if _r is None:
         return
     from ..graph import GridGraph
@@ -423,7 +434,7 @@ def warmup():
     from .label_setting import build
     free = np.ones((4, 5), dtype=bool)
     layer = np.arange(20).reshape(4, 5) % 3
-    for big in (1, 2 ** 33):
+    for big in scales:
         old = validate_problem(free, layer * big, [(0, 4)])
         offsets, columns = build(GridGraph(old), Watch(10 ** 6))
         new_free = free.copy()

@@ -168,6 +168,17 @@ def _numpy_only(detail):
             "'cellmap_planner[fast]'; rosdep key python3-numba)")
 
 
+def _repair_text(report):
+    """Return one line on the latest repair attempt (a RepairReport), '' before one."""
+    if report is None:
+        return ''
+    if not report.repaired:
+        return f'full build: {report.reason}'
+    return (f'{report.reason}: {report.changed_cells} cells changed, {report.labels_settled} '
+            f'labels settled, +{report.labels_added} -{report.labels_removed} in '
+            f'{report.seconds:.3f} s')
+
+
 def _stamp(header_stamp):
     return Stamp(int(header_stamp.sec), int(header_stamp.nanosec))
 
@@ -354,7 +365,7 @@ class PlannerNode(LifecycleNode):
             self.get_logger().warning(_numpy_only(self._warmup.detail))
         self._builder = DatabaseBuilder(self._service, p.straight, p.diagonal, p.method,
                                         p.max_labels, 'numpy', cache, p.build_threads,
-                                        p.max_database_bytes, p.epsilon)
+                                        p.max_database_bytes, p.epsilon, p.repair_updates)
         self._worker = BuildWorker(self._service, self._builder, self._warmup,
                                    on_kernel=self._on_kernel)
 
@@ -977,6 +988,9 @@ class PlannerNode(LifecycleNode):
             'warmup_seconds': f'{w.seconds:.3f}' if w is not None and w.seconds is not None
             else ('0.000' if w is not None and w.state in ('unavailable', 'failed') else ''),
             'builds': counters.get('builds', 0),
+            'repairs': counters.get('repairs', 0),
+            'repair_fallbacks': b.counters['repair_fallbacks'] if b is not None else 0,
+            'last_repair': _repair_text(b.last_repair) if b is not None else '',
             'cancelled_builds': counters.get('cancelled_builds', 0),
             'superseded_builds': counters.get('superseded_builds', 0),
             'failed_builds': counters.get('failed_builds', 0),

@@ -131,6 +131,11 @@ PARAMETERS = (
         'worse than (1 + epsilon) times it in length and every cost, far fewer labels, no '
         'path counts (path_count NaN).  Try 0.05 when the exact database is too large or '
         'too slow; needs method label_setting.', float_range=(0.0, 10.0))),
+    ('repair_updates', True, _descriptor(
+        'Repair the served database after a cost or obstacle change on the same map geometry '
+        'and goal instead of building it again: an identical database at the cost of what '
+        'changed (a costmap tick with a moving box: a tenth of a build or less); it builds '
+        'from scratch by itself when the change is too large.  false = always build.')),
     ('max_cells', DEFAULT_MAX_CELLS, _descriptor(
         'Grids with more cells are refused before anything is allocated.',
         int_range=(1, 2 ** 62))),
@@ -184,6 +189,7 @@ class PlannerParams:
     max_database_bytes: object  # None: no budget
     goal_databases: int
     epsilon: float              # 0: exact
+    repair_updates: bool
     max_cells: int
     max_queued_requests: int
     request_timeout: float
@@ -350,6 +356,7 @@ def read(p):
                             if p['max_database_mb'] > 0 else None),
         goal_databases=int(p['goal_databases']),
         epsilon=epsilon,
+        repair_updates=p['repair_updates'],
         max_cells=p['max_cells'],
         max_queued_requests=p['max_queued_requests'],
         request_timeout=float(p['request_timeout']),

@@ -3,7 +3,8 @@ The service's builds: a job's database from the cache or built, the numba warm-u
 
 :class:`DatabaseBuilder` obtains the database of a
 :class:`~cellmap_planner.service.planning.Job` (from the on-disk cache when
-it holds it, else built); :class:`KernelWarmup` compiles the numba kernels
+it holds it, else repaired from the served database or built);
+:class:`KernelWarmup` compiles the numba kernels
 in a child process while the numpy kernels build, so that a stop never
 waits for a compile; :class:`BuildWorker` is the thread that takes jobs
 from the :class:`~cellmap_planner.service.planning.PlanningService` and
@@ -24,7 +25,7 @@ import numpy as np
 
 from .planning import Event
 from ..database import build_database, database_fingerprint
-from ..engine import get_engine
+from ..engine import get_engine, repair
 from ..errors import DatabaseTooLarge, PlannerError
 from ..graph import GridGraph
 from ..grid import validate_problem
@@ -34,7 +35,7 @@ __all__ = ['BuildResult', 'BuildWorker', 'DatabaseBuilder', 'KernelWarmup', 'pre
 
 @dataclass(frozen=True, eq=False)
 class BuildResult:
-    """A database a builder obtained, where from (build or cache) and how long it took [s]."""
+    """A database a builder obtained, where from (build, repair or cache), how long it took [s]."""
 
     db: object
     source: str
@@ -49,13 +50,19 @@ class DatabaseBuilder:
     warm-up switches it to numba once the kernels are compiled).  ``cache``
     is a :class:`~cellmap_planner.store.db_cache.DatabaseCache` or None;
     ``threads`` the threads a build may use; ``epsilon`` > 0 builds
-    approximate databases (see :func:`~cellmap_planner.database.build_database`).
+    approximate databases (see :func:`~cellmap_planner.database.build_database`);
+    ``repair``: repair the served database when the job's map geometry is
+    its (:meth:`~cellmap_planner.service.planning.PlanningService.repair_base`);
+    the core falls back to a full build by itself (``last_repair`` is the
+    report of the latest attempt).
     """
 
     def __init__(self, service, straight=10, diagonal=14, method='label_setting',
                  max_labels=20_000_000, kernel='numpy', cache=None, threads=1, max_bytes=None,
-                 epsilon=0.0):
+                 epsilon=0.0, repair=True):
         self.service = service
+        self.repair = repair
+        self.last_repair = None
         self.epsilon = epsilon
         self.straight, self.diagonal = straight, diagonal
         self.method = method
@@ -76,13 +83,20 @@ class DatabaseBuilder:
             found = self._lookup(comp, goals)
             if found is not None:
                 return BuildResult(found, 'cache', time.perf_counter() - t0)
+        previous = (self.service.repair_base(job) if self.repair and self.service is not None
+                    else None)
         db = build_database(comp.free, comp.costs, goals, straight=self.straight,
                             diagonal=self.diagonal, method=self.method,
                             max_labels=self.max_labels, max_bytes=self.max_bytes,
                             cancel=job.cancelled, progress=job.progress, kernel=self.kernel,
-                            threads=self.threads, epsilon=self.epsilon)
+                            threads=self.threads, epsilon=self.epsilon, previous=previous)
         db.fingerprint      # computed (and kept) here, in the worker
-        return BuildResult(db, 'build', time.perf_counter() - t0)
+        if db.repair is not None:
+            self.last_repair = db.repair
+            if not db.repair.repaired:
+                self.counters['repair_fallbacks'] += 1
+        source = 'repair' if db.repaired_from is not None else 'build'
+        return BuildResult(db, source, time.perf_counter() - t0)
 
     def _lookup(self, comp, goals):
         fingerprint = database_fingerprint(comp.free, comp.costs, goals, self.straight,
@@ -133,9 +147,9 @@ def precompile(num_costs):
     Compile (or load from numba's disk cache) what a node's builds and queries need.
 
     Only the kernels of ``num_costs`` cost layers with 32-bit label values
-    (what maps of 0..100 costs use) on a tiny grid: a fraction of
-    :func:`cellmap_planner.engine.compiled.warmup`, which compiles every
-    variant.  Returns the seconds it took.
+    (what maps of 0..100 costs use) on a tiny grid, and the repair's (one
+    cost layer): a fraction of :func:`cellmap_planner.engine.compiled.warmup`,
+    which compiles every variant.  Returns the seconds it took.
     """
     t0 = time.perf_counter()
     free = np.ones((4, 5), dtype=bool)
@@ -145,6 +159,8 @@ def precompile(num_costs):
     db.query([(3, 0), (2, 0)])
     # The flood of the early estimate of a budgeted build (it runs when one is refused).
     get_engine('numba').reachable(GridGraph(validate_problem(free, costs, [(0, 4)])))
+    if int(num_costs) == 1:
+        repair.warmup(scales=(1,))
     return time.perf_counter() - t0
 
 
@@ -297,7 +313,7 @@ class BuildWorker:
                 continue
             self.service.finish_job(job, result.db, source=result.source,
                                     seconds=result.seconds)
-            if result.source == 'build' and self.builder.cache is not None:
+            if result.source in ('build', 'repair') and self.builder.cache is not None:
                 if self.service.newest_for(job):
                     self.builder.save(result.db)
                 else:

@@ -24,8 +24,11 @@ What a client can rely on:
   (:class:`BuildWorker`).  A change of the map or of the goal supersedes
   (cancels) a build of the old ones; a cost-only change never cancels the
   running build: the newest pending composition is built next (coalesced,
-  intermediate ones are skipped).  How a job is built (cache, kernels, the
-  thread) is :mod:`cellmap_planner.service.builds`.
+  intermediate ones are skipped).  A composition of the same map geometry as
+  the served database (cost-only updates, obstacles changed within the map)
+  is repaired from it when the builder repairs (:meth:`PlanningService.repair_base`):
+  an identical database, at the cost of what changed.  How a job is built
+  (cache, repair, kernels, the thread) is :mod:`cellmap_planner.service.builds`.
 * **Answers.**  A request is answered from the newest complete database of
   the *current* map and goal (same geometry, frame and obstacles), even when
   a newer cost grid is still being built; never from an older map or
@@ -412,7 +415,7 @@ class Served:
     db: object
     composition: Composition
     generation: int
-    source: str = 'build'       # build or cache
+    source: str = 'build'       # build, repair or cache
     seconds: float = 0.0        # wall-clock time the builder took
 
     @property
@@ -1226,12 +1229,20 @@ class PlanningService:
                 repeat = track.served is not None and \
                     track.served.composition.world == job.composition.world
                 track.served = Served(db, job.composition, job.generation, source, seconds)
-                self._counters['builds' if source == 'build' else 'cache_hits'] += 1
+                self._counters[{'build': 'builds', 'repair': 'repairs'}.get(
+                    source, 'cache_hits')] += 1
                 if track.failed is not None and track.failed[0] == job.composition.key:
                     track.failed = None
-                how = (f'built in {db.build_seconds:.2f} s' if source == 'build' else
-                       f'loaded from the cache in {seconds:.3f} s (built in '
-                       f'{db.build_seconds:.2f} s)')
+                if source == 'cache':
+                    how = (f'loaded from the cache in {seconds:.3f} s (built in '
+                           f'{db.build_seconds:.2f} s)')
+                elif source == 'repair':
+                    r = db.repair
+                    how = (f'repaired in {db.build_seconds:.2f} s ({r.changed_cells} cells '
+                           f'changed: {r.labels_settled} labels settled, +{r.labels_added} '
+                           f'-{r.labels_removed})')
+                else:
+                    how = f'built in {db.build_seconds:.2f} s'
                 whose = '' if track is self._topic else ' (a request goal)'
                 self._notify(Event('ready', f'database ready: {db.num_labels} labels {how}, '
                                    f'goal {_goal_text(job.composition.goals)}{whose}, '
@@ -1243,6 +1254,23 @@ class PlanningService:
                 self._queue_latest(t)
             self._dispatch()
             self._cond.notify_all()
+
+    def repair_base(self, job):
+        """
+        Return the database ``job`` may be repaired from, or None.
+
+        The database serving the job's goal (the one answering, or the last
+        one of an older map) when it was built on the same map geometry: the
+        core then repairs it or, when the change is too large, builds from
+        scratch by itself.  A database never changes, so the builder reads
+        it while the answer threads query it.
+        """
+        with self._cond:
+            served = job.track.served if job.track is not None else None
+            if served is None or served.composition.key == job.composition.key \
+                    or served.composition.geometry != job.composition.geometry:
+                return None
+            return served.db
 
     def _has_latest(self, track):
         """Return True when ``track``'s database was built from its latest inputs."""

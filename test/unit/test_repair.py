@@ -329,11 +329,29 @@ def test_the_rule_gives_up_a_repair_that_reaches_too_many_labels(monkeypatch):
     monkeypatch.setattr(incremental, 'MAX_CHANGED_FRACTION', 1.0)
     free, cost, goals, db0 = _world()
     cost1 = cost.copy()
-    cost1[goals[0]] += 7      # every label of the map changes
-    monkeypatch.setattr(incremental, 'MAX_WORK_PER_LABEL', 0.01)
-    _full_build(build_database(free, cost1, goals, previous=db0),
-                build_database(free, cost1, goals), 'gave up')
+    r, c = goals[0]
+    cost1[max(0, r - 1):r + 2, max(0, c - 1):c + 2] += 7   # around the goal: most labels
+    cost1[goals[0]] = cost[goals[0]]
+    monkeypatch.setattr(incremental, 'MAX_WORK_PER_LABEL', 0.05)
+    db = build_database(free, cost1, goals, previous=db0)
+    _full_build(db, build_database(free, cost1, goals), 'gave up')
+    assert db.repair.work > 0.05 * db0.num_labels
     monkeypatch.setattr(incremental, 'MAX_WORK_PER_LABEL', 100.0)
+    db = build_database(free, cost1, goals, previous=db0)
+    assert db.repair.reason == 'repaired' and db.repair.work > 0.05 * db0.num_labels
+
+
+@needs_numba
+def test_the_rule_builds_when_the_cost_of_every_goal_changed(monkeypatch):
+    monkeypatch.setattr(incremental, 'MAX_CHANGED_FRACTION', 1.0)
+    free, cost, goals, db0 = _world()
+    cost1 = cost.copy()
+    for goal in goals:
+        cost1[goal] += 7      # every label of the map changes
+    _full_build(build_database(free, cost1, goals, previous=db0),
+                build_database(free, cost1, goals), 'every goal cell')
+    # Without the work bound the repair goes through: every label changes.
+    monkeypatch.setattr(incremental, 'MAX_WORK_PER_LABEL', float('inf'))
     db = build_database(free, cost1, goals, previous=db0)
     assert db.repair.reason == 'repaired'
     assert db.repair.labels_added == db.repair.labels_removed == db0.num_labels
