@@ -87,9 +87,10 @@ label of the previous database.  Measured here (Nav2-like warehouses, 1000 x
 1000) a repair costs 1.3 to 1.6 times ``work / labels`` of a one-thread
 build (0.3 to 0.5 of a build at 0.3 units per label, 0.6 to 1.0 at 0.55),
 so a repair that would cost more than a build is given up at about 0.8 to
-0.95 of one, and such a change costs about 1.9 builds in all.  Unchanged inputs give a database that shares the previous labels
-(a database never changes).  :class:`RepairReport` says which path was
-taken and why (``ParetoDatabase.repair``).
+0.95 of one, and such a change costs about 1.9 builds in all.  Unchanged
+inputs give a database that shares the previous labels (a database never
+changes).  :class:`RepairReport` says which path was taken and why
+(``ParetoDatabase.repair``).
 
 Where the repair loses: changes that reach most labels.  A change at or next
 to the goal (every label of the map depends on the goal's cost), an obstacle
