@@ -467,14 +467,15 @@ def top_f1(oo, oc):
 
 
 @numba.njit(cache=True, nogil=True)
-def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, oo):
+def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, oo, like):
     """
     Return ``(cells, start, f1, new, offsets)``: the diffs grouped by flat cell, and the new index.
 
     ``pos`` is a zeroed int64 array over the flat cells (only the pages of
     cells with diffs are touched).  A counting sort: the diffs come in f1
-    order and keep it within each cell.  ``offsets`` is the CSR index of the
-    new database: the old one shifted by the labels each cell gains and loses.
+    order and keep it within each cell.  ``f1`` and ``new`` have the dtype of
+    ``like`` (the new database's).  ``offsets`` is the CSR index of the new
+    database: the old one shifted by the labels each cell gains and loses.
     """
     ncell = 0
     for k in range(ndif):
@@ -497,9 +498,9 @@ def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, oo):
         c = cells[a]
         start[a + 1] = start[a] - pos[c]
         pos[c] = start[a]
-    f1 = np.empty(ndif, dtype=np.int64)
-    new = np.empty(ndif, dtype=np.int64)
-    gain = np.empty(ndif, dtype=np.int64)
+    f1 = np.empty(ndif, dtype=like.dtype)
+    new = np.empty(ndif, dtype=like.dtype)
+    gain = np.empty(ndif, dtype=np.int8)
     for k in range(ndif):
         c = dif_flat[k]
         p = pos[c]

@@ -347,15 +347,16 @@ def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
              'labels_removed': int(st[_r.REMOVED]), 'work': int(st[_r.WORK]),
              'activations': int(st[_r.N_ACT]), 'cursor_steps': int(st[_r.N_STEP]),
              'deferred': int(st[_r.N_DEFER]), 'windows': int(st[_r.N_WINDOW])}
+    top = int(st[_r.TOP])
+    dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
     dflat = graph.flat_of_padded[buf['dif_cell'][:ndif]].astype(np.int64)
     cells, start, dif_f1, dif_new, offsets = _r.group_diffs(
         dflat, buf['dif_f1'], buf['dif_new'], buf['dif_oldp'], ndif,
-        np.zeros(len(oo) - 1, dtype=np.int64), oo)
+        np.zeros(len(oo) - 1, dtype=np.int64), oo, np.empty(0, dtype=dtype))
+    del dflat
     buf.clear()
     stats['cells_changed'] = len(cells)
     n = int(offsets[-1])
-    top = int(st[_r.TOP])
-    dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
     watch.label_bytes = 2 * np.dtype(dtype).itemsize
     watch.check(n)
     columns = np.empty((2, n), dtype=dtype)
