@@ -71,6 +71,7 @@ import time
 from cellmap_planner.answer import front_exact_counts, front_inputs, parse_inputs
 from common import machine, TOOLS, walk_route
 import numpy as np
+from suite.repair import box_places, open_footprints, planner_view
 
 # The graph harness, shared with the ROS tests, is the checkout's tools/harness.py (test and
 # benchmark tooling, not installed); its answer checks re-walk routes with walk_route.
@@ -468,27 +469,6 @@ def build_database_of(world, cost, goal):
     return grid.free(), grid.cost, grid.database([goal])
 
 
-def planner_view(costmap):
-    """Return ``(free, cost)`` the node must plan on: 99 and 100 obstacles, 0..98 the cost."""
-    blocked = costmap >= 99
-    return ~blocked, np.where(blocked, 0, costmap).astype(np.int64)
-
-
-def open_footprints(m, side):
-    """Return bool (H - side + 1, W - side + 1): where a ``side`` box covers open floor only."""
-    open_floor = m.free & (m.cost == 0)
-    s = np.zeros((open_floor.shape[0] + 1, open_floor.shape[1] + 1), dtype=np.int64)
-    s[1:, 1:] = open_floor.cumsum(0).cumsum(1)
-    inside = s[side:, side:] - s[:-side, side:] - s[side:, :-side] + s[:-side, :-side]
-    return inside == side * side
-
-
-def box_places(m, side, count, rng):
-    """Return ``count`` random (row, col) whose ``side`` x ``side`` footprint is open floor."""
-    cells = np.argwhere(open_footprints(m, side))
-    return [tuple(int(v) for v in cells[i]) for i in rng.choice(len(cells), count, False)]
-
-
 def box_walk(m, side, count, step, rng):
     """
     Return ``count`` places of a box walking the aisles, ``step`` cells a move.
@@ -660,6 +640,9 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
     used = [parse_inputs(front_inputs(f)).get('cost_map') for f in fronts]
     behind = [max(0, published_at(received[s]) - (u.sec - 10_000))
               for s, u in zip(live.answers.routes, used) if u is not None and s in received]
+    late = [f'{received[s] - t0:.1f} s' for s, u in zip(live.answers.routes, used)
+            if u is not None and s in received
+            and published_at(received[s]) - (u.sec - 10_000) > 1]
     print(f'  -- repair_updates {mode}: first database {first_labels} labels, ready '
           f'{first_ready:.2f} s after the map, costmap and goal were published '
           f'({warm["kernel"]})')
@@ -674,7 +657,8 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
           f'answers: {percentile(sizes, 50):.0f} routes p50, {max(sizes, default=0)} max), '
           f'{checked} checked against the library database of the costmap they name')
     print(f'  costmap of an answer: p50 {percentile(behind, 50):.0f}, max '
-          f'{max(behind, default=0)} costmaps behind the latest published when it arrived')
+          f'{max(behind, default=0)} costmaps behind the latest published when it arrived'
+          + (f'; more than one behind at {", ".join(late)} into the run' if late else ''))
     print(f'  path_request latency [ms]: p50 {percentile(lat, 50):.1f}, p99 '
           f'{percentile(lat, 99):.1f}, max {max(lat, default=float("nan")):.1f}')
     pl = [p[0] * 1e3 for p in plans]

@@ -1,26 +1,20 @@
 """
 Repair against fresh builds: a 0.5 m box appearing, moving, vanishing on Nav2-like warehouses.
 
-For each size N the N x N warehouse of ``cellmap_planner.io.robot_maps``
-(seed ``--seed``, 0.05 m cells) is seen as the node sees its Nav2 costmap
-(``cost_format: nav2_costmap``: lethal and inscribed cells are obstacles,
-the inflation values 0..98 the cost; the goal in the loading area near a
-corner).  A box of ``--box`` m (0.5) then appears in an aisle (a random
-place whose footprint is open floor at cost 0), moves to another place,
-vanishes, and again, ``--events`` events in all; each costmap is the one
-Nav2 would publish (the box inflated like every obstacle).  Every event is
-measured side by side in this one process: the database repaired from the
-previous one (``build_database(..., previous=db)``) and a fresh build of
-the same inputs, both on ``--threads`` threads (1 by default: the issue's
-yardstick is a one-thread build).  Each repaired database is compared label
-by label with the fresh one (``same_labels``); the script exits with status
-1 if any differs.
-
-Per event: the cells whose inputs changed, the path the rule took
-(repaired, or full build and why), the labels the repair settled, added and
-removed, the cells whose labels changed, both times and their ratio; then
-the median ratio per kind of event and overall.  A 2000 x 2000 warehouse
-needs about 3 GB (two databases and a fresh build at once): check ``free -g``.
+The ``repair`` section of the suite (``bench/suite/repair.py``: the
+instances, what is measured and how), run here with its own options and its
+rows printed as they come: for each size N the N x N warehouse of
+``cellmap_planner.io.robot_maps`` (seed ``--seed``) seen as the node sees
+its Nav2 costmap, ``--events`` box events (appear, move, vanish, and again),
+each repaired from the previous database and built fresh side by side in
+this one process on ``--threads`` threads (1 by default: the issue's
+yardstick is a one-thread build), and the two compared label by label
+(``same_labels``); the script exits with status 1 if any differs.  Then the
+median ratio per kind of event.  Before measuring it touches some memory
+once, so that both sides see memory the system has given this process
+before, as in a long-running node (in this VM a page touched for the first
+time costs about 14 us).  A 2000 x 2000 warehouse needs about 3 GB (two
+databases and a fresh build at once): check ``free -g``.
 
 Run:  .venv/bin/python bench/bench_repair.py [--sizes 1000 2000] [--events 9]
       [--threads 1] [--box 0.5] [--seed 0]
@@ -30,95 +24,29 @@ import argparse
 import os
 import statistics
 import sys
-import time
 
 from common import machine
 import numpy as np
+from suite.repair import measure_events
 
 
-def planner_view(values, goal):
-    """Return ``(free, cost)`` the node plans on from Nav2 costmap values (99, 100 blocked)."""
-    values = values.astype(np.int64)
-    values[goal] = min(int(values[goal]), 98)
-    blocked = values >= 99
-    return ~blocked, np.where(blocked, 0, values)
-
-
-def box_places(m, side, count, rng):
-    """Return ``count`` random (row, col) whose ``side`` x ``side`` footprint is open floor."""
-    open_floor = m.free & (m.cost == 0)
-    # Footprints entirely open: a 2-D running sum over the box.
-    s = np.zeros((open_floor.shape[0] + 1, open_floor.shape[1] + 1), dtype=np.int64)
-    s[1:, 1:] = open_floor.cumsum(0).cumsum(1)
-    inside = s[side:, side:] - s[:-side, side:] - s[side:, :-side] + s[:-side, :-side]
-    cells = np.argwhere(inside == side * side)
-    gr, gc = m.goal
-    cells = cells[(np.abs(cells[:, 0] - gr) > side) | (np.abs(cells[:, 1] - gc) > side)]
-    return [tuple(int(v) for v in cells[i]) for i in rng.choice(len(cells), count, False)]
-
-
-def events(count):
-    """Return the kinds of ``count`` events: appear, move, vanish, and again."""
-    return [('appear', 'move', 'vanish')[i % 3] for i in range(count)]
-
-
-def run_size(n, args, rng):
-    from cellmap_planner import build_database
-    from cellmap_planner.io.robot_maps import nav2_costmap_grid, warehouse_map
-    m = warehouse_map((n, n), seed=args.seed)
-    side = max(1, int(round(args.box / m.resolution)))
-    kinds = events(args.events)
-    places = box_places(m, side, sum(k != 'vanish' for k in kinds), rng)
-    obstacles = ~m.free
-
-    def costmap(place):
-        o = obstacles.copy()
-        if place is not None:
-            o[place[0]:place[0] + side, place[1]:place[1] + side] = True
-        return planner_view(nav2_costmap_grid(o, m.resolution), m.goal)
-
-    free, cost = costmap(None)
-    t0 = time.perf_counter()
-    served = build_database(free, cost, [m.goal], threads=args.threads, max_labels=2 ** 40)
-    print(f'\n== {m.name}: box {side} x {side} cells ({args.box:g} m), goal {m.goal}; '
-          f'first build {time.perf_counter() - t0:.2f} s, {served.num_labels} labels, '
-          f'{served.nbytes / 2 ** 20:.0f} MB', flush=True)
-    print(f'{"event":<7} {"box at":<12} {"changed":>7} {"path":<9} {"settled":>9} '
-          f'{"added":>9} {"removed":>9} {"cells":>7} {"repair s":>8} {"fresh s":>8} '
-          f'{"ratio":>6} same', flush=True)
-    rows, place, mismatches = [], None, 0
-    for kind in kinds:
-        place = None if kind == 'vanish' else places.pop()
-        free, cost = costmap(place)
-        t0 = time.perf_counter()
-        repaired = build_database(free, cost, [m.goal], threads=args.threads,
-                                  max_labels=2 ** 40, previous=served)
-        t_repair = time.perf_counter() - t0
-        served = None       # the node keeps the served database and the new one, no more
-        t0 = time.perf_counter()
-        fresh = build_database(free, cost, [m.goal], threads=args.threads, max_labels=2 ** 40)
-        t_fresh = time.perf_counter() - t0
-        same = repaired.same_labels(fresh)
-        mismatches += not same
-        fresh = None
-        r = repaired.repair
-        path = r.reason if r.reason in ('repaired', 'unchanged') else 'full'
-        rows.append((kind, t_repair / t_fresh, t_repair))
-        print(f'{kind:<7} {str(place or "-"):<12} {r.changed_cells:>7} {path:<9} '
-              f'{r.labels_settled:>9} {r.labels_added:>9} {r.labels_removed:>9} '
-              f'{r.cells_changed:>7} {t_repair:>8.3f} {t_fresh:>8.3f} '
-              f'{t_repair / t_fresh:>6.3f} {"yes" if same else "NO"}', flush=True)
-        if path == 'full':
-            print(f'        full build: {r.reason}', flush=True)
-        served = repaired
-    for kind in ('appear', 'move', 'vanish', None):
-        sel = [row for row in rows if kind is None or row[0] == kind]
-        if sel:
-            ratio = statistics.median(r[1] for r in sel)
-            print(f'  {kind or "all":<7} median repair / fresh {ratio:.3f}, median repair '
-                  f'{statistics.median(r[2] for r in sel):.3f} s '
-                  f'({len(sel)} events)')
-    return mismatches
+def _row(item):
+    if 'kind' not in item:
+        print(f'\n== {item["name"]}: box {item["side"]} x {item["side"]} cells, goal '
+              f'{tuple(item["goal"])}; first build {item["first"]:.2f} s, {item["labels"]} '
+              f'labels, {item["nbytes"] / 2 ** 20:.0f} MB', flush=True)
+        print(f'{"event":<7} {"box at":<12} {"changed":>7} {"path":<9} {"settled":>9} '
+              f'{"added":>9} {"removed":>9} {"cells":>7} {"repair s":>8} {"fresh s":>8} '
+              f'{"ratio":>6} same', flush=True)
+        return
+    path = item['reason'] if item['repaired'] else 'full'
+    place = tuple(item['place']) if item['place'] else '-'
+    print(f'{item["kind"]:<7} {str(place):<12} {item["changed"]:>7} {path:<9} '
+          f'{item["settled"]:>9} {item["added"]:>9} {item["removed"]:>9} {item["cells"]:>7} '
+          f'{item["repair"]:>8.3f} {item["fresh"]:>8.3f} {item["repair"] / item["fresh"]:>6.3f} '
+          f'{"yes" if item["same"] else "NO"}', flush=True)
+    if not item['repaired']:
+        print(f'        full build: {item["reason"]}', flush=True)
 
 
 def main(argv=None):
@@ -131,12 +59,23 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from cellmap_planner.engine import compiled
     compiled.warmup()
+    touched = [np.ones(1 << 27) for _ in range(3)]      # 3 GB, once
+    del touched
     print(machine())
-    print(f'load average before: {" ".join(os.getloadavg().__repr__()[1:-1].split(", "))}')
-    rng = np.random.default_rng(args.seed + 20)
-    mismatches = sum(run_size(n, args, rng) for n in args.sizes)
-    print(f'\nload average after: {" ".join(os.getloadavg().__repr__()[1:-1].split(", "))}; '
-          f'repaired databases differing from fresh builds: {mismatches}')
+    print('load average before: ' + ' '.join(f'{v:.2f}' for v in os.getloadavg()))
+    mismatches = 0
+    for n in args.sizes:
+        _, evs = measure_events(n, args.seed, args.events, args.box, args.threads, _row)
+        mismatches += sum(not e['same'] for e in evs)
+        for kind in ('appear', 'move', 'vanish', None):
+            sel = [e for e in evs if kind is None or e['kind'] == kind]
+            if sel:
+                ratio = statistics.median(e['repair'] / e['fresh'] for e in sel)
+                print(f'  {kind or "all":<7} median repair / fresh {ratio:.3f}, median repair '
+                      f'{statistics.median(e["repair"] for e in sel):.3f} s '
+                      f'({len(sel)} events)')
+    print('\nload average after: ' + ' '.join(f'{v:.2f}' for v in os.getloadavg())
+          + f'; repaired databases differing from fresh builds: {mismatches}')
     return 1 if mismatches else 0
 
 

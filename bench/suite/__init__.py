@@ -39,6 +39,9 @@ disagreed):
     delivery figures ``bench/bench_node.py delivery`` saved (ROS), and
     distinct alternatives on the demo world (a picture), a warehouse and a
     terrain, checked against their rules.
+``repair`` (:mod:`.repair`)
+    Databases repaired after a costmap change (a 0.5 m box appearing,
+    moving, vanishing on Nav2-like warehouses) against fresh builds.
 
 What the sections share lives in :mod:`.common` (presets, result types,
 machine facts, timing, formats, figures), the maps in :mod:`.instances`,

@@ -47,7 +47,7 @@ __all__ = [
 BENCH_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: Section names, in the order they run and appear in the report.
 SECTIONS = ('paper', 'many_starts', 'goal_areas', 'scenes', 'scaling', 'real_maps',
-            'robot_maps', 'approx', 'answers')
+            'robot_maps', 'approx', 'answers', 'repair')
 
 #: The heuristic of every NAMOA* run of the suite.
 NAMOA_HEURISTIC = 'dijkstra'
@@ -120,6 +120,10 @@ class Config:
         Corridors [cells] of the alternatives the answers section chooses.
     answers_max_routes : int
         ``max_routes`` of those alternatives.
+    repair_sizes : tuple of int
+        Sides N of the warehouse costmaps of the repair section.
+    repair_events : int
+        Box events (appear, move, vanish, again) per size there.
 
     """
 
@@ -152,6 +156,8 @@ class Config:
     answers_repeat: int = 7
     answers_corridors: tuple = (2, 3, 5)
     answers_max_routes: int = 5
+    repair_sizes: tuple = (1000, 2000)
+    repair_events: int = 9
 
     @classmethod
     def full(cls, seed=0):
@@ -169,7 +175,7 @@ class Config:
                    scaling_fit_min=0, real_pairs=1, robot_sizes=(48,), robot_check_max=64,
                    approx_sizes=(64,), approx_epsilons=(0.0, 0.01, 0.05), approx_exact_max=64,
                    approx_smooth=0, answers_sizes=(48,), answers_repeat=2,
-                   answers_corridors=(3,))
+                   answers_corridors=(3,), repair_sizes=(64,), repair_events=3)
 
 
 # --------------------------------------------------------------------------- results

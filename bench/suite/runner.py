@@ -17,6 +17,7 @@ from .goal_areas import section_goal_areas
 from .many_starts import section_many_starts
 from .paper import section_paper
 from .real_maps import section_real_maps
+from .repair import section_repair
 from .robot_maps import section_robot_maps
 from .scaling import section_scaling
 from .scenes import section_scenes
@@ -28,7 +29,7 @@ SECTION_FUNCTIONS = {
     'paper': section_paper, 'many_starts': section_many_starts,
     'goal_areas': section_goal_areas, 'scenes': section_scenes, 'scaling': section_scaling,
     'real_maps': section_real_maps, 'robot_maps': section_robot_maps,
-    'approx': section_approx, 'answers': section_answers,
+    'approx': section_approx, 'answers': section_answers, 'repair': section_repair,
 }
 
 

@@ -37,6 +37,7 @@ SECTION_TITLES = {
     'robot_maps': '## Robot maps',
     'approx': '## Approximate databases',
     'answers': '## Answers',
+    'repair': '## Repairing a database',
 }
 
 
