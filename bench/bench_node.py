@@ -615,6 +615,7 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
                                              timeout=LONG, process=proc)
                     plans.append((time.monotonic() - t1, other, len(answer.plan.poses)))
 
+            repair_cpu0 = float(c.last_values().get('repair_cpu_seconds') or 0.0)
             cpu0, wall0 = proc.resources().cpu, time.monotonic()
             live.run(args.live_seconds, args.live_period, args.costmap_rate,
                      lambda k: c.publish_grid('cost_map', costmap_msg(k)), send, extra)
@@ -643,10 +644,16 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
     late = [f'{received[s] - t0:.1f} s' for s, u in zip(live.answers.routes, used)
             if u is not None and s in received
             and published_at(received[s]) - (u.sec - 10_000) > 1]
+    # The same, at the time the request was sent: how fresh the database that answered was.
+    stale = [max(0, published_at(sent[s][1]) - (u.sec - 10_000))
+             for s, u in zip(live.answers.routes, used) if u is not None]
     print(f'  -- repair_updates {mode}: first database {first_labels} labels, ready '
           f'{first_ready:.2f} s after the map, costmap and goal were published '
           f'({warm["kernel"]})')
-    print(f'  node CPU: {cpu:.1f} s over {wall:.1f} s = {cpu / wall:.2f} of a core on average')
+    print(f'  node CPU: {cpu:.1f} s over {wall:.1f} s = {cpu / wall:.2f} of a core on average'
+          + (f'; repairs (and the attempts before full builds) '
+             f'{float(values["repair_cpu_seconds"]) - repair_cpu0:.1f} s of it'
+             if values.get('repair_cpu_seconds') else ''))
     print(f'  costmaps published: {k}; builds {values["builds"]}, repairs '
           f'{values.get("repairs", "-")} (full builds instead: '
           f'{values.get("repair_fallbacks", "-")}), cancelled {values["cancelled_builds"]}, '
@@ -659,6 +666,8 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
     print(f'  costmap of an answer: p50 {percentile(behind, 50):.0f}, max '
           f'{max(behind, default=0)} costmaps behind the latest published when it arrived'
           + (f'; more than one behind at {", ".join(late)} into the run' if late else ''))
+    print(f'  costmap of an answer against the latest published when its request was sent: '
+          f'p50 {percentile(stale, 50):.0f}, max {max(stale, default=0)} behind')
     print(f'  path_request latency [ms]: p50 {percentile(lat, 50):.1f}, p99 '
           f'{percentile(lat, 99):.1f}, max {max(lat, default=float("nan")):.1f}')
     pl = [p[0] * 1e3 for p in plans]

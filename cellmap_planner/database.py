@@ -266,7 +266,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
                 return ParetoDatabase(problem, outcome.offsets, outcome.columns, method=method,
                                       build_seconds=time.perf_counter() - t0,
                                       kernel=engine.name, repair=outcome.report,
-                                      build_bytes=watch.peak)
+                                      build_bytes=watch.peak, graph=graph)
             report = outcome.report
         if epsilon > 0:
             store = approx.build(graph, watch, epsilon, engine.name)
@@ -308,7 +308,8 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
                           build_seconds=time.perf_counter() - t0, kernel=engine.name,
-                          build_bytes=watch.peak, successors=successors, repair=report)
+                          build_bytes=watch.peak, successors=successors, repair=report,
+                          graph=graph)
 
 
 def _inputs_bytes(problem):
@@ -368,7 +369,7 @@ class ParetoDatabase:
 
     def __init__(self, problem, offsets, columns, *, method, build_seconds, kernel='auto',
                  epsilon=0.0, visible=None, moves=None, build_bytes=None, successors=None,
-                 repair=None):
+                 repair=None, graph=None):
         self._problem = problem
         self._engine = get_engine(kernel)
         self._offsets = offsets
@@ -388,7 +389,8 @@ class ParetoDatabase:
         #: The peak memory of the build as its memory model counted it [bytes]: the
         #: least ``max_bytes`` that builds it again (None for a database read from a file).
         self.build_bytes = None if build_bytes is None else int(build_bytes)
-        self._graph = None
+        # The padded graph of the queries (the build's own, when it hands it over).
+        self._graph = graph
         self._graph_lock = threading.Lock()
         self._fingerprint = None
         self._repair = repair

@@ -168,6 +168,8 @@ class RepairReport:
         settled), the measure the rule bounds.
     seconds : float
         Wall-clock time of the repair, or of the attempt before a full build.
+    cpu_seconds : float
+        CPU time of the calling thread over the same (the repair runs in it).
 
     """
 
@@ -181,6 +183,7 @@ class RepairReport:
     cells_changed: int = 0
     work: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,11 +245,14 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
     limits; ``kernel`` the engine's name.  The outcome's arrays are None
     when the rule asks for a full build (its report says why).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
+
+    def times():
+        return {'seconds': time.perf_counter() - t0, 'cpu_seconds': time.thread_time() - c0}
 
     def full(reason, **counts):
         return Outcome(None, None, RepairReport(False, reason, previous.fingerprint,
-                                                seconds=time.perf_counter() - t0, **counts))
+                                                **times(), **counts))
 
     reason = _full_build_reason(previous, problem, kernel, epsilon)
     if reason is not None:
@@ -257,7 +263,7 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
         watch.label_bytes = previous.columns.shape[0] * previous.columns.dtype.itemsize
         watch.check(previous.columns.shape[1])
         return Outcome(previous.offsets, previous.columns, RepairReport(
-            True, 'unchanged', previous.fingerprint, seconds=time.perf_counter() - t0))
+            True, 'unchanged', previous.fingerprint, **times()))
     free = max(1, int(problem.free.sum()))
     goal_changed = np.isin(problem.goals, changed)
     if goal_changed.all() and MAX_WORK_PER_LABEL < 1:
@@ -282,8 +288,8 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
                     'reaches too many labels', changed_cells=len(changed), work=exc.args[0])
     keep = ('labels_settled', 'labels_added', 'labels_removed', 'cells_changed', 'work')
     return Outcome(offsets, columns, RepairReport(
-        True, 'repaired', previous.fingerprint, changed_cells=len(changed),
-        seconds=time.perf_counter() - t0, **{k: stats[k] for k in keep}))
+        True, 'repaired', previous.fingerprint, changed_cells=len(changed), **times(),
+        **{k: stats[k] for k in keep}))
 
 
 def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):

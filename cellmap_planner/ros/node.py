@@ -176,7 +176,7 @@ def _repair_text(report):
         return f'full build: {report.reason}'
     return (f'{report.reason}: {report.changed_cells} cells changed, {report.labels_settled} '
             f'labels settled, +{report.labels_added} -{report.labels_removed} in '
-            f'{report.seconds:.3f} s')
+            f'{report.seconds:.3f} s ({report.cpu_seconds:.3f} s CPU)')
 
 
 def _stamp(header_stamp):
@@ -991,6 +991,7 @@ class PlannerNode(LifecycleNode):
             'repairs': counters.get('repairs', 0),
             'repair_fallbacks': b.counters['repair_fallbacks'] if b is not None else 0,
             'last_repair': _repair_text(b.last_repair) if b is not None else '',
+            'repair_cpu_seconds': f'{b.repair_cpu_seconds:.3f}' if b is not None else '',
             'cancelled_builds': counters.get('cancelled_builds', 0),
             'superseded_builds': counters.get('superseded_builds', 0),
             'failed_builds': counters.get('failed_builds', 0),

@@ -63,6 +63,8 @@ class DatabaseBuilder:
         self.service = service
         self.repair = repair
         self.last_repair = None
+        #: CPU time of every repair attempt so far (the attempts of full builds included).
+        self.repair_cpu_seconds = 0.0
         self.epsilon = epsilon
         self.straight, self.diagonal = straight, diagonal
         self.method = method
@@ -93,6 +95,7 @@ class DatabaseBuilder:
         db.fingerprint      # computed (and kept) here, in the worker
         if db.repair is not None:
             self.last_repair = db.repair
+            self.repair_cpu_seconds += db.repair.cpu_seconds
             if not db.repair.repaired:
                 self.counters['repair_fallbacks'] += 1
         source = 'repair' if db.repaired_from is not None else 'build'
