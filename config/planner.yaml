@@ -74,7 +74,8 @@
     epsilon: 0.0
     # Repair the served database after a cost or obstacle change on the same map geometry and
     # goal instead of building it again (an identical database at the cost of what changed;
-    # a full build by itself when the change is too large); false = always build.
+    # a full build by itself when the change is too large, and always with
+    # extra_cost_topics); false = always build.
     repair_updates: true
     max_cells: 16777216
     # Requests waiting for a database of the current map and goal (the oldest is dropped

@@ -41,7 +41,8 @@ DONE, GROW, PAUSE = 0, 1, 3
  DN_NFREE, WORK, ADDED, REMOVED, TOP, NEED_SRC, NEED_DIF, NEED_EV, NEED_DN, NEED_TOUCH,
  NEED_LAYERS, NEED_ACT, SETTLED, LAST_IDX, NSEED, N_ACT, N_STEP, N_DEFER,
  N_WINDOW) = range(31)
-STATE_SLOTS = 32
+# (The multi-objective kernel, :mod:`._numba_repair_multi`, uses the slots after these.)
+STATE_SLOTS = 36
 # Columns of a cell's row (see the module docstring).
 X_G2, X_OCUR, X_OHI, X_OSTATE, X_WSINCE, X_LAST, X_OLDV, X_FLAGS = range(8)
 # Flags: active, inputs changed (never leaves), watched, lowered in this layer, on the

@@ -930,6 +930,4 @@ def warmup():
             engine.routes(dag, graph, dag.root_nodes)
             for parts in ({'counts': True, 'coverage': True}, {'route_roots': [0]}):
                 engine.answer(offsets, columns, succ, graph, ids, cells, **parts)
-    from . import repair
-    repair.warmup()
     return time.perf_counter() - t0

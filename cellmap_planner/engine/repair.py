@@ -7,8 +7,7 @@ settling again only the labels that the changed cells reach; the result is
 identical to a fresh build, array for array.  This module decides whether to
 repair (:func:`attempt`, the rule below) and drives the numba kernel
 (:mod:`._numba_repair`); the numpy kernel has no repair and builds from
-scratch.  Two objectives (one cost layer) are repaired; three or more build
-from scratch.
+scratch.
 
 The fixed point
 ---------------
@@ -24,6 +23,11 @@ step is positive, the layered form is well founded:
 
 where ``S(n, f)``, the state, is the least cost component of ``L(n)|<f``
 (``R`` keeps the least candidate ``v + c(n)`` when it is below the state).
+With three or more objectives ``L(n)|f`` is a run of labels and the state
+the truncated front of ``L(n)|<f`` (the least cost vectors; ``R`` keeps the
+candidates no vector of it, nor a lesser candidate, weakly dominates): the
+same argument holds with sets (the multi-objective kernel keeps the fronts
+sorted, so that two are compared in one pass).
 The old and the new database are the fixed points of (L) for the old and
 the new inputs.
 
@@ -77,22 +81,29 @@ The rule: repair or build from scratch
 A full build, by itself, when: the previous database is approximate or an
 approximate one is asked for; the map size, goal set, step lengths or the
 number of cost layers differ; the kernel is numpy (or numba is missing);
-there are three or more objectives; the step lengths are more than
+the step lengths are more than
 ``MAX_WINDOW`` f1 values apart or the old path lengths span more than
 ``MAX_F1_VALUES`` of them (the layer tables); the cost of every goal cell
 changed (every label changes); more than ``MAX_CHANGED_FRACTION`` (20 %) of
 the free cells changed; or the repair gives up: its work (cells activated,
-cursor steps, labels settled) passes ``MAX_WORK_PER_LABEL`` (0.6) units per
-label of the previous database.  Measured here (Nav2-like warehouses, 1000 x
+cursor steps, labels settled; with three or more objectives the
+candidates and labels handled, ``MULTI_WORK_UNIT`` (4) of them a unit)
+passes ``MAX_WORK_PER_LABEL`` (0.6) units per label of the previous
+database.  Measured here (Nav2-like warehouses, 1000 x
 1000) a repair costs 1.3 to 1.6 times ``work / labels`` of a one-thread
 build (0.3 to 0.5 of a build at 0.3 units per label, 0.6 to 1.0 at 0.55),
 so a repair that would cost more than a build is given up at about 0.8 to
-0.95 of one, and such a change costs about 1.9 builds in all.  Unchanged
+0.95 of one, and such a change costs about 1.9 builds in all; with three
+objectives (a 200 x 200 warehouse, its inflation and a smooth layer) 0.3 to
+0.35 times the units per label.  Unchanged
 inputs give a database that shares the previous labels (a database never
 changes).  :class:`RepairReport` says which path was taken and why
 (``ParetoDatabase.repair``).
 
-Where the repair loses: changes that reach most labels.  A change at or next
+Where the repair loses: changes that reach most labels.  With three or more
+objectives the label sets are large and even a 0.5 m box changes a third of
+the labels of a warehouse: there the repair costs about a build (0.3 to 1.7
+of one measured), and the rule builds from scratch from about 0.8 on.  A change at or next
 to the goal (every label of the map depends on the goal's cost), an obstacle
 that closes the aisle most routes take, a costmap shifted as a whole (a new
 localisation) all cost as much as a build or more, and are built from scratch
@@ -111,10 +122,12 @@ import time
 
 import numpy as np
 
+from .common import working_dtype
 try:
     from . import _numba_repair as _r
+    from . import _numba_repair_multi as _rm
 except Exception as exc:  # numba missing, or broken in this environment
-    _r = None
+    _r = _rm = None
     IMPORT_ERROR = f'{type(exc).__name__}: {exc}'
 else:
     IMPORT_ERROR = None
@@ -129,6 +142,9 @@ MAX_CHANGED_FRACTION = 0.2
 #: The repair gives up once its work passes this many units per label of the previous
 #: database (about 0.8 of a one-thread build's time here, see the rule).
 MAX_WORK_PER_LABEL = 0.6
+#: Units of work of the multi-objective kernel (candidates and labels handled) per unit of
+#: the two-objective kernel's: it costs about the same time here.
+MULTI_WORK_UNIT = 4
 #: The largest number of distinct f1 values (``max f1 / gcd(straight, diagonal)``) and of
 #: f1 values within one longest step that the repair's layer tables take.
 MAX_F1_VALUES = 1 << 26
@@ -229,8 +245,6 @@ def _full_build_reason(previous, problem, kernel, epsilon):
     if kernel != 'numba' or _r is None:
         return 'the repair needs the numba kernels' + (f' ({IMPORT_ERROR})' if _r is None
                                                        else " (kernel='numpy')")
-    if problem.costs.shape[0] != 1:
-        return 'the repair handles two objectives (one cost layer)'
     g = math.gcd(problem.straight, problem.diagonal)
     if max(problem.straight, problem.diagonal) // g > MAX_WINDOW:
         return "the step lengths are too far apart for the repair's layer tables"
@@ -279,9 +293,10 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
                     "repair's layer tables", changed_cells=len(changed))
     budget = MAX_WORK_PER_LABEL * previous.columns.shape[1] + 1024
     budget = None if math.isinf(budget) else int(budget)
+    run = _repair_bi if problem.costs.shape[0] == 1 else _repair_multi
     try:
-        offsets, columns, stats = _repair_bi(previous.offsets, previous.columns, graph,
-                                             changed, watch, threads, budget, f1_top)
+        offsets, columns, stats = run(previous.offsets, previous.columns, graph, changed,
+                                      watch, threads, budget, f1_top)
     except Abandoned as exc:
         return full(f'the repair gave up after {exc.args[0]} units of work (more than '
                     f'{MAX_WORK_PER_LABEL:g} per label of the previous database): the change '
@@ -373,6 +388,80 @@ def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
     return offsets, columns, stats
 
 
+def _repair_multi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
+    """Return ``(offsets, columns, stats)``: a database of three or more objectives repaired."""
+    oo, oc = _read_only(oo), _read_only(oc)
+    g = math.gcd(graph.straight, graph.diagonal)
+    qstep = np.unique(graph.step).astype(np.int64)
+    qof = np.searchsorted(qstep, graph.step).astype(np.int64)
+    off = graph.offset.astype(np.int64)
+    step = graph.step.astype(np.int64)
+    wmax = int(qstep[-1]) // g
+    ncost = graph.cost.shape[0]
+    cost = graph.cost
+    seeds = graph.to_padded(changed)
+    seed_vec = np.full((len(seeds), ncost), -1, dtype=np.int64)
+    goal = graph.is_goal[seeds]
+    seed_vec[goal] = cost[:, seeds[goal]].T
+    f_cells = f1_top // g + wmax + 2
+    mi = _zeros_rows(graph.size, _rm.M_WIDTH)
+    b = [np.full(f_cells + 64, -1, dtype=np.int64),            # lay_of
+         np.zeros(1024, dtype=np.int64), np.zeros(1024, dtype=np.int64),
+         np.zeros(1024, dtype=np.int64),                        # lay_f1, lay_src, lay_dif
+         np.empty((1 << 12, 1 + ncost), dtype=np.int64),        # src (a ring)
+         np.empty(1 << 12, dtype=np.int64), np.empty(1 << 12, dtype=np.int64),
+         np.empty(1 << 12, dtype=np.int64), np.empty(1 << 12, dtype=np.int64),
+         np.empty(1 << 12, dtype=np.int64), np.empty(1 << 12, dtype=np.int64),
+         np.empty((1 << 12, ncost), dtype=np.int64),            # the diffs and their runs
+         np.empty((1 << 12, 3), dtype=np.int64),                # ev
+         np.full(f_cells + 64, -1, dtype=np.int64),             # dhead
+         np.empty((1 << 12, 2 + ncost), dtype=np.int64),        # dn
+         np.empty((1 << 12, 1 + ncost), dtype=np.int64),        # cand
+         np.empty((1 << 14, ncost), dtype=np.int64),            # pool
+         np.empty(max(1024, len(seeds)), dtype=np.int64), np.empty(1024, dtype=np.int64)]
+    ehead = np.full(f1_top // g + 1, -1, dtype=np.int64)
+    ecnt = np.zeros(f1_top // g + 1, dtype=np.int64)
+    st = np.zeros(_r.STATE_SLOTS, dtype=np.int64)
+    st[[_r.EV_FREE, _r.DN_FREE, _r.LAST_IDX]] = -1
+    st[_r.NSEED] = len(seeds)
+    labels_before = int(oc.shape[1])
+    # Two cost components whose sums fit 31 bits sort as one key (the working-dtype bound).
+    pack = ncost == 2 and working_dtype(graph) == np.int32
+    while True:
+        out = _rm.multi_repair(st, g, qstep, qof, off, step, cost, graph.receives,
+                               graph.flat_of_padded, oo, oc, mi, seeds, seed_vec, *b[:12],
+                               ehead, ecnt, *b[12:], pack, _PAUSE_WORK)
+        code, b = out[0], list(out[1:])
+        watch.check(labels_before + int(st[_r.ADDED]) - int(st[_r.REMOVED]))
+        if max_work is not None and st[_r.WORK] > max_work * MULTI_WORK_UNIT:
+            raise Abandoned(int(st[_r.WORK]) // MULTI_WORK_UNIT)
+        if code == _r.DONE:
+            break
+    del mi
+    ndif = int(st[_r.NDIF])
+    stats = {'labels_settled': int(st[_r.SETTLED]), 'labels_added': int(st[_r.ADDED]),
+             'labels_removed': int(st[_r.REMOVED]),
+             'work': int(st[_r.WORK]) // MULTI_WORK_UNIT}
+    dif_cell, dif_f1, dif_start, dif_len, dif_oldn, dvec = b[5], b[6], b[7], b[8], b[9], b[11]
+    b = None
+    dflat = graph.flat_of_padded[dif_cell[:ndif]].astype(np.int64)
+    cells, start, f1, rstart, rlen, offsets = _rm.group_runs(
+        dflat, dif_f1, dif_start, dif_len, dif_oldn, ndif,
+        np.zeros(len(oo) - 1, dtype=np.int64), oo)
+    del dflat, dif_cell, dif_f1, dif_start, dif_len, dif_oldn
+    stats['cells_changed'] = len(cells)
+    n = int(offsets[-1])
+    top = int(st[_r.TOP])
+    dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
+    watch.label_bytes = (1 + ncost) * np.dtype(dtype).itemsize
+    watch.check(n)
+    columns = np.empty((1 + ncost, n), dtype=dtype)
+    _rm.fill_runs(oo, oc, offsets, columns, cells, start, f1, rstart, rlen, dvec)
+    if dtype == np.int64 and n and int(columns.max()) <= _INT32_MAX:
+        columns = columns.astype(np.int32)
+    return offsets, columns, stats
+
+
 def _read_only(array):
     view = array.view()
     view.setflags(write=False)
@@ -427,12 +516,13 @@ def _grow(st, buf):
         st[slot] = 0
 
 
-def warmup(scales=(1, 2 ** 33)):
+def warmup(scales=(1, 2 ** 33), layers=(1, 2)):
     """
     Compile the repair kernels on a tiny grid; nothing without numba.
 
     ``scales`` multiply its costs: 1 gives int32 labels, ``2 ** 33`` int64
-    ones (the default compiles both variants).
+    ones; ``layers``: numbers of cost layers (1: the two-objective kernel,
+    more: the multi-objective one).  The defaults compile every variant.
     """
     if _r is None:
         return
@@ -441,13 +531,16 @@ def warmup(scales=(1, 2 ** 33)):
     from .common import Watch
     from .label_setting import build
     free = np.ones((4, 5), dtype=bool)
-    layer = np.arange(20).reshape(4, 5) % 3
-    for big in scales:
-        old = validate_problem(free, layer * big, [(0, 4)])
-        offsets, columns = build(GridGraph(old), Watch(10 ** 6))
-        new_free = free.copy()
-        new_free[2, 2] = False
-        new = validate_problem(new_free, (layer + 1) * big, [(0, 4)])
-        graph = GridGraph(new)
-        _repair_bi(offsets, columns, graph, changed_cells(old, new), Watch(10 ** 6), 1, None,
-                   int(_r.top_f1(offsets, columns)))
+    base = np.arange(20).reshape(4, 5) % 3
+    for num in layers:
+        layer = np.stack([(base + k) % 3 for k in range(num)])
+        for big in scales:
+            old = validate_problem(free, layer * big, [(0, 4)])
+            offsets, columns = build(GridGraph(old), Watch(10 ** 6))
+            new_free = free.copy()
+            new_free[2, 2] = False
+            new = validate_problem(new_free, (layer + 1) * big, [(0, 4)])
+            graph = GridGraph(new)
+            run = _repair_bi if num == 1 else _repair_multi
+            run(offsets, columns, graph, changed_cells(old, new), Watch(10 ** 6), 1, None,
+                int(_r.top_f1(offsets, columns)))

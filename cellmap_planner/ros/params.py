@@ -135,7 +135,8 @@ PARAMETERS = (
         'Repair the served database after a cost or obstacle change on the same map geometry '
         'and goal instead of building it again: an identical database at the cost of what '
         'changed (a costmap tick with a moving box: a tenth of a build or less); it builds '
-        'from scratch by itself when the change is too large.  false = always build.')),
+        'from scratch by itself when the change is too large, and always with '
+        'extra_cost_topics (three or more objectives).  false = always build.')),
     ('max_cells', DEFAULT_MAX_CELLS, _descriptor(
         'Grids with more cells are refused before anything is allocated.',
         int_range=(1, 2 ** 62))),

@@ -52,9 +52,9 @@ class DatabaseBuilder:
     ``threads`` the threads a build may use; ``epsilon`` > 0 builds
     approximate databases (see :func:`~cellmap_planner.database.build_database`);
     ``repair``: repair the served database when the job's map geometry is
-    its (:meth:`~cellmap_planner.service.planning.PlanningService.repair_base`);
-    the core falls back to a full build by itself (``last_repair`` is the
-    report of the latest attempt).
+    its (:meth:`~cellmap_planner.service.planning.PlanningService.repair_base`)
+    and it has one cost layer; the core falls back to a full build by itself
+    (``last_repair`` is the report of the latest attempt).
     """
 
     def __init__(self, service, straight=10, diagonal=14, method='label_setting',
@@ -85,8 +85,10 @@ class DatabaseBuilder:
             found = self._lookup(comp, goals)
             if found is not None:
                 return BuildResult(found, 'cache', time.perf_counter() - t0)
+        # Two objectives only: with more, a costmap box changes a third of the labels, a
+        # repair costs about a build, and its kernel takes a minute to compile cold.
         previous = (self.service.repair_base(job) if self.repair and self.service is not None
-                    else None)
+                    and comp.costs.shape[0] == 1 else None)
         db = build_database(comp.free, comp.costs, goals, straight=self.straight,
                             diagonal=self.diagonal, method=self.method,
                             max_labels=self.max_labels, max_bytes=self.max_bytes,
@@ -150,9 +152,11 @@ def precompile(num_costs):
     Compile (or load from numba's disk cache) what a node's builds and queries need.
 
     Only the kernels of ``num_costs`` cost layers with 32-bit label values
-    (what maps of 0..100 costs use) on a tiny grid, and the repair's (one
-    cost layer): a fraction of :func:`cellmap_planner.engine.compiled.warmup`,
-    which compiles every variant.  Returns the seconds it took.
+    (what maps of 0..100 costs use) on a tiny grid, and with one cost layer the
+    repair's (the builder repairs two-objective databases only): a fraction of
+    :func:`cellmap_planner.engine.compiled.warmup` and
+    :func:`~cellmap_planner.engine.repair.warmup`, which compile every variant.
+    Returns the seconds it took.
     """
     t0 = time.perf_counter()
     free = np.ones((4, 5), dtype=bool)
@@ -163,7 +167,7 @@ def precompile(num_costs):
     # The flood of the early estimate of a budgeted build (it runs when one is refused).
     get_engine('numba').reachable(GridGraph(validate_problem(free, costs, [(0, 4)])))
     if int(num_costs) == 1:
-        repair.warmup(scales=(1,))
+        repair.warmup(scales=(1,), layers=(1,))
     return time.perf_counter() - t0
 
 

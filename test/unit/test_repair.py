@@ -12,7 +12,9 @@ that ``previous`` is only read, also while other threads query it.
 
 On small maps the rule would often prefer a full build (a build is cheap
 there), so most tests lift its two bounds (``always_repair``) to exercise
-the repair itself; ``test_the_rule_*`` test the bounds.
+the repair itself; ``test_the_rule_*`` test the bounds.  Both kernels: two
+objectives, and three or more (the multi-objective kernel's staircase path
+for two cost components, its general one for more).
 """
 
 import threading
@@ -98,6 +100,31 @@ def test_random_local_changes_repair_to_the_fresh_database(always_repair, seed):
         else:
             assert db.repair.reason == 'unchanged' and db.same_labels(db0)
     assert repaired > 40
+
+
+@needs_numba
+@pytest.mark.parametrize('layers', [2, 3])
+def test_three_and_four_objectives_repair_to_the_fresh_database(always_repair, layers):
+    # Three objectives take the kernel's staircase path (two cost components that fit 31
+    # bits), four its general one.
+    rng = np.random.default_rng(30 + layers)
+    repaired = 0
+    for trial in range(25):
+        free, cost, goals = _random_world(rng, shape=tuple(rng.integers(4, 22, 2)))
+        costs = np.stack([cost] + [rng.integers(0, int(rng.integers(1, 12)), cost.shape)
+                                   for _ in range(layers - 1)])
+        kw = {'straight': 3, 'diagonal': 4} if trial % 3 == 2 else {}
+        db = build_database(free, costs, goals, **kw)
+        f, c = free, costs
+        for _ in range(2):
+            f, first = _local_change(rng, f, c[0], goals)
+            c = c.copy()
+            c[0] = first
+            r, col = int(rng.integers(0, f.shape[0])), int(rng.integers(0, f.shape[1]))
+            c[int(rng.integers(layers)), r:r + 3, col:col + 3] = rng.integers(0, 12)
+            db = _repaired(f, c, goals, db, **kw)
+            repaired += db.repair.reason == 'repaired'
+    assert repaired > 35
 
 
 @needs_numba
@@ -288,6 +315,9 @@ def test_the_rule_rebuilds_for_other_goals_sizes_steps_and_layers():
     two = np.stack([cost, cost[::-1]])
     _full_build(build_database(free, two, goals, previous=db0),
                 build_database(free, two, goals), 'cost layers')
+    db2 = build_database(free, two, goals)
+    _full_build(build_database(free, cost, goals, previous=db2),
+                build_database(free, cost, goals), 'cost layers')
 
 
 def test_the_rule_rebuilds_approximate_databases_and_with_the_numpy_kernel():
