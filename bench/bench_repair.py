@@ -57,8 +57,9 @@ def main(argv=None):
     ap.add_argument('--box', type=float, default=0.5)
     ap.add_argument('--seed', type=int, default=0)
     args = ap.parse_args(argv)
-    from cellmap_planner.engine import compiled
+    from cellmap_planner.engine import compiled, repair
     compiled.warmup()
+    repair.warmup()
     touched = [np.ones(1 << 27) for _ in range(3)]      # 3 GB, once
     del touched
     print(machine())

@@ -139,8 +139,9 @@ def measure_events(n, seed, count, box=0.5, threads=1, report=None):
 
 def repair_child(n, seed, count, box=0.5, threads=1):
     """Measure one size in this fresh process; print ``{head, events}`` as one JSON line."""
-    from cellmap_planner.engine import compiled
+    from cellmap_planner.engine import compiled, repair
     compiled.warmup()
+    repair.warmup(layers=(1,))
     head, out = measure_events(n, seed, count, box, threads)
     print(json.dumps({'head': head, 'events': out}), flush=True)
 
