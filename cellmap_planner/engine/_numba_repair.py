@@ -59,6 +59,99 @@ INF = np.int64(1) << np.int64(62)
 
 
 @numba.njit(cache=True, nogil=True)
+def layer_demand(st, idx, g, qstep, moves_of, lay_of, lay_dif, ehead, dhead):
+    """
+    Return ``(busy, acts)`` of the layer at f1 index ``idx`` (either kernel).
+
+    ``busy``: seeds, source layers one step before, cursor steps or deferred
+    candidates there; ``acts``: at most that many cells are activated there.
+    """
+    busy = idx == 0 and st[NSEED] > 0
+    acts = st[NSEED] if idx == 0 else 0
+    for q in range(qstep.shape[0]):
+        j = idx - qstep[q] // g
+        if j >= 0 and j < lay_of.shape[0] and lay_of[j] >= 0:
+            busy = True
+            li = lay_of[j]
+            acts += moves_of[q] * (lay_dif[li] - (lay_dif[li - 1] if li > 0 else 0))
+    if idx < ehead.shape[0] and ehead[idx] >= 0:
+        busy = True
+    if idx < dhead.shape[0] and dhead[idx] >= 0:
+        busy = True
+    return busy, acts
+
+
+@numba.njit(cache=True, nogil=True)
+def walk_over(st, idx, wmax):
+    """
+    Return True when the walk ends at a layer with nothing to do (either kernel).
+
+    No difference can reach a cell any more (none within one longest step)
+    and no active cell has anything left to receive.
+    """
+    return idx > st[LAST_IDX] + wmax and st[DN_USED] == st[DN_NFREE] and (
+        st[NACT] == 0 or st[EV_USED] == st[EV_NFREE])
+
+
+@numba.njit(cache=True, nogil=True)
+def activation_list(st, idx, g, qstep, qof, off, rec, lay_of, lay_dif, dif_cell, rows, col,
+                    seeds, alist):
+    """
+    Fill ``alist`` with the cells to activate at f1 index ``idx``; return how many.
+
+    The seeds at f1 = 0, then every receiving cell next to a cell whose label
+    (run) differs at f1 - step, through a move of that step, unless active or
+    listed already (``rows[:, col]``: the flags of either kernel).
+    """
+    na = 0
+    if idx == 0:
+        for k in range(st[NSEED]):
+            alist[na] = seeds[k]
+            na += 1
+    for q in range(qstep.shape[0]):
+        j = idx - qstep[q] // g
+        if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
+            continue
+        li = lay_of[j]
+        for k in range(lay_dif[li - 1] if li > 0 else 0, lay_dif[li]):
+            m = dif_cell[k]
+            for d in range(8):
+                if qof[d] != q:
+                    continue
+                n = m + off[d]
+                if rec[n] and (rows[n, col] & (F_ACT | F_LISTED)) == 0:
+                    rows[n, col] |= F_LISTED
+                    alist[na] = n
+                    na += 1
+    return na
+
+
+@numba.njit(cache=True, nogil=True)
+def close_layer(st, idx, f1, src_n, dif_n, lay_of, lay_f1, lay_src, lay_dif, smax):
+    """
+    Record the layer just settled (when it holds sources or diffs) and move on (either kernel).
+
+    The ring keeps the sources of the layers less than one longest step ago.
+    """
+    nl = st[NL]
+    if src_n > st[NSRC] or dif_n > st[NDIF]:
+        lay_of[idx] = nl
+        lay_f1[nl] = f1
+        lay_src[nl] = src_n
+        lay_dif[nl] = dif_n
+        st[NL] = nl + 1
+        st[LAST_IDX] = idx
+        if f1 > st[TOP]:
+            st[TOP] = f1
+    st[NSRC], st[NDIF] = src_n, dif_n
+    for li in range(st[NL] - 1, -1, -1):
+        if lay_f1[li] + smax <= f1:
+            st[SRC_KEEP] = max(st[SRC_KEEP], lay_src[li])
+            break
+    st[IDX] = idx + 1
+
+
+@numba.njit(cache=True, nogil=True)
 def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, seed_g2,
               lay_of, lay_f1, lay_src, lay_dif, src, dif_cell, dif_f1, dif_new, dif_oldp,
               dif_prev, ehead, ecnt, ev, dhead, dn, alist, touched, pause):
@@ -92,25 +185,9 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
         idx = st[IDX]
         f1 = idx * g
         nl = st[NL]
-        # Anything to do at this f1: seeds, source layers one step before, cursor steps,
-        # deferred candidates.
-        busy = idx == 0 and st[NSEED] > 0
-        acts = st[NSEED] if idx == 0 else 0
-        for q in range(nq):
-            j = idx - qstep[q] // g
-            if j >= 0 and j < lay_of.shape[0] and lay_of[j] >= 0:
-                busy = True
-                li = lay_of[j]
-                acts += moves_of[q] * (lay_dif[li] - (lay_dif[li - 1] if li > 0 else 0))
-        if idx < ehead.shape[0] and ehead[idx] >= 0:
-            busy = True
-        if idx < dhead.shape[0] and dhead[idx] >= 0:
-            busy = True
+        busy, acts = layer_demand(st, idx, g, qstep, moves_of, lay_of, lay_dif, ehead, dhead)
         if not busy:
-            # Done when no difference can reach a cell any more and no active cell has
-            # anything left to receive.
-            if idx > st[LAST_IDX] + wmax and st[DN_USED] == st[DN_NFREE] and (
-                    st[NACT] == 0 or st[EV_USED] == st[EV_NFREE]):
+            if walk_over(st, idx, wmax):
                 return DONE
             st[IDX] = idx + 1
             continue
@@ -121,28 +198,9 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                 or idx + wmax + 2 > dhead.shape[0]:
             st[NEED_LAYERS] = max(idx + wmax + 2, nl + 2)
             return GROW
-        # A. The cells to activate: the seeds at f1 = 0, then every receiving cell next
-        #    to a cell whose label differs at f1 - step (through a move of that step).
-        na = 0
-        if idx == 0:
-            for k in range(st[NSEED]):
-                alist[na] = seeds[k]
-                na += 1
-        for q in range(nq):
-            j = idx - qstep[q] // g
-            if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
-                continue
-            li = lay_of[j]
-            for k in range(lay_dif[li - 1] if li > 0 else 0, lay_dif[li]):
-                m = dif_cell[k]
-                for d in range(8):
-                    if qof[d] != q:
-                        continue
-                    n = m + off[d]
-                    if rec[n] and (ci[n, X_FLAGS] & (F_ACT | F_LISTED)) == 0:
-                        ci[n, X_FLAGS] |= F_LISTED
-                        alist[na] = n
-                        na += 1
+        # A. The cells to activate.
+        na = activation_list(st, idx, g, qstep, qof, off, rec, lay_of, lay_dif, dif_cell, ci,
+                             X_FLAGS, seeds, alist)
         # Room for the layer (nothing is done yet when a buffer must grow): a touched
         # cell is active, a cursor step settles one source, an activation starts nine
         # cursors and defers at most one label per f1 of the window from each neighbour.
@@ -436,22 +494,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                 st[NACT] -= 1
         st[SETTLED] += nt
         work += nt
-        if src_n > st[NSRC] or dif_n > st[NDIF]:
-            lay_of[idx] = nl
-            lay_f1[nl] = f1
-            lay_src[nl] = src_n
-            lay_dif[nl] = dif_n
-            st[NL] = nl + 1
-            st[LAST_IDX] = idx
-            if f1 > st[TOP]:
-                st[TOP] = f1
-        st[NSRC], st[NDIF] = src_n, dif_n
-        # The sources still needed: those of the layers less than one longest step ago.
-        for li in range(st[NL] - 1, -1, -1):
-            if lay_f1[li] + smax <= f1:
-                st[SRC_KEEP] = max(st[SRC_KEEP], lay_src[li])
-                break
-        st[IDX] = idx + 1
+        close_layer(st, idx, f1, src_n, dif_n, lay_of, lay_f1, lay_src, lay_dif, smax)
         st[WORK] += work
         if st[WORK] >= stop:
             return PAUSE
@@ -468,15 +511,15 @@ def top_f1(oo, oc):
 
 
 @numba.njit(cache=True, nogil=True)
-def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, oo, like):
+def group_by_cell(dif_flat, ndif, pos):
     """
-    Return ``(cells, start, f1, new, offsets)``: the diffs grouped by flat cell, and the new index.
+    Return ``(cells, start, slot)``: the diffs grouped by flat cell (either kernel).
 
-    ``pos`` is a zeroed int64 array over the flat cells (only the pages of
-    cells with diffs are touched).  A counting sort: the diffs come in f1
-    order and keep it within each cell.  ``f1`` and ``new`` have the dtype of
-    ``like`` (the new database's).  ``offsets`` is the CSR index of the new
-    database: the old one shifted by the labels each cell gains and loses.
+    ``cells`` are the cells with diffs (sorted), the diffs of ``cells[a]``
+    take the places ``start[a]:start[a + 1]`` and diff ``k`` the place
+    ``slot[k]`` (a counting sort: the diffs come in f1 order and keep it
+    within a cell).  ``pos`` is a zeroed int64 array over the flat cells
+    (only the pages of cells with diffs are touched).
     """
     ncell = 0
     for k in range(ndif):
@@ -499,57 +542,59 @@ def group_diffs(dif_flat, dif_f1, dif_new, dif_oldp, ndif, pos, oo, like):
         c = cells[a]
         start[a + 1] = start[a] - pos[c]
         pos[c] = start[a]
-    f1 = np.empty(ndif, dtype=like.dtype)
-    new = np.empty(ndif, dtype=like.dtype)
-    gain = np.empty(ndif, dtype=np.int8)
+    slot = np.empty(ndif, dtype=np.int64)
     for k in range(ndif):
         c = dif_flat[k]
-        p = pos[c]
-        pos[c] = p + 1
-        f1[p] = dif_f1[k]
-        new[p] = dif_new[k]
-        gain[p] = (1 if dif_new[k] != NONE else 0) - (1 if dif_oldp[k] else 0)
+        slot[k] = pos[c]
+        pos[c] += 1
+    return cells, start, slot
+
+
+@numba.njit(cache=True, nogil=True)
+def shifted_offsets(oo, cells, start, gain):
+    """Return the new CSR index: the old one shifted by each cell's labels gained (grouped)."""
     ncells = oo.shape[0] - 1
     offsets = np.empty(ncells + 1, dtype=np.int64)
     offsets[0] = 0
     a = 0
     shift = 0
     for c in range(ncells):
-        if a < ncell and cells[a] == c:
+        if a < cells.shape[0] and cells[a] == c:
             for k in range(start[a], start[a + 1]):
                 shift += gain[k]
             a += 1
         offsets[c + 1] = oo[c + 1] + shift
-    return cells, start, f1, new, offsets
+    return offsets
 
 
 @numba.njit(cache=True, nogil=True)
-def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new, c0, c1, a0, a1):
-    """
-    Write the new CSR of flat cells ``c0:c1``: old labels, and the diffs of ``cells[a0:a1]``.
+def copy_cells(oo, oc, no, nc, c0, c1):
+    """Copy the labels of flat cells ``c0:c1`` (none of them changed) to their new places."""
+    s_old, e_old, s_new = oo[c0], oo[c1], no[c0]
+    for r in range(oc.shape[0]):
+        nc[r, s_new:s_new + e_old - s_old] = oc[r, s_old:e_old]
 
-    ``cells`` are the cells with diffs (sorted), ``start`` their ranges in
-    ``dif_f1`` / ``dif_new`` (f1 increasing); a cell without diffs keeps its
-    old labels (copied in blocks of cells), a cell with diffs merges its old
-    labels with them: a diff replaces the old label of its f1 or adds one.
+
+@numba.njit(cache=True, nogil=True)
+def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new):
     """
-    nrow = oc.shape[0]
-    cur = c0
-    for a in range(a0, a1 + 1):
-        upto = cells[a] if a < a1 else c1
-        s_old, e_old, s_new = oo[cur], oo[upto], no[cur]
-        for r in range(nrow):
-            nc[r, s_new:s_new + e_old - s_old] = oc[r, s_old:e_old]
-        if a == a1:
-            break
-        c = upto
+    Write the new CSR: old labels, and the diffs (grouped: :func:`group_by_cell`).
+
+    A cell without diffs keeps its old labels (copied in blocks of cells), a
+    cell with diffs merges its old labels with them: a diff replaces the old
+    label of its f1 or adds one (``dif_new``; NONE: the label goes).
+    """
+    cur = 0
+    for a in range(cells.shape[0]):
+        c = cells[a]
+        copy_cells(oo, oc, no, nc, cur, c)
         i, hi = oo[c], oo[c + 1]
         k, k_end = start[a], start[a + 1]
         o = no[c]
         while i < hi or k < k_end:
             if k == k_end or (i < hi and oc[0, i] < dif_f1[k]):
-                for r in range(nrow):
-                    nc[r, o] = oc[r, i]
+                nc[0, o] = oc[0, i]
+                nc[1, o] = oc[1, i]
                 o += 1
                 i += 1
                 continue
@@ -561,3 +606,4 @@ def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new, c0, c1, a0, a1):
                 o += 1
             k += 1
         cur = c + 1
+    copy_cells(oo, oc, no, nc, cur, oo.shape[0] - 1)

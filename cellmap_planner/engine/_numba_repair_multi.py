@@ -19,11 +19,12 @@ kernel: it returns them.
 import numba
 import numpy as np
 
-from ._numba_repair import (ADDED, D_CELL, D_NEXT, DN_FREE, DN_NFREE, DN_USED, DONE, E_CELL,
-                            E_NEXT, E_SINCE, EV_FREE, EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED,
-                            F_REC, F_WATCH, IDX, INF, LAST_IDX, LID, LOW_BITS, N_ACT, N_DEFER,
-                            N_STEP, N_WINDOW, NACT, NDIF, NL, NSEED, NSRC, PAUSE, REMOVED,
-                            SETTLED, SRC_KEEP, STATE_SLOTS, TOP, TST_SHIFT, WORK)
+from ._numba_repair import (activation_list, ADDED, close_layer, copy_cells, D_CELL, D_NEXT,
+                            DN_FREE, DN_NFREE, DN_USED, DONE, E_CELL, E_NEXT, E_SINCE, EV_FREE,
+                            EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED, F_REC, F_WATCH, IDX, INF,
+                            layer_demand, LID, LOW_BITS, N_ACT, N_DEFER, N_STEP, N_WINDOW, NACT,
+                            NDIF, NL, NSEED, NSRC, PAUSE, REMOVED, SETTLED, SRC_KEEP,
+                            STATE_SLOTS, TOP, TST_SHIFT, walk_over, WORK)
 
 # Slots of its state vector beyond the two-objective kernel's: pool rows used, candidates of
 # the layer, rows of the diffs' runs.
@@ -113,21 +114,9 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
         idx = st[IDX]
         f1 = idx * g
         nl = st[NL]
-        busy = idx == 0 and st[NSEED] > 0
-        acts = st[NSEED] if idx == 0 else 0
-        for q in range(nq):
-            j = idx - qstep[q] // g
-            if j >= 0 and j < lay_of.shape[0] and lay_of[j] >= 0:
-                busy = True
-                li = lay_of[j]
-                acts += moves_of[q] * (lay_dif[li] - (lay_dif[li - 1] if li > 0 else 0))
-        if idx < ehead.shape[0] and ehead[idx] >= 0:
-            busy = True
-        if idx < dhead.shape[0] and dhead[idx] >= 0:
-            busy = True
+        busy, acts = layer_demand(st, idx, g, qstep, moves_of, lay_of, lay_dif, ehead, dhead)
         if not busy:
-            if idx > st[LAST_IDX] + wmax and st[DN_USED] == st[DN_NFREE] and (
-                    st[NACT] == 0 or st[EV_USED] == st[EV_NFREE]):
+            if walk_over(st, idx, wmax):
                 break
             st[IDX] = idx + 1
             continue
@@ -141,26 +130,8 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
         lid = st[LID] + 1
         st[LID] = lid
         # A. The cells to activate.
-        na = 0
-        if idx == 0:
-            for k in range(st[NSEED]):
-                alist[na] = seeds[k]
-                na += 1
-        for q in range(nq):
-            j = idx - qstep[q] // g
-            if j < 0 or j >= lay_of.shape[0] or lay_of[j] < 0:
-                continue
-            li = lay_of[j]
-            for k in range(lay_dif[li - 1] if li > 0 else 0, lay_dif[li]):
-                m = dif_cell[k]
-                for d in range(8):
-                    if qof[d] != q:
-                        continue
-                    n = m + off[d]
-                    if rec[n] and (mi[n, M_FLAGS] & (F_ACT | F_LISTED)) == 0:
-                        mi[n, M_FLAGS] |= F_LISTED
-                        alist[na] = n
-                        na += 1
+        na = activation_list(st, idx, g, qstep, qof, off, rec, lay_of, lay_dif, dif_cell, mi,
+                             M_FLAGS, seeds, alist)
         touched = _grown_vector(touched, st[NACT] + na, 0)
         ev = _grown_rows(ev, st[EV_USED] + 9 * na)
         nt = 0
@@ -637,21 +608,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                 st[NACT] -= 1
         st[SETTLED] += nt
         work += nt
-        if src_n > st[NSRC] or dif_n > st[NDIF]:
-            lay_of[idx] = nl
-            lay_f1[nl] = f1
-            lay_src[nl] = src_n
-            lay_dif[nl] = dif_n
-            st[NL] = nl + 1
-            st[LAST_IDX] = idx
-            if f1 > st[TOP]:
-                st[TOP] = f1
-        st[NSRC], st[NDIF] = src_n, dif_n
-        for li in range(st[NL] - 1, -1, -1):
-            if lay_f1[li] + smax <= f1:
-                st[SRC_KEEP] = max(st[SRC_KEEP], lay_src[li])
-                break
-        st[IDX] = idx + 1
+        close_layer(st, idx, f1, src_n, dif_n, lay_of, lay_f1, lay_src, lay_dif, smax)
         st[WORK] += work
         if st[WORK] >= stop:
             code = PAUSE
@@ -721,79 +678,18 @@ def _front_insert(mi, n, col, pool, vec, st):
 
 
 @numba.njit(cache=True, nogil=True)
-def group_runs(dif_flat, dif_f1, dif_start, dif_len, dif_oldn, ndif, pos, oo):
-    """
-    Return ``(cells, start, f1, rstart, rlen, offsets)``: the run diffs grouped by flat cell.
-
-    As :func:`group_diffs`, for diffs that replace the run of a cell at an f1
-    (``rstart``, ``rlen``: rows of the diffs' vectors) and the old run's length.
-    """
-    ncell = 0
-    for k in range(ndif):
-        c = dif_flat[k]
-        if pos[c] == 0:
-            ncell += 1
-        pos[c] += 1
-    cells = np.empty(ncell, dtype=np.int64)
-    a = 0
-    for k in range(ndif):
-        c = dif_flat[k]
-        if pos[c] > 0:
-            cells[a] = c
-            a += 1
-            pos[c] = -pos[c]
-    cells.sort()
-    start = np.empty(ncell + 1, dtype=np.int64)
-    start[0] = 0
-    for a in range(ncell):
-        c = cells[a]
-        start[a + 1] = start[a] - pos[c]
-        pos[c] = start[a]
-    f1 = np.empty(ndif, dtype=np.int64)
-    rstart = np.empty(ndif, dtype=np.int64)
-    rlen = np.empty(ndif, dtype=np.int64)
-    gain = np.empty(ndif, dtype=np.int64)
-    for k in range(ndif):
-        c = dif_flat[k]
-        p = pos[c]
-        pos[c] = p + 1
-        f1[p] = dif_f1[k]
-        rstart[p] = dif_start[k]
-        rlen[p] = dif_len[k]
-        gain[p] = dif_len[k] - dif_oldn[k]
-    ncells = oo.shape[0] - 1
-    offsets = np.empty(ncells + 1, dtype=np.int64)
-    offsets[0] = 0
-    a = 0
-    shift = 0
-    for c in range(ncells):
-        if a < ncell and cells[a] == c:
-            for k in range(start[a], start[a + 1]):
-                shift += gain[k]
-            a += 1
-        offsets[c + 1] = oo[c + 1] + shift
-    return cells, start, f1, rstart, rlen, offsets
-
-
-@numba.njit(cache=True, nogil=True)
 def fill_runs(oo, oc, no, nc, cells, start, dif_f1, rstart, rlen, dvec):
     """
     Write the new CSR: old labels, the runs of the diffs in place of the old runs.
 
-    As :func:`fill`, with a diff replacing every old label of its f1 by its
-    run (``dvec[rstart : rstart + rlen]``, cost vectors; f1 the diff's).
+    As :func:`._numba_repair.fill`, with a diff replacing every old label of
+    its f1 by its run (``dvec[rstart : rstart + rlen]``, cost vectors).
     """
     nrow = oc.shape[0]
     cur = 0
-    ncells = oo.shape[0] - 1
-    for a in range(cells.shape[0] + 1):
-        upto = cells[a] if a < cells.shape[0] else ncells
-        s_old, e_old, s_new = oo[cur], oo[upto], no[cur]
-        for r in range(nrow):
-            nc[r, s_new:s_new + e_old - s_old] = oc[r, s_old:e_old]
-        if a == cells.shape[0]:
-            break
-        c = upto
+    for a in range(cells.shape[0]):
+        c = cells[a]
+        copy_cells(oo, oc, no, nc, cur, c)
         i, hi = oo[c], oo[c + 1]
         k, k_end = start[a], start[a + 1]
         o = no[c]
@@ -813,6 +709,7 @@ def fill_runs(oo, oc, no, nc, cells, start, dif_f1, rstart, rlen, dvec):
                 o += 1
             k += 1
         cur = c + 1
+    copy_cells(oo, oc, no, nc, cur, oo.shape[0] - 1)
 
 
 @numba.njit(cache=True, nogil=True)

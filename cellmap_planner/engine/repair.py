@@ -307,24 +307,81 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
         **{k: stats[k] for k in keep}))
 
 
+@dataclass(eq=False)
+class _Walk:
+    """What both kernels' walks start from: the motion table by step length, seeds, state."""
+
+    g: int                  # gcd of the step lengths: f1 = index * g
+    qstep: np.ndarray       # the distinct step lengths, and the one of each move
+    qof: np.ndarray
+    off: np.ndarray         # padded offset and length of each move
+    step: np.ndarray
+    wmax: int               # f1 indices within one longest step
+    seeds: np.ndarray       # padded cells whose inputs changed
+    f_cells: int            # f1 indices of the layer tables at first
+    ehead: np.ndarray       # per f1 index of an old label: the cursor steps due there
+    ecnt: np.ndarray
+    st: np.ndarray          # the kernel's state vector
+
+
+def _walk(graph, changed, f1_top):
+    g = math.gcd(graph.straight, graph.diagonal)
+    qstep = np.unique(graph.step).astype(np.int64)
+    wmax = int(qstep[-1]) // g
+    st = np.zeros(_r.STATE_SLOTS, dtype=np.int64)
+    st[[_r.EV_FREE, _r.DN_FREE, _r.LAST_IDX]] = -1
+    seeds = graph.to_padded(changed)
+    st[_r.NSEED] = len(seeds)
+    return _Walk(g, qstep, np.searchsorted(qstep, graph.step).astype(np.int64),
+                 graph.offset.astype(np.int64), graph.step.astype(np.int64), wmax, seeds,
+                 f1_top // g + wmax + 2, np.full(f1_top // g + 1, -1, dtype=np.int64),
+                 np.zeros(f1_top // g + 1, dtype=np.int64), st)
+
+
+def _poll(watch, st, labels, max_work, unit=1):
+    """Between two slices: the limits (labels as estimated now), then the rule's work bound."""
+    watch.check(labels + int(st[_r.ADDED]) - int(st[_r.REMOVED]))
+    if max_work is not None and st[_r.WORK] > max_work * unit:
+        raise Abandoned(int(st[_r.WORK]) // unit)
+
+
+def _storage(oc, st):
+    """Return the dtype the new labels take: int32 unless an old or a new value needs int64."""
+    return np.int64 if oc.dtype == np.int64 or int(st[_r.TOP]) > _INT32_MAX else np.int32
+
+
+def _grouped(graph, dif_cell, ndif, cells):
+    """Return ``(cells, start, slot)`` of the diffs (:func:`._numba_repair.group_by_cell`)."""
+    dflat = graph.flat_of_padded[dif_cell[:ndif]].astype(np.int64)
+    return _r.group_by_cell(dflat, ndif, np.zeros(cells, dtype=np.int64))
+
+
+def _columns(watch, nobj, n, dtype):
+    """Return the new database's label store (refused first when it passes the limits)."""
+    watch.label_bytes = nobj * np.dtype(dtype).itemsize
+    watch.check(n)
+    return np.empty((nobj, n), dtype=dtype)
+
+
+def _narrowed(columns):
+    """Return ``columns`` as int32 when its values all fit (an int64 previous may narrow)."""
+    if columns.dtype == np.int64 and columns.size and int(columns.max()) <= _INT32_MAX:
+        return columns.astype(np.int32)
+    return columns
+
+
 def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
     """Return ``(offsets, columns, stats)``: the two-objective database repaired."""
     # Read-only views: a kernel that wrote into the previous database would not compile.
     oo, oc = _read_only(oo), _read_only(oc)
-    g = math.gcd(graph.straight, graph.diagonal)
-    qstep = np.unique(graph.step).astype(np.int64)
-    qof = np.searchsorted(qstep, graph.step).astype(np.int64)
-    off = graph.offset.astype(np.int64)
-    step = graph.step.astype(np.int64)
-    wmax = int(qstep[-1]) // g
+    w = _walk(graph, changed, f1_top)
+    st = w.st
     cost = graph.cost[0]
-    # The seeds: cells whose inputs changed; a goal among them settles its new cost.
-    seeds = graph.to_padded(changed)
-    seed_g2 = np.where(graph.is_goal[seeds], cost[seeds], _r.INF).astype(np.int64)
-    f_cells = f1_top // g + wmax + 2
+    # A goal among the seeds settles its new cost.
+    seed_g2 = np.where(graph.is_goal[w.seeds], cost[w.seeds], _r.INF).astype(np.int64)
     ci = _zeros_rows(graph.size, 8)
     buf = {
-        'lay_of': np.full(f_cells + 64, -1, dtype=np.int64),
+        'lay_of': np.full(w.f_cells + 64, -1, dtype=np.int64),
         'lay_f1': np.zeros(1024, dtype=np.int64),
         'lay_src': np.zeros(1024, dtype=np.int64),
         'lay_dif': np.zeros(1024, dtype=np.int64),
@@ -335,77 +392,64 @@ def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
         'dif_oldp': np.empty(1 << 14, dtype=np.bool_),
         'dif_prev': np.empty(1 << 14, dtype=np.int64),
         'ev': np.empty((1 << 14, 3), dtype=np.int64),
-        'dhead': np.full(f_cells + 64, -1, dtype=np.int64),
+        'dhead': np.full(w.f_cells + 64, -1, dtype=np.int64),
         'dn': np.empty((1 << 12, 3), dtype=np.int64),
-        'alist': np.empty(max(1024, len(seeds)), dtype=np.int64),
+        'alist': np.empty(max(1024, len(w.seeds)), dtype=np.int64),
         'touched': np.empty(1024, dtype=np.int64),
     }
-    ehead = np.full(f1_top // g + 1, -1, dtype=np.int64)
-    ecnt = np.zeros(f1_top // g + 1, dtype=np.int64)
-    st = np.zeros(_r.STATE_SLOTS, dtype=np.int64)
-    st[[_r.EV_FREE, _r.DN_FREE, _r.LAST_IDX]] = -1
-    st[_r.NSEED] = len(seeds)
-    labels_before = int(oc.shape[1])
     b = buf
     while True:
-        code = _r.bi_repair(st, g, qstep, qof, off, step, cost, graph.receives,
-                            graph.flat_of_padded, oo, oc, ci, seeds, seed_g2, b['lay_of'],
+        code = _r.bi_repair(st, w.g, w.qstep, w.qof, w.off, w.step, cost, graph.receives,
+                            graph.flat_of_padded, oo, oc, ci, w.seeds, seed_g2, b['lay_of'],
                             b['lay_f1'], b['lay_src'], b['lay_dif'], b['src'], b['dif_cell'],
-                            b['dif_f1'], b['dif_new'], b['dif_oldp'], b['dif_prev'], ehead,
-                            ecnt, b['ev'], b['dhead'], b['dn'], b['alist'], b['touched'],
+                            b['dif_f1'], b['dif_new'], b['dif_oldp'], b['dif_prev'], w.ehead,
+                            w.ecnt, b['ev'], b['dhead'], b['dn'], b['alist'], b['touched'],
                             _PAUSE_WORK)
         if code == _r.GROW:
             _grow(st, buf)
             continue
-        watch.check(labels_before + int(st[_r.ADDED]) - int(st[_r.REMOVED]))
-        if max_work is not None and st[_r.WORK] > max_work:
-            raise Abandoned(int(st[_r.WORK]))
+        _poll(watch, st, oc.shape[1], max_work)
         if code == _r.DONE:
             break
     del ci
     ndif = int(st[_r.NDIF])
-    stats = {'labels_settled': int(st[_r.SETTLED]), 'labels_added': int(st[_r.ADDED]),
-             'labels_removed': int(st[_r.REMOVED]), 'work': int(st[_r.WORK]),
-             'activations': int(st[_r.N_ACT]), 'cursor_steps': int(st[_r.N_STEP]),
-             'deferred': int(st[_r.N_DEFER]), 'windows': int(st[_r.N_WINDOW])}
-    top = int(st[_r.TOP])
-    dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
-    dflat = graph.flat_of_padded[buf['dif_cell'][:ndif]].astype(np.int64)
-    cells, start, dif_f1, dif_new, offsets = _r.group_diffs(
-        dflat, buf['dif_f1'], buf['dif_new'], buf['dif_oldp'], ndif,
-        np.zeros(len(oo) - 1, dtype=np.int64), oo, np.empty(0, dtype=dtype))
-    del dflat
+    stats = _stats(st)
+    dtype = _storage(oc, st)
+    cells, start, slot = _grouped(graph, buf['dif_cell'], ndif, len(oo) - 1)
+    new = buf['dif_new'][:ndif]
+    f1, grouped = np.empty(ndif, dtype=dtype), np.empty(ndif, dtype=dtype)
+    f1[slot] = buf['dif_f1'][:ndif]
+    grouped[slot] = new
+    gain = np.empty(ndif, dtype=np.int8)
+    gain[slot] = (new != _r.NONE).astype(np.int8) - buf['dif_oldp'][:ndif]
     buf.clear()
+    offsets = _r.shifted_offsets(oo, cells, start, gain)
+    del gain, slot
     stats['cells_changed'] = len(cells)
-    n = int(offsets[-1])
-    watch.label_bytes = 2 * np.dtype(dtype).itemsize
-    watch.check(n)
-    columns = np.empty((2, n), dtype=dtype)
-    _r.fill(oo, oc, offsets, columns, cells, start, dif_f1, dif_new, 0, len(oo) - 1, 0,
-            len(cells))
-    if dtype == np.int64 and n and int(columns.max()) <= _INT32_MAX:
-        columns = columns.astype(np.int32)
-    return offsets, columns, stats
+    columns = _columns(watch, 2, int(offsets[-1]), dtype)
+    _r.fill(oo, oc, offsets, columns, cells, start, f1, grouped)
+    return offsets, _narrowed(columns), stats
+
+
+def _stats(st):
+    return {'labels_settled': int(st[_r.SETTLED]), 'labels_added': int(st[_r.ADDED]),
+            'labels_removed': int(st[_r.REMOVED]), 'work': int(st[_r.WORK]),
+            'activations': int(st[_r.N_ACT]), 'cursor_steps': int(st[_r.N_STEP]),
+            'deferred': int(st[_r.N_DEFER]), 'windows': int(st[_r.N_WINDOW])}
 
 
 def _repair_multi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
     """Return ``(offsets, columns, stats)``: a database of three or more objectives repaired."""
     oo, oc = _read_only(oo), _read_only(oc)
-    g = math.gcd(graph.straight, graph.diagonal)
-    qstep = np.unique(graph.step).astype(np.int64)
-    qof = np.searchsorted(qstep, graph.step).astype(np.int64)
-    off = graph.offset.astype(np.int64)
-    step = graph.step.astype(np.int64)
-    wmax = int(qstep[-1]) // g
+    w = _walk(graph, changed, f1_top)
+    st = w.st
     ncost = graph.cost.shape[0]
     cost = graph.cost
-    seeds = graph.to_padded(changed)
-    seed_vec = np.full((len(seeds), ncost), -1, dtype=np.int64)
-    goal = graph.is_goal[seeds]
-    seed_vec[goal] = cost[:, seeds[goal]].T
-    f_cells = f1_top // g + wmax + 2
+    seed_vec = np.full((len(w.seeds), ncost), -1, dtype=np.int64)
+    goal = graph.is_goal[w.seeds]
+    seed_vec[goal] = cost[:, w.seeds[goal]].T
     mi = _zeros_rows(graph.size, _rm.M_WIDTH)
-    b = [np.full(f_cells + 64, -1, dtype=np.int64),            # lay_of
+    b = [np.full(w.f_cells + 64, -1, dtype=np.int64),          # lay_of
          np.zeros(1024, dtype=np.int64), np.zeros(1024, dtype=np.int64),
          np.zeros(1024, dtype=np.int64),                        # lay_f1, lay_src, lay_dif
          np.empty((1 << 12, 1 + ncost), dtype=np.int64),        # src (a ring)
@@ -414,27 +458,19 @@ def _repair_multi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
          np.empty(1 << 12, dtype=np.int64), np.empty(1 << 12, dtype=np.int64),
          np.empty((1 << 12, ncost), dtype=np.int64),            # the diffs and their runs
          np.empty((1 << 12, 3), dtype=np.int64),                # ev
-         np.full(f_cells + 64, -1, dtype=np.int64),             # dhead
+         np.full(w.f_cells + 64, -1, dtype=np.int64),           # dhead
          np.empty((1 << 12, 2 + ncost), dtype=np.int64),        # dn
          np.empty((1 << 12, 1 + ncost), dtype=np.int64),        # cand
          np.empty((1 << 14, ncost), dtype=np.int64),            # pool
-         np.empty(max(1024, len(seeds)), dtype=np.int64), np.empty(1024, dtype=np.int64)]
-    ehead = np.full(f1_top // g + 1, -1, dtype=np.int64)
-    ecnt = np.zeros(f1_top // g + 1, dtype=np.int64)
-    st = np.zeros(_r.STATE_SLOTS, dtype=np.int64)
-    st[[_r.EV_FREE, _r.DN_FREE, _r.LAST_IDX]] = -1
-    st[_r.NSEED] = len(seeds)
-    labels_before = int(oc.shape[1])
+         np.empty(max(1024, len(w.seeds)), dtype=np.int64), np.empty(1024, dtype=np.int64)]
     # Two cost components whose sums fit 31 bits sort as one key (the working-dtype bound).
     pack = ncost == 2 and working_dtype(graph) == np.int32
     while True:
-        out = _rm.multi_repair(st, g, qstep, qof, off, step, cost, graph.receives,
-                               graph.flat_of_padded, oo, oc, mi, seeds, seed_vec, *b[:12],
-                               ehead, ecnt, *b[12:], pack, _PAUSE_WORK)
+        out = _rm.multi_repair(st, w.g, w.qstep, w.qof, w.off, w.step, cost, graph.receives,
+                               graph.flat_of_padded, oo, oc, mi, w.seeds, seed_vec, *b[:12],
+                               w.ehead, w.ecnt, *b[12:], pack, _PAUSE_WORK)
         code, b = out[0], list(out[1:])
-        watch.check(labels_before + int(st[_r.ADDED]) - int(st[_r.REMOVED]))
-        if max_work is not None and st[_r.WORK] > max_work * MULTI_WORK_UNIT:
-            raise Abandoned(int(st[_r.WORK]) // MULTI_WORK_UNIT)
+        _poll(watch, st, oc.shape[1], max_work, MULTI_WORK_UNIT)
         if code == _r.DONE:
             break
     del mi
@@ -444,22 +480,18 @@ def _repair_multi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
              'work': int(st[_r.WORK]) // MULTI_WORK_UNIT}
     dif_cell, dif_f1, dif_start, dif_len, dif_oldn, dvec = b[5], b[6], b[7], b[8], b[9], b[11]
     b = None
-    dflat = graph.flat_of_padded[dif_cell[:ndif]].astype(np.int64)
-    cells, start, f1, rstart, rlen, offsets = _rm.group_runs(
-        dflat, dif_f1, dif_start, dif_len, dif_oldn, ndif,
-        np.zeros(len(oo) - 1, dtype=np.int64), oo)
-    del dflat, dif_cell, dif_f1, dif_start, dif_len, dif_oldn
+    cells, start, slot = _grouped(graph, dif_cell, ndif, len(oo) - 1)
+    f1, rstart, rlen = (np.empty(ndif, dtype=np.int64) for _ in range(3))
+    f1[slot], rstart[slot], rlen[slot] = dif_f1[:ndif], dif_start[:ndif], dif_len[:ndif]
+    gain = np.empty(ndif, dtype=np.int64)
+    gain[slot] = dif_len[:ndif] - dif_oldn[:ndif]
+    del dif_cell, dif_f1, dif_start, dif_len, dif_oldn
+    offsets = _r.shifted_offsets(oo, cells, start, gain)
+    del gain, slot
     stats['cells_changed'] = len(cells)
-    n = int(offsets[-1])
-    top = int(st[_r.TOP])
-    dtype = np.int64 if oc.dtype == np.int64 or top > _INT32_MAX else np.int32
-    watch.label_bytes = (1 + ncost) * np.dtype(dtype).itemsize
-    watch.check(n)
-    columns = np.empty((1 + ncost, n), dtype=dtype)
+    columns = _columns(watch, 1 + ncost, int(offsets[-1]), _storage(oc, st))
     _rm.fill_runs(oo, oc, offsets, columns, cells, start, f1, rstart, rlen, dvec)
-    if dtype == np.int64 and n and int(columns.max()) <= _INT32_MAX:
-        columns = columns.astype(np.int32)
-    return offsets, columns, stats
+    return offsets, _narrowed(columns), stats
 
 
 def _read_only(array):

@@ -70,12 +70,8 @@ def _run(service, builder):
     return job, result
 
 
-def _fresh(job):
-    comp = job.composition
-    return build_database(comp.free, comp.costs, list(comp.goals))
-
-
-def test_a_cost_update_is_repaired_from_the_served_database():
+def _started():
+    """Return ``(service, owner, builder, occupancy, cost, first)``: the world built once."""
     service, owner = _service()
     builder = DatabaseBuilder(service, kernel='numba')
     occupancy, cost = _world()
@@ -83,6 +79,16 @@ def test_a_cost_update_is_repaired_from_the_served_database():
     service.set_cost('cost_map', _grid(cost, 2))
     service.set_goal(Goal.cells([GOAL]))
     _, first = _run(service, builder)
+    return service, owner, builder, occupancy, cost, first
+
+
+def _fresh(job):
+    comp = job.composition
+    return build_database(comp.free, comp.costs, list(comp.goals))
+
+
+def test_a_cost_update_is_repaired_from_the_served_database():
+    service, owner, builder, _, cost, first = _started()
     assert first.source == 'build' and first.db.repair is None
     # A box of higher cost appears: a cost-only update.
     boxed = cost.copy()
@@ -107,13 +113,7 @@ def test_a_cost_update_is_repaired_from_the_served_database():
 
 
 def test_an_obstacle_change_of_the_same_geometry_is_repaired():
-    service, _ = _service()
-    builder = DatabaseBuilder(service, kernel='numba')
-    occupancy, cost = _world()
-    service.set_map(_grid(occupancy, 1))
-    service.set_cost('cost_map', _grid(cost, 2))
-    service.set_goal(Goal.cells([GOAL]))
-    _, first = _run(service, builder)
+    service, _, builder, occupancy, _, first = _started()
     moved = occupancy.copy()
     moved[8:11, 8:11] = 100          # a pallet
     moved[occupancy == 100] = 0      # and the clutter cleared
@@ -126,13 +126,7 @@ def test_an_obstacle_change_of_the_same_geometry_is_repaired():
 
 
 def test_another_goal_or_geometry_or_repair_off_builds_from_scratch():
-    service, _ = _service()
-    builder = DatabaseBuilder(service, kernel='numba')
-    occupancy, cost = _world()
-    service.set_map(_grid(occupancy, 1))
-    service.set_cost('cost_map', _grid(cost, 2))
-    service.set_goal(Goal.cells([GOAL]))
-    _run(service, builder)
+    service, _, builder, occupancy, cost, _ = _started()
     # Another goal: offered, and the core says why it builds from scratch.
     service.set_goal(Goal.cells([OTHER_GOAL]))
     job, result = _run(service, builder)
