@@ -259,7 +259,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
             watch.estimator = LabelEstimate(graph, engine.reachable)
         if previous is not None:
             outcome = incremental.attempt(previous._previous(), problem, graph, watch,
-                                          engine.name, epsilon, int(threads))
+                                          engine.name, epsilon)
             if outcome.offsets is not None:
                 if progress is not None:
                     progress(outcome.columns.shape[1])

@@ -103,17 +103,22 @@ changes).  :class:`RepairReport` says which path was taken and why
 Where the repair loses: changes that reach most labels.  With three or more
 objectives the label sets are large and even a 0.5 m box changes a third of
 the labels of a warehouse: there the repair costs about a build (0.3 to 1.7
-of one measured), and the rule builds from scratch from about 0.8 on.  A change at or next
-to the goal (every label of the map depends on the goal's cost), an obstacle
-that closes the aisle most routes take, a costmap shifted as a whole (a new
-localisation) all cost as much as a build or more, and are built from scratch
-once the rule sees it.
+of one measured), and the rule builds from scratch from about 0.8 on.  A
+change at or next to the goal (every label of the map depends on the goal's
+cost), an obstacle that closes the aisle most routes take, a costmap shifted
+as a whole (a new localisation) all cost as much as a build or more, and are
+built from scratch once the rule sees it.
 
-Memory: besides the new database, one 64-byte row per padded cell whose
-pages only the cells the repair reaches touch (zero-filled lazily), the
-diffs (40 bytes per label added or removed), the sources of the last longest
-step of layers, and a cursor (24 bytes) per watched cell; the previous
-database is only read (the kernel gets read-only views of it).
+It runs on one thread.  Memory: besides the new database, one row per
+padded cell (64 bytes, 128 with three or more objectives) whose pages only
+the cells the repair reaches touch (zero-filled lazily), the diffs (two
+objectives: 33 bytes per label added or removed during the walk, 17 more
+while the new database is written), the sources of the last longest step of
+layers, and a cursor (24 bytes) per watched cell; the previous database is
+only read (the kernel gets read-only views of it).  Measured on the 1000 x
+1000 warehouse, the peak above the previous database: 144 MB for a box
+(the new database: 151 MB), 211 MB for a change of 29 % of the labels (a
+fresh build: 170 to 177 MB).
 """
 
 from dataclasses import dataclass
@@ -251,7 +256,7 @@ def _full_build_reason(previous, problem, kernel, epsilon):
     return None
 
 
-def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
+def attempt(previous, problem, graph, watch, kernel, epsilon=0.0):
     """
     Return the :class:`Outcome` of repairing ``previous`` into the database of ``problem``.
 
@@ -296,7 +301,7 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0, threads=1):
     run = _repair_bi if problem.costs.shape[0] == 1 else _repair_multi
     try:
         offsets, columns, stats = run(previous.offsets, previous.columns, graph, changed,
-                                      watch, threads, budget, f1_top)
+                                      watch, budget, f1_top)
     except Abandoned as exc:
         return full(f'the repair gave up after {exc.args[0]} units of work (more than '
                     f'{MAX_WORK_PER_LABEL:g} per label of the previous database): the change '
@@ -370,7 +375,7 @@ def _narrowed(columns):
     return columns
 
 
-def _repair_bi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
+def _repair_bi(oo, oc, graph, changed, watch, max_work, f1_top):
     """Return ``(offsets, columns, stats)``: the two-objective database repaired."""
     # Read-only views: a kernel that wrote into the previous database would not compile.
     oo, oc = _read_only(oo), _read_only(oc)
@@ -438,7 +443,7 @@ def _stats(st):
             'deferred': int(st[_r.N_DEFER]), 'windows': int(st[_r.N_WINDOW])}
 
 
-def _repair_multi(oo, oc, graph, changed, watch, threads, max_work, f1_top):
+def _repair_multi(oo, oc, graph, changed, watch, max_work, f1_top):
     """Return ``(offsets, columns, stats)``: a database of three or more objectives repaired."""
     oo, oc = _read_only(oo), _read_only(oc)
     w = _walk(graph, changed, f1_top)
@@ -574,5 +579,5 @@ def warmup(scales=(1, 2 ** 33), layers=(1, 2)):
             new = validate_problem(new_free, (layer + 1) * big, [(0, 4)])
             graph = GridGraph(new)
             run = _repair_bi if num == 1 else _repair_multi
-            run(offsets, columns, graph, changed_cells(old, new), Watch(10 ** 6), 1, None,
+            run(offsets, columns, graph, changed_cells(old, new), Watch(10 ** 6), None,
                 int(_r.top_f1(offsets, columns)))
