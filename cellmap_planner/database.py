@@ -259,14 +259,15 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
             watch.estimator = LabelEstimate(graph, engine.reachable)
         if previous is not None:
             outcome = incremental.attempt(previous._previous(), problem, graph, watch,
-                                          engine.name, epsilon)
+                                          engine, epsilon)
             if outcome.offsets is not None:
                 if progress is not None:
                     progress(outcome.columns.shape[1])
                 return ParetoDatabase(problem, outcome.offsets, outcome.columns, method=method,
                                       build_seconds=time.perf_counter() - t0,
-                                      kernel=engine.name, repair=outcome.report,
-                                      build_bytes=watch.peak, graph=graph)
+                                      kernel=engine.name, successors=outcome.successors,
+                                      repair=outcome.report, build_bytes=watch.peak,
+                                      graph=graph)
             report = outcome.report
         if epsilon > 0:
             store = approx.build(graph, watch, epsilon, engine.name)
@@ -381,7 +382,8 @@ class ParetoDatabase:
             self._store = approx.ApproxStore(offsets, columns, visible, moves)
         else:
             if successors is None:
-                successors = self._engine.successors(offsets, columns, GridGraph(problem))
+                successors = self._engine.successors(
+                    offsets, columns, graph if graph is not None else GridGraph(problem))
             self._successors = successors
         self.method = method
         #: Wall-clock seconds the build took.
@@ -465,7 +467,7 @@ class ParetoDatabase:
     def _previous(self):
         """Return what a repair reads of this database."""
         return incremental.Previous(self._problem, self._offsets, self._columns,
-                                    self._epsilon, self.fingerprint)
+                                    self._successors, self._epsilon, self.fingerprint)
 
     @property
     def shape(self):

@@ -576,6 +576,16 @@ def copy_cells(oo, oc, no, nc, c0, c1):
 
 
 @numba.njit(cache=True, nogil=True)
+def carry_hints(oo, old, no, new, cells):
+    """Copy the hints ``old`` (1, n) of the cells not in ``cells`` (sorted) to ``new`` (1, n')."""
+    cur = 0
+    for a in range(cells.shape[0]):
+        copy_cells(oo, old, no, new, cur, cells[a])
+        cur = cells[a] + 1
+    copy_cells(oo, old, no, new, cur, oo.shape[0] - 1)
+
+
+@numba.njit(cache=True, nogil=True)
 def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new):
     """
     Write the new CSR: old labels, and the diffs (grouped: :func:`group_by_cell`).

@@ -73,8 +73,14 @@ The walk ends when no active cell is left and no diff lies within one
 longest step behind (nothing can be activated again), or when nothing is
 pending.  The new CSR is the old one with every diff applied, cell by cell
 in f1 order (the order a build stores them in), in the storage dtype of the
-same rule (int32 whenever the largest value fits).  Tests compare every
-repaired database with a fresh build (``test/unit/test_repair.py``).
+same rule (int32 whenever the largest value fits).  Its successor hints
+(:mod:`.successors`) are a function of the label sets and the inputs in
+which a cell's hints read only its own labels and cost and its eight
+neighbours' labels and obstacle state: the cells whose labels or inputs
+changed and their neighbours get theirs from the engine's ``successors``,
+every other cell keeps its labels and so its hints (copied in blocks).
+Tests compare every repaired database, hints included, with a fresh build
+(``test/unit/test_repair.py``).
 
 The rule: repair or build from scratch
 --------------------------------------
@@ -184,6 +190,9 @@ class RepairReport:
         Labels of the new database that the previous one does not hold, and the reverse.
     cells_changed : int
         Cells whose label set differs from the previous database's.
+    hint_cells : int
+        Cells whose successor hints were computed again (those whose labels
+        or inputs changed, and their neighbours); the others keep theirs.
     work : int
         Units of work of the repair (cells activated, cursor steps, labels
         settled), the measure the rule bounds.
@@ -202,6 +211,7 @@ class RepairReport:
     labels_added: int = 0
     labels_removed: int = 0
     cells_changed: int = 0
+    hint_cells: int = 0
     work: int = 0
     seconds: float = 0.0
     cpu_seconds: float = 0.0
@@ -214,16 +224,18 @@ class Previous:
     problem: object
     offsets: np.ndarray
     columns: np.ndarray
+    successors: np.ndarray
     epsilon: float
     fingerprint: str
 
 
 @dataclass(frozen=True, eq=False)
 class Outcome:
-    """The repaired CSR (None: build from scratch) and the report."""
+    """The repaired CSR and its successor hints (None: build from scratch), and the report."""
 
     offsets: np.ndarray
     columns: np.ndarray
+    successors: np.ndarray
     report: RepairReport
 
 
@@ -256,13 +268,15 @@ def _full_build_reason(previous, problem, kernel, epsilon):
     return None
 
 
-def attempt(previous, problem, graph, watch, kernel, epsilon=0.0):
+def attempt(previous, problem, graph, watch, engine, epsilon=0.0):
     """
     Return the :class:`Outcome` of repairing ``previous`` into the database of ``problem``.
 
     ``graph`` is the padded view of ``problem``, ``watch`` the build's
-    limits; ``kernel`` the engine's name.  The outcome's arrays are None
-    when the rule asks for a full build (its report says why).
+    limits; ``engine`` the database's :class:`~.interface.Engine` (its
+    ``successors`` computes the hints of the cells the repair touched).  The
+    outcome's arrays are None when the rule asks for a full build (its
+    report says why).
     """
     t0, c0 = time.perf_counter(), time.thread_time()
 
@@ -270,18 +284,18 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0):
         return {'seconds': time.perf_counter() - t0, 'cpu_seconds': time.thread_time() - c0}
 
     def full(reason, **counts):
-        return Outcome(None, None, RepairReport(False, reason, previous.fingerprint,
-                                                **times(), **counts))
+        return Outcome(None, None, None, RepairReport(False, reason, previous.fingerprint,
+                                                      **times(), **counts))
 
-    reason = _full_build_reason(previous, problem, kernel, epsilon)
+    reason = _full_build_reason(previous, problem, engine.name, epsilon)
     if reason is not None:
         return full(reason)
     changed = changed_cells(previous.problem, problem)
     if len(changed) == 0:
         # The same inputs: the same labels (a database never changes, so they are shared).
-        watch.label_bytes = previous.columns.shape[0] * previous.columns.dtype.itemsize
+        watch.label_bytes = previous.columns.shape[0] * previous.columns.dtype.itemsize + 1
         watch.check(previous.columns.shape[1])
-        return Outcome(previous.offsets, previous.columns, RepairReport(
+        return Outcome(previous.offsets, previous.columns, previous.successors, RepairReport(
             True, 'unchanged', previous.fingerprint, **times()))
     free = max(1, int(problem.free.sum()))
     goal_changed = np.isin(problem.goals, changed)
@@ -300,16 +314,49 @@ def attempt(previous, problem, graph, watch, kernel, epsilon=0.0):
     budget = None if math.isinf(budget) else int(budget)
     run = _repair_bi if problem.costs.shape[0] == 1 else _repair_multi
     try:
-        offsets, columns, stats = run(previous.offsets, previous.columns, graph, changed,
-                                      watch, budget, f1_top)
+        offsets, columns, stats, touched = run(previous.offsets, previous.columns, graph,
+                                               changed, watch, budget, f1_top)
     except Abandoned as exc:
         return full(f'the repair gave up after {exc.args[0]} units of work (more than '
                     f'{MAX_WORK_PER_LABEL:g} per label of the previous database): the change '
                     'reaches too many labels', changed_cells=len(changed), work=exc.args[0])
+    successors, hint_cells = _hints(previous.offsets, previous.successors, offsets, columns,
+                                    graph, touched, changed, engine.successors)
     keep = ('labels_settled', 'labels_added', 'labels_removed', 'cells_changed', 'work')
-    return Outcome(offsets, columns, RepairReport(
-        True, 'repaired', previous.fingerprint, changed_cells=len(changed), **times(),
-        **{k: stats[k] for k in keep}))
+    return Outcome(offsets, columns, successors, RepairReport(
+        True, 'repaired', previous.fingerprint, changed_cells=len(changed),
+        hint_cells=hint_cells, **times(), **{k: stats[k] for k in keep}))
+
+
+def _hints(oo, old, offsets, columns, graph, touched, changed, successors):
+    """
+    Return the successor hints of the repaired database and how many cells got new ones.
+
+    The hints of a cell depend only on its labels and cost and on the labels
+    and obstacle state of its eight neighbours
+    (:mod:`~cellmap_planner.engine.successors`): the cells whose labels
+    (``touched``, sorted) or inputs (``changed``) differ, and their
+    neighbours, get theirs from ``successors`` (the engine's one function);
+    every other cell keeps its labels, and so its hints, copied in blocks.
+    """
+    new = np.empty(columns.shape[1], dtype=np.uint8)
+    _r.carry_hints(oo, _read_only(old).reshape(1, -1), offsets, new.reshape(1, -1), touched)
+    cells = _with_neighbours(graph, np.union1d(touched, changed))
+    successors(offsets, columns, graph, cells, new)
+    return new, len(cells)
+
+
+def _with_neighbours(graph, cells):
+    """Return the flat ``cells`` and their eight neighbours on the map, sorted, unique."""
+    w = graph.width
+    rows, cols = np.divmod(np.asarray(cells, dtype=np.int64), w)
+    out = []
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            r, c = rows + dr, cols + dc
+            inside = (r >= 0) & (r < graph.height) & (c >= 0) & (c < w)
+            out.append(r[inside] * w + c[inside])
+    return np.unique(np.concatenate(out))
 
 
 @dataclass(eq=False)
@@ -363,7 +410,7 @@ def _grouped(graph, dif_cell, ndif, cells):
 
 def _columns(watch, nobj, n, dtype):
     """Return the new database's label store (refused first when it passes the limits)."""
-    watch.label_bytes = nobj * np.dtype(dtype).itemsize
+    watch.label_bytes = nobj * np.dtype(dtype).itemsize + 1     # and its successor hint
     watch.check(n)
     return np.empty((nobj, n), dtype=dtype)
 
@@ -433,7 +480,7 @@ def _repair_bi(oo, oc, graph, changed, watch, max_work, f1_top):
     stats['cells_changed'] = len(cells)
     columns = _columns(watch, 2, int(offsets[-1]), dtype)
     _r.fill(oo, oc, offsets, columns, cells, start, f1, grouped)
-    return offsets, _narrowed(columns), stats
+    return offsets, _narrowed(columns), stats, cells
 
 
 def _stats(st):
@@ -496,7 +543,7 @@ def _repair_multi(oo, oc, graph, changed, watch, max_work, f1_top):
     stats['cells_changed'] = len(cells)
     columns = _columns(watch, 1 + ncost, int(offsets[-1]), _storage(oc, st))
     _rm.fill_runs(oo, oc, offsets, columns, cells, start, f1, rstart, rlen, dvec)
-    return offsets, _narrowed(columns), stats
+    return offsets, _narrowed(columns), stats, cells
 
 
 def _read_only(array):
@@ -565,6 +612,7 @@ def warmup(scales=(1, 2 ** 33), layers=(1, 2)):
         return
     from ..graph import GridGraph
     from ..grid import validate_problem
+    from . import get_engine
     from .common import Watch
     from .label_setting import build
     free = np.ones((4, 5), dtype=bool)
@@ -573,11 +621,14 @@ def warmup(scales=(1, 2 ** 33), layers=(1, 2)):
         layer = np.stack([(base + k) % 3 for k in range(num)])
         for big in scales:
             old = validate_problem(free, layer * big, [(0, 4)])
-            offsets, columns = build(GridGraph(old), Watch(10 ** 6))
+            offsets, columns, hints = build(GridGraph(old), Watch(10 ** 6))
             new_free = free.copy()
             new_free[2, 2] = False
             new = validate_problem(new_free, (layer + 1) * big, [(0, 4)])
             graph = GridGraph(new)
             run = _repair_bi if num == 1 else _repair_multi
-            run(offsets, columns, graph, changed_cells(old, new), Watch(10 ** 6), None,
-                int(_r.top_f1(offsets, columns)))
+            changed = changed_cells(old, new)
+            no, nc, _, touched = run(offsets, columns, graph, changed, Watch(10 ** 6), None,
+                                     int(_r.top_f1(offsets, columns)))
+            _hints(offsets, hints, no, nc, graph, touched, changed,
+                   get_engine('numba').successors)

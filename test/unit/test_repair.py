@@ -77,6 +77,12 @@ def _repaired(free, cost, goals, previous, **kw):
     fresh = build_database(free, cost, goals, **kw)
     assert db.same_labels(fresh), db.repair
     assert db.columns.dtype == fresh.columns.dtype
+    # same_labels compares them too: said here, as it is the repair's promise.
+    assert np.array_equal(db.successors, fresh.successors)
+    r = db.repair
+    if r.reason == 'repaired':
+        # New hints only where labels or inputs changed, and next to them.
+        assert 0 < r.hint_cells <= 9 * (r.cells_changed + r.changed_cells)
     return db
 
 
@@ -100,6 +106,23 @@ def test_random_local_changes_repair_to_the_fresh_database(always_repair, seed):
         else:
             assert db.repair.reason == 'unchanged' and db.same_labels(db0)
     assert repaired > 40
+
+
+@needs_numba
+def test_a_repair_computes_the_hints_of_the_changed_cells_only():
+    # A 0-cost map whose far corner gets a box of cost: only the labels behind it change
+    # (nothing leads through it to the goal at the other corner), their hints and their
+    # neighbours' are computed again; every other hint is the previous database's.
+    free = np.ones((60, 60), dtype=bool)
+    cost = np.zeros((60, 60), dtype=np.int64)
+    db0 = build_database(free, cost, [(0, 0)])
+    cost1 = cost.copy()
+    cost1[55:58, 55:58] = 7
+    db = _repaired(free, cost1, [(0, 0)], db0)
+    assert db.repair.reason == 'repaired'
+    assert db.repair.hint_cells < 0.05 * free.size
+    far = db.offsets[:30 * 60 + 1]          # the rows far from the box: the same hints
+    assert np.array_equal(db.successors[:far[-1]], db0.successors[:far[-1]])
 
 
 @needs_numba
