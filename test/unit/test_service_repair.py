@@ -127,12 +127,15 @@ def test_an_obstacle_change_of_the_same_geometry_is_repaired():
 
 def test_another_goal_or_geometry_or_repair_off_builds_from_scratch():
     service, _, builder, occupancy, cost, _ = _started()
-    # Another goal: offered, and the core says why it builds from scratch.
+    # Another goal: its own databases (issue 18), none of which is there yet, so nothing is
+    # offered (the core's own rule for another goal set is test_repair's).
     service.set_goal(Goal.cells([OTHER_GOAL]))
-    job, result = _run(service, builder)
+    job = service.take_job(timeout=0)
+    assert service.repair_base(job) is None
+    result = builder.obtain(job)
+    service.finish_job(job, result.db, source=result.source, seconds=result.seconds)
     assert result.source == 'build' and result.db.same_labels(_fresh(job))
-    assert builder.last_repair.reason == 'the goal set changed'
-    assert builder.counters['repair_fallbacks'] == 1
+    assert result.db.repair is None and builder.counters['repair_fallbacks'] == 0
     # Another geometry (a finer map of the same size): not offered at all.
     service.set_map(_grid(occupancy, 5, resolution=0.5))
     service.set_cost('cost_map', _grid(cost, 6, resolution=0.5))
