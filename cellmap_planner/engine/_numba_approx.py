@@ -983,3 +983,231 @@ def walk(offsets, columns, moves, cost, offset, step, flat_of_padded, ids, cells
                 return out[:total], ends
         ends[r] = total
     return out[:total], ends
+
+
+# ---------------------------------------------------------------------------- stream build
+
+# Return codes of the stream build beyond DONE, GROW (the elements) and PAUSE.
+GROW_RING, GROW_LAYERS = 4, 5
+# Slots of its state vector: elements, the size a GROW return asks for, layers run, layers
+# recorded, the oldest ring entry still needed, exact labels swept; then, per step length,
+# the first recorded layer that step has not moved yet.
+SB_EL, SB_NEED, SB_LID, SB_NL, SB_OLD, SB_LABELS, SB_H0 = range(7)
+# Columns of a cell's row: cost, least f2 of its exact labels so far (-1 where it never
+# receives one), the layer that last touched it, f2 of its newest element.
+C_COST, C_G2, C_STAMP, C_EV2 = range(4)
+# Columns of a cell's element row: f1 of its newest element, the layer (f1) it was made in.
+E_V1, E_MADE = range(2)
+
+
+@numba.njit(cache=True, nogil=True)
+def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm, layer_f1,
+               layer_end, r_cell, r_f2, touched, el_cell, el_vec, el_par, el_mv, el_older,
+               el_vprev, el_vis, el_stop, lab_stop):
+    """
+    Sweep the exact two-objective layers; give every exact label that arrives uncovered a cover.
+
+    Layers are settled in increasing f1 as in the exact build: the exact labels
+    of layer ``F`` are the cells whose least ``f2`` over the moves from the
+    layers ``F - step`` improves.  A label ``(F, v2)`` of cell ``p`` is covered
+    when the newest element ``u`` of ``p`` has ``u2 <= (1 + e) v2`` (its
+    ``u1 <= (1 + e) F`` holds by construction); otherwise ``p`` gets a new
+    element ``y + (step, cost(p))``: over the neighbours ``m``, the element
+    ``y`` of ``m`` made before this layer with ``y1 + step <= (1 + e) F`` and
+    the least ``(f2, f1, move)`` after the move.
+
+    The elements of a cell have strictly decreasing f2 in the order they are
+    made; ``el_vprev`` links each to the previous one not dominated when it was
+    made (the visible ones form a staircase), ``el_older`` to the previous one.
+    Returns GROW (``el_*`` too small for the next layer), GROW_RING,
+    GROW_LAYERS (``st[SB_NEED]`` entries), PAUSE (``el_stop`` elements or
+    ``lab_stop`` exact labels reached) or DONE.
+    """
+    nq = qstep.shape[0]
+    rmask = r_cell.shape[0] - 1
+    elcap = el_cell.shape[0]
+    n_el = st[SB_EL]
+    while True:
+        nl = st[SB_NL]
+        f1 = -1
+        for q in range(nq):
+            h = st[SB_H0 + q]
+            if h < nl:
+                f = layer_f1[h] + qstep[q]
+                if f1 < 0 or f < f1:
+                    f1 = f
+        if f1 < 0:
+            st[SB_EL] = n_el
+            return DONE
+        tail = layer_end[nl - 1]
+        oldest = tail
+        sources = 0
+        for q in range(nq):
+            h = st[SB_H0 + q]
+            if h < nl:
+                start = layer_end[h - 1] if h > 0 else 0
+                oldest = min(oldest, start)
+                if layer_f1[h] + qstep[q] == f1:
+                    sources += layer_end[h] - start
+        # A layer holds at most one label per cell and eight per source label.
+        most = min(touched.shape[0], 8 * sources)
+        code = DONE
+        if tail - oldest + most > rmask + 1:
+            st[SB_NEED] = tail - oldest + most
+            st[SB_OLD] = oldest
+            code = GROW_RING
+        elif n_el + most > elcap:
+            st[SB_NEED] = n_el + most
+            code = GROW
+        elif nl + 1 >= layer_f1.shape[0]:
+            code = GROW_LAYERS
+        elif n_el >= el_stop or st[SB_LABELS] >= lab_stop:
+            code = PAUSE
+        if code != DONE:
+            st[SB_EL] = n_el
+            return code
+        lid = st[SB_LID] + 1
+        st[SB_LID] = lid
+        # Pass 1: the least f2 each cell receives from the source layers.
+        nt = 0
+        for q in range(nq):
+            h = st[SB_H0 + q]
+            if h >= nl or layer_f1[h] + qstep[q] != f1:
+                continue
+            lo = layer_end[h - 1] if h > 0 else 0
+            for i in range(lo, layer_end[h]):
+                c = r_cell[i & rmask]
+                v = r_f2[i & rmask]
+                for j in range(nqm[q]):
+                    p = c + qmoves[q, j]
+                    nv = v + info[p, C_COST]
+                    if nv < info[p, C_G2]:
+                        info[p, C_G2] = nv
+                        if info[p, C_STAMP] != lid:
+                            info[p, C_STAMP] = lid
+                            touched[nt] = p
+                            nt += 1
+            st[SB_H0 + q] = h + 1
+        # Pass 2: settle the layer's exact labels; cover those that arrive uncovered.
+        lim = f1 * (den + num)
+        t = tail
+        for jt in range(nt):
+            p = touched[jt]
+            v2 = info[p, C_G2]
+            x = t & rmask
+            r_cell[x] = p
+            r_f2[x] = v2
+            t += 1
+            if info[p, C_EV2] * den <= v2 * (den + num):
+                continue
+            cp = info[p, C_COST]
+            bu2 = -1
+            bu1 = 0
+            bd = 0
+            by = -1
+            for d in range(8):
+                m = p + offset[d]
+                y = ehead[m]
+                if y < 0:
+                    continue
+                s = step[d]
+                if einf[m, E_MADE] < f1:
+                    if (einf[m, E_V1] + s) * den <= lim:
+                        u2 = info[m, C_EV2] + cp
+                        u1 = einf[m, E_V1] + s
+                        if bu2 < 0 or u2 < bu2 or (u2 == bu2 and u1 < bu1):
+                            bu2, bu1, bd, by = u2, u1, d, y
+                        continue
+                    y = el_vprev[y]
+                else:
+                    y = el_older[y]
+                # The staircase of m before this layer, from its newest element down.
+                while y >= 0:
+                    if (el_vec[0, y] + s) * den <= lim:
+                        u2 = el_vec[1, y] + cp
+                        u1 = el_vec[0, y] + s
+                        if bu2 < 0 or u2 < bu2 or (u2 == bu2 and u1 < bu1):
+                            bu2, bu1, bd, by = u2, u1, d, y
+                        break
+                    y = el_vprev[y]
+            e = n_el
+            n_el += 1
+            el_cell[e] = p
+            el_vec[0, e] = bu1
+            el_vec[1, e] = bu2
+            el_par[e] = by
+            el_mv[e] = bd
+            el_vis[e] = True
+            z = ehead[p]
+            el_older[e] = z
+            while z >= 0 and el_vec[0, z] >= bu1:
+                el_vis[z] = False
+                z = el_vprev[z]
+            el_vprev[e] = z
+            ehead[p] = e
+            info[p, C_EV2] = bu2
+            einf[p, E_V1] = bu1
+            einf[p, E_MADE] = f1
+        st[SB_LABELS] += nt
+        if nt > 0:
+            layer_f1[nl] = f1
+            layer_end[nl] = t
+            st[SB_NL] = nl + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def stream_finish(n, el_cell, el_vec, el_par, el_mv, el_vis, flat_of_padded, ncell, proto):
+    """
+    Return ``(offsets, columns, visible, moves)``: the stored elements by flat cell.
+
+    Stored: the visible elements and every element on their routes (parents
+    are made before their children); per cell sorted lexicographically.  The
+    visible ones of a cell come in the order they were made with f1
+    increasing; a cell that also stores a support element is sorted again.
+    """
+    stored = el_vis[:n].copy()
+    for e in range(n - 1, -1, -1):
+        if stored[e] and el_par[e] >= 0:
+            stored[el_par[e]] = True
+    offsets = np.zeros(ncell + 1, dtype=np.int64)
+    for e in range(n):
+        if stored[e]:
+            offsets[flat_of_padded[el_cell[e]] + 1] += 1
+    for c in range(ncell):
+        offsets[c + 1] += offsets[c]
+    m = offsets[ncell]
+    fill = offsets[:-1].copy()
+    columns = np.empty((2, m), dtype=proto.dtype)
+    vis = np.empty(m, dtype=np.bool_)
+    moves = np.empty(m, dtype=np.uint8)
+    mixed = np.zeros(ncell, dtype=np.bool_)
+    for e in range(n):
+        if not stored[e]:
+            continue
+        c = flat_of_padded[el_cell[e]]
+        i = fill[c]
+        fill[c] = i + 1
+        columns[0, i] = el_vec[0, e]
+        columns[1, i] = el_vec[1, e]
+        vis[i] = el_vis[e]
+        moves[i] = el_mv[e]
+        if not el_vis[e]:
+            mixed[c] = True
+    for c in range(ncell):
+        if not mixed[c]:
+            continue
+        for i in range(offsets[c] + 1, offsets[c + 1]):
+            a, b, v, mv = columns[0, i], columns[1, i], vis[i], moves[i]
+            j = i - 1
+            while j >= offsets[c] and (columns[0, j] > a or (columns[0, j] == a
+                                                             and columns[1, j] > b)):
+                columns[0, j + 1] = columns[0, j]
+                columns[1, j + 1] = columns[1, j]
+                vis[j + 1] = vis[j]
+                moves[j + 1] = moves[j]
+                j -= 1
+            columns[0, j + 1] = a
+            columns[1, j + 1] = b
+            vis[j + 1] = v
+            moves[j + 1] = mv
+    return offsets, columns, vis, moves

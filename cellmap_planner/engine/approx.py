@@ -110,6 +110,7 @@ __all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_ratio', 'find_vectors',
 _DEN_BITS = 30
 # Move value of a stored element at a goal cell: the route ends there.
 GOAL_MOVE = 255
+_STREAM = True
 
 
 def validate_epsilon(epsilon, method='label_setting'):
@@ -230,6 +231,8 @@ def build(graph, watch, epsilon, kernel='numpy'):
                                f'({IMPORT_ERROR})')
     if kernel == 'numba':
         if graph.cost.shape[0] == 1:
+            if _STREAM:
+                return _numba_stream(graph, watch, num, den)
             return _numba_bi(graph, watch, num, den)
         return _numba_multi(graph, watch, num, den)
     if graph.cost.shape[0] == 1:
@@ -897,6 +900,110 @@ def _numba_bi(graph, watch, num, den):
     del tv, tmv, s_cells, g2min, emin2, cost
     el_head = None
     return _numba_finish(graph, els, int(st[_nk.N_EL]), watch)
+
+
+def _stream_setup(graph, vt):
+    """Return the per-cell rows, move tables and goal seeds shared by both stream builds."""
+    info = np.zeros((graph.size, 4), dtype=vt)
+    info[:, _C_COST] = graph.cost[0]
+    info[:, _C_G2] = np.where(graph.receives, np.iinfo(vt).max, -1)
+    info[:, _C_STAMP] = -1
+    info[:, _C_EV2] = np.iinfo(vt).max
+    goals = graph.goals.astype(np.int64)
+    info[goals, _C_EV2] = graph.cost[0, goals]
+    qstep = np.unique(graph.step).astype(np.int64)
+    qmoves = np.zeros((len(qstep), 8), dtype=np.int64)
+    nqm = np.zeros(len(qstep), dtype=np.int64)
+    for q, s in enumerate(qstep):
+        moves = graph.offset[graph.step == s]
+        qmoves[q, :len(moves)] = moves
+        nqm[q] = len(moves)
+    return info, goals, qstep, qmoves, nqm
+
+
+_C_COST, _C_G2, _C_STAMP, _C_EV2 = range(4)
+# Exact labels a compiled stream build sweeps between two returns to Python.
+_PAUSE_LABELS = 1 << 20
+
+
+def _numba_stream(graph, watch, num, den):
+    """Build two objectives with the compiled stream kernel; return the :class:`ApproxStore`."""
+    vt = _value_dtype(graph)
+    it = index_dtype(graph)
+    info, goals, qstep, qmoves, nqm = _stream_setup(graph, vt)
+    g = len(goals)
+    einf = np.zeros((graph.size, 2), dtype=vt)
+    einf[:, _nk.E_MADE] = np.iinfo(vt).max
+    einf[goals, _nk.E_MADE] = -1
+    ehead = np.full(graph.size, -1, dtype=np.int64)
+    ehead[goals] = np.arange(g)
+    n_free = int(graph.free.sum())
+    els = _Pool({'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (np.int64, None),
+                 'el_mv': (np.uint8, None), 'el_older': (np.int64, None),
+                 'el_vprev': (np.int64, None), 'el_vis': (np.bool_, None)},
+                max(1024, 2 * n_free))
+    els['el_cell'][:g] = goals
+    els['el_vec'][0, :g] = 0
+    els['el_vec'][1, :g] = graph.cost[0, goals]
+    els['el_par'][:g] = -1
+    els['el_mv'][:g] = GOAL_MOVE
+    els['el_older'][:g] = -1
+    els['el_vprev'][:g] = -1
+    els['el_vis'][:g] = True
+    ring_cell = np.empty(1 << max(12, (2 * g).bit_length()), dtype=it)
+    ring_f2 = np.empty(len(ring_cell), dtype=vt)
+    ring_cell[:g] = goals
+    ring_f2[:g] = graph.cost[0, goals]
+    layer_f1 = np.zeros(4096, dtype=np.int64)
+    layer_end = np.zeros(4096, dtype=np.int64)
+    layer_end[0] = g
+    touched = np.empty(n_free + 1, dtype=it)
+    st = np.zeros(_nk.SB_H0 + len(qstep), dtype=np.int64)
+    st[_nk.SB_EL] = g
+    st[_nk.SB_NL] = 1
+    watch.check(g)
+    while True:
+        n = int(st[_nk.SB_EL])
+        code = _nk.stream_run(st, num, den, info, einf, ehead, graph.offset, graph.step, qstep,
+                              qmoves, nqm, layer_f1, layer_end, ring_cell, ring_f2, touched,
+                              *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv',
+                                                 'el_older', 'el_vprev', 'el_vis')),
+                              min(n + _PAUSE, watch.max_labels + 1),
+                              int(st[_nk.SB_LABELS]) + _PAUSE_LABELS)
+        if code == _nk.GROW:
+            els.grow(int(st[_nk.SB_NEED]))
+        elif code == _nk.GROW_LAYERS:
+            layer_f1, layer_end = (np.concatenate([a, np.zeros_like(a)])
+                                   for a in (layer_f1, layer_end))
+        elif code == _nk.GROW_RING:
+            ring_cell, ring_f2 = _regrown_ring(
+                (ring_cell, ring_f2), int(st[_nk.SB_OLD]), int(layer_end[st[_nk.SB_NL] - 1]),
+                int(st[_nk.SB_NEED]))
+        else:
+            watch.check(int(st[_nk.SB_EL]))
+            if code == _nk.DONE:
+                break
+    n = int(st[_nk.SB_EL])
+    del info, einf, ehead, ring_cell, ring_f2, touched
+    vec = els['el_vec']
+    dtype = storage_dtype(int(vec[:, :n].max()) if n else 0)
+    offsets, columns, visible, moves = _nk.stream_finish(
+        n, els['el_cell'], vec, els['el_par'], els['el_mv'], els['el_vis'],
+        graph.flat_of_padded, graph.height * graph.width, np.zeros(0, dtype=dtype))
+    return ApproxStore(offsets, columns, visible, moves, n)
+
+
+def _regrown_ring(rings, oldest, tail, need):
+    """Return the ring arrays at a capacity of at least ``need``, entries at their places."""
+    cap = len(rings[0])
+    new_cap = 1 << (max(need, 2 * cap) - 1).bit_length()
+    pos = np.arange(oldest, tail)
+    grown = []
+    for ring in rings:
+        new = np.empty(new_cap, dtype=ring.dtype)
+        new[pos & (new_cap - 1)] = ring[pos & (cap - 1)]
+        grown.append(new)
+    return grown
 
 
 def _numba_multi(graph, watch, num, den):
