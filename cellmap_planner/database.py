@@ -269,7 +269,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
                                       repair=outcome.report, build_bytes=watch.peak,
                                       graph=graph)
             report = outcome.report
-        if epsilon > 0:
+        if epsilon > 0 and approx.thins(problem.num_objectives, epsilon):
             store = approx.build(graph, watch, epsilon, engine.name)
             if progress is not None:
                 progress(int(store.visible.sum()))
@@ -309,8 +309,8 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         progress(columns.shape[1])
     return ParetoDatabase(problem, offsets, columns, method=method,
                           build_seconds=time.perf_counter() - t0, kernel=engine.name,
-                          build_bytes=watch.peak, successors=successors, repair=report,
-                          graph=graph)
+                          build_bytes=watch.peak, epsilon=epsilon, successors=successors,
+                          repair=report, graph=graph)
 
 
 def _inputs_bytes(problem):
@@ -321,6 +321,8 @@ def _inputs_bytes(problem):
 def _with_epsilon_hint(exc, epsilon, graph, watch, engine):
     """Return ``exc`` (a refused build) with the least probed epsilon whose build fits."""
     def fits(eps):
+        if not approx.thins(graph.cost.shape[0] + 1, eps):
+            return False, None, None   # its database would be the exact one, refused
         probe = Watch(watch.max_labels, watch.cancel, None, max_bytes=watch.max_bytes,
                       estimator=watch.estimator)
         for what in ('inputs', 'index'):
@@ -379,6 +381,8 @@ class ParetoDatabase:
         self._store = None
         self._successors = None
         if self._epsilon > 0:
+            if visible is None:
+                visible = np.ones(columns.shape[1], dtype=bool)
             self._store = approx.ApproxStore(offsets, columns, visible, moves)
         else:
             if successors is None:
@@ -427,7 +431,7 @@ class ParetoDatabase:
     @property
     def moves(self):
         """Return the first move of each stored label's route (approximate databases), or None."""
-        if self._store is None:
+        if self._store is None or self._store.moves is None:
             return None
         view = self._store.moves.view()
         view.setflags(write=False)
@@ -747,7 +751,13 @@ class ParetoDatabase:
         return front, self._engine_routes(ids[lead])
 
     def _engine_routes(self, ids):
-        return approx.walk_routes(self._store, self._get_graph(), ids, self.kernel)
+        g = self._get_graph()
+        if self._store.moves is None:
+            # The exact labels (an approximate build that would not pay): their routes.
+            cells = g.to_padded(np.searchsorted(self._offsets, ids, side='right') - 1)
+            return self._engine.answer(self._offsets, self._columns, g, ids, cells,
+                                       route_roots=np.arange(len(ids))).routes
+        return approx.walk_routes(self._store, g, ids, self.kernel)
 
     def _route_coverage(self, routes):
         h, w = self.shape
@@ -813,8 +823,9 @@ class ParetoDatabase:
         """
         extra = {'successors': self._successors}
         if self._store is not None:
-            extra = {'epsilon': self._epsilon, 'visible': self._store.visible,
-                     'moves': self._store.moves}
+            extra = {'epsilon': self._epsilon}
+            if self._store.moves is not None:
+                extra.update(visible=self._store.visible, moves=self._store.moves)
         storage.write_database(path, self._problem, self._offsets, self._columns,
                                method=self.method, build_seconds=self.build_seconds, **extra)
 

@@ -103,14 +103,13 @@ except Exception as exc:  # numba missing or broken in this environment
 else:
     IMPORT_ERROR = None
 
-__all__ = ['ApproxStore', 'GOAL_MOVE', 'build', 'epsilon_ratio', 'find_vectors', 'front_ids',
-           'suggest_epsilon', 'validate_epsilon', 'walk_routes', 'warmup']
+__all__ = ['ApproxStore', 'GOAL_MOVE', 'MIN_EPSILON', 'build', 'epsilon_ratio', 'find_vectors',
+           'front_ids', 'suggest_epsilon', 'thins', 'validate_epsilon', 'walk_routes', 'warmup']
 
 # Exponent of the power-of-two denominator of the rational epsilon (at most).
 _DEN_BITS = 30
 # Move value of a stored element at a goal cell: the route ends there.
 GOAL_MOVE = 255
-_STREAM = True
 
 
 def validate_epsilon(epsilon, method='label_setting'):
@@ -127,6 +126,17 @@ def validate_epsilon(epsilon, method='label_setting'):
         raise InvalidParameter(f'epsilon: an approximate database (epsilon {float(epsilon):g}) '
                                f'needs method label_setting, got {method!r}')
     return float(epsilon)
+
+
+#: Least epsilon at which an approximate build pays, by number of objectives (two, and
+#: three or more): below it the build costs more than the exact one it would replace (see
+#: docs/results.md), and the database is the exact one (each vector covers itself).
+MIN_EPSILON = {2: 0.008, 3: 0.03}
+
+
+def thins(num_objectives, epsilon):
+    """Return True when an approximate build runs for ``epsilon`` (else the exact one does)."""
+    return epsilon >= MIN_EPSILON[min(int(num_objectives), 3)]
 
 
 def epsilon_ratio(graph, epsilon):
@@ -223,22 +233,21 @@ def build(graph, watch, epsilon, kernel='numpy'):
     """
     Build the approximate database of ``graph``; return an :class:`ApproxStore`.
 
-    ``kernel`` is ``'numpy'`` or ``'numba'`` (identical results).
+    Two objectives: the stream build; three or more: the apex build (see the
+    module docstring).  ``kernel`` is ``'numpy'`` or ``'numba'`` (identical
+    results).
     """
     num, den = epsilon_ratio(graph, epsilon)
     if kernel == 'numba' and _nk is None:
         raise InvalidParameter(f'kernel: the compiled approximate build is not available '
                                f'({IMPORT_ERROR})')
-    if kernel == 'numba':
-        if graph.cost.shape[0] == 1:
-            if _STREAM:
-                return _numba_stream(graph, watch, num, den)
-            return _numba_bi(graph, watch, num, den)
-        return _numba_multi(graph, watch, num, den)
     if graph.cost.shape[0] == 1:
-        els = _bi_objective(graph, watch, num, den)
-    else:
-        els = _multi_objective(graph, watch, num, den)
+        if kernel == 'numba':
+            return _numba_stream(graph, watch, num, den)
+        return _stream_numpy(graph, watch, num, den)
+    if kernel == 'numba':
+        return _numba_multi(graph, watch, num, den)
+    els = _multi_objective(graph, watch, num, den)
     # The finish reads neither the chains of older elements nor their heads.
     els.head = els.older = None
     watch.end()
@@ -391,128 +400,156 @@ def _within(r, a, num, den):
     return (r * den <= a * (den + num)).all(axis=0)
 
 
-def _bi_objective(graph, watch, num, den):
-    """Build with two objectives (one label per cell and layer); return the elements."""
-    cost = graph.cost[0]
-    offset, step = graph.offset, graph.step
-    opp = _opposite(graph)
-    smax = int(step.max())
+def _stream_numpy(graph, watch, num, den):
+    """Build two objectives with numpy (the stream build of :func:`_numba_stream`)."""
     top = np.iinfo(np.int64).max
-    # Per padded cell: g2min, slot and emin2 (int64).
-    watch.hold('working arrays', 3 * 8 * graph.size)
-    _Elements.plan(watch, graph, 2)
-    g2min = np.full(graph.size, -1, dtype=np.int64)
-    g2min[graph.receives] = top
-    els = _Elements(graph, 2, watch)
-    goals = graph.goals
-    els.add(goals, np.vstack([np.zeros(len(goals), np.int64), cost[goals]]),
-            np.full(len(goals), -1), np.full(len(goals), GOAL_MOVE))
-    settled = len(goals)
+    info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, _stream_dtype(graph, num,
+                                                                                  den)[1])
+    g2, cost, ev2 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2]
+    ev1 = np.zeros(graph.size, dtype=np.int64)
+    made = np.full(graph.size, top, dtype=np.int64)
+    made[goals] = -1
+    ehead = np.full(graph.size, -1, dtype=np.int64)
+    g = len(goals)
+    ehead[goals] = np.arange(g)
+    els = _StreamElements(graph)
+    els.add(goals, np.zeros(g, dtype=np.int64), cost[goals], np.full(g, -1),
+            np.full(g, GOAL_MOVE), np.full(g, -1), np.full(g, -1))
+    offset, step = graph.offset, graph.step
+    layers = {0: (goals, cost[goals])}
+    pending = {}   # f1 -> the step classes whose source layer is f1 - step
+    for q in range(len(qstep)):
+        pending.setdefault(int(qstep[q]), []).append(q)
     watch.check(els.n)
-    ring = _Ring()
-    slot = np.full(graph.size, -1, dtype=np.int64)
-    # The least f2 of the elements of each cell: an element weakly below a
-    # representative can only exist where it is not above the representative's f2.
-    emin2 = np.full(graph.size, top, dtype=np.int64)
-    watch.reached = lambda cells: els.head[cells] >= 0
-
-    def expand(f1, cells, a2, eids):
-        nb = cells[:, None] + offset
-        na2 = a2[:, None] + cost[nb]
-        ok = na2 < g2min[nb]
-        for d in range(8):
-            sub = np.flatnonzero(ok[:, d])
-            if len(sub) == 0:
-                continue
-            to = nb[sub, d]
-            e = eids[sub]
-            ring.push(f1 + int(step[d]), (
-                to, na2[sub, d], els.vec[0, e] + step[d], els.vec[1, e] + cost[to], e,
-                np.full(len(sub), opp[d], dtype=np.int64)))
-
-    expand(0, goals, cost[goals], np.arange(len(goals)))
-    while True:
-        got = ring.pop()
-        if got is None:
-            break
-        f1, batch = got
-        cells, a2 = batch[0], batch[1]
-        live = np.flatnonzero(a2 < g2min[cells])
-        if len(live) == 0:
-            continue
-        lab = _first_per_cell(_take(batch, live))
-        cells, a2, r1, r2, par, mv = (col.copy() for col in lab)
-        # Pull the candidates still pending at these cells, layer by layer.
-        slot[cells] = np.arange(len(cells))
-        for f in ring.window(f1, f1 + smax):
-            pend = ring.get(f)
-            hit = np.flatnonzero(slot[pend[0]] >= 0)
-            if len(hit) == 0:
-                continue
-            e = _first_per_cell(_take(pend, hit))
-            i = slot[e[0]]
-            gone = a2[i] <= e[1]
-            # Merged apex (f1, e2): a representative within (1 + e) of it, the better first.
-            mine = (r1[i] * den <= f1 * (den + num)) & (r2[i] * den <= e[1] * (den + num))
-            theirs = (e[2] * den <= f1 * (den + num)) & (e[3] * den <= e[1] * (den + num))
-            theirs_better = (e[3] < r2[i]) | ((e[3] == r2[i]) & (e[2] < r1[i]))
-            take = ~gone & theirs & (theirs_better | ~mine)
-            merge = ~gone & (mine | theirs)
-            a2[i[merge]] = e[1][merge]
-            j = i[take]
-            r1[j], r2[j], par[j], mv[j] = e[2][take], e[3][take], e[4][take], e[5][take]
-            done_cells = e[0][gone | merge]
-            if len(done_cells):
-                keep = np.ones(len(pend[0]), dtype=bool)
-                mark = slot[pend[0]] >= 0
-                # Every pending candidate of a done cell goes (all are weakly above).
-                done = np.zeros(len(cells), dtype=bool)
-                done[slot[done_cells]] = True
-                keep[mark] = ~done[slot[pend[0][mark]]]
-                ring.put(f, _take(pend, np.flatnonzero(keep)))
-        slot[cells] = -1
-        g2min[cells] = a2
-        eids = _settle(els, cells, np.vstack([r1, r2]), par, mv, r2 >= emin2[cells])
-        np.minimum.at(emin2, els.cell[eids], els.vec[1, eids])
-        settled += len(cells)
-        expand(f1, cells, a2, eids)
-        watch.held['candidates'] = ring.nbytes
+    while pending:
+        f1 = min(pending)
+        qs = pending.pop(f1)
+        # The least f2 each cell receives from the source layers.
+        cand_p, cand_v = [], []
+        for q in qs:
+            cells, f2 = layers[f1 - int(qstep[q])]
+            for j in range(int(nqm[q])):
+                p = cells + qmoves[q, j]
+                cand_p.append(p)
+                cand_v.append(f2 + cost[p])
+        p = np.concatenate(cand_p)
+        v = np.concatenate(cand_v)
+        ok = v < g2[p]
+        p, v = p[ok], v[ok]
+        if len(p):
+            best = np.full(graph.size, top, dtype=np.int64)
+            np.minimum.at(best, p, v)
+            cells = np.unique(p)
+            v2 = best[cells]
+            g2[cells] = v2
+            layers[f1] = (cells, v2)
+            for q in range(len(qstep)):
+                pending.setdefault(f1 + int(qstep[q]), []).append(q)
+            _stream_covers(f1, cells, v2, num, den, offset, step, cost, ev1, ev2, made, ehead,
+                           els)
+        # Layers no step can reach again.
+        for f in [f for f in layers if f < f1 + 1 - int(qstep.max())]:
+            del layers[f]
         watch.check(els.n)
-    watch.reached = None
-    return els
+    return els.finish(graph)
 
 
-def _first_per_cell(batch):
-    """
-    Return the least candidate of each cell: by (cell, apex f2, r2, r1, move).
+def _stream_covers(f1, cells, v2, num, den, offset, step, cost, ev1, ev2, made, ehead, els):
+    """Give the exact labels ``(f1, v2)`` of ``cells`` that arrive uncovered their new element."""
+    need = np.flatnonzero(ev2[cells] * den > v2 * (den + num))
+    if len(need) == 0:
+        return
+    p = cells[need]
+    lim = f1 * (den + num)
+    cp = cost[p]
+    best_u2 = np.full(len(p), -1, dtype=np.int64)
+    best_u1 = np.zeros(len(p), dtype=np.int64)
+    best_d = np.zeros(len(p), dtype=np.int64)
+    best_y = np.full(len(p), -1, dtype=np.int64)
+    for d in range(8):
+        m = p + offset[d]
+        s = int(step[d])
+        # The staircase of m before this layer, from its newest element down.
+        y = np.where(made[m] < f1, ehead[m], els.older[np.maximum(ehead[m], 0)])
+        y[made[m] == np.iinfo(np.int64).max] = -1
+        found = np.full(len(p), -1, dtype=np.int64)
+        act = np.flatnonzero(y >= 0)
+        while len(act):
+            yy = y[act]
+            hit = (els.v1[yy] + s) * den <= lim
+            found[act[hit]] = yy[hit]
+            act = act[~hit]
+            y[act] = els.vprev[y[act]]
+            act = act[y[act] >= 0]
+        i = np.flatnonzero(found >= 0)
+        u2 = els.v2[found[i]] + cp[i]
+        u1 = els.v1[found[i]] + s
+        b2, b1 = best_u2[i], best_u1[i]
+        better = (b2 < 0) | (u2 < b2) | ((u2 == b2) & (u1 < b1))
+        i = i[better]
+        best_u2[i], best_u1[i], best_d[i], best_y[i] = u2[better], u1[better], d, found[i]
+    # The elements the new ones dominate leave the staircases (f1 >= theirs).
+    old = ehead[p]
+    z = np.where(ev1[p] >= best_u1, old, -1)
+    z[old < 0] = -1
+    act = np.flatnonzero(z >= 0)
+    while len(act):
+        zz = z[act]
+        hit = els.v1[zz] >= best_u1[act]
+        els.vis[zz[hit]] = False
+        z[act[hit]] = els.vprev[zz[hit]]
+        z[act[~hit]] = zz[~hit]
+        act = act[hit]
+        act = act[z[act] >= 0]
+    vprev = np.where(ev1[p] >= best_u1, z, old)
+    ids = els.add(p, best_u1, best_u2, best_y, best_d, old, vprev)
+    ehead[p] = ids
+    ev1[p] = best_u1
+    ev2[p] = best_u2
+    made[p] = f1
 
-    Candidates equal in all of these are equal: the move gives the next
-    cell, and the representative its element there.
-    """
-    cells, a2, r1, r2, par, mv = batch
-    order = np.lexsort((mv, r1, r2, a2, cells))
-    c = cells[order]
-    first = np.ones(len(c), dtype=bool)
-    first[1:] = c[1:] != c[:-1]
-    idx = order[first]
-    return _take(batch, idx)
 
+class _StreamElements:
+    """The elements of a numpy stream build, in the order they are made (growable)."""
 
-def _settle(els, cells, reps, par, mv, maybe):
-    """
-    Give each settled label (cells distinct) its element; return the element ids.
+    _FIELDS = ('cell', 'v1', 'v2', 'par', 'mv', 'older', 'vprev', 'vis')
 
-    Reuse the best element weakly below the representative when there is one
-    (``maybe`` marks the labels where one can exist); else add a new element.
-    """
-    eid = np.full(len(cells), -1, dtype=np.int64)
-    ask = np.flatnonzero(maybe)
-    if len(ask):
-        eid[ask] = els.best_below(cells[ask], reps[:, ask])
-    new = np.flatnonzero(eid < 0)
-    if len(new):
-        eid[new] = els.add(cells[new], reps[:, new], par[new], mv[new])
-    return eid
+    def __init__(self, graph):
+        self.n = 0
+        cap = 1024
+        for name in self._FIELDS:
+            setattr(self, name, np.empty(cap, dtype=bool if name == 'vis' else np.int64))
+
+    def add(self, cells, v1, v2, par, mv, older, vprev):
+        m = len(cells)
+        if self.n + m > len(self.cell):
+            cap = max(2 * len(self.cell), self.n + m)
+            for name in self._FIELDS:
+                old = getattr(self, name)
+                new = np.empty(cap, dtype=old.dtype)
+                new[:self.n] = old[:self.n]
+                setattr(self, name, new)
+        ids = np.arange(self.n, self.n + m)
+        for name, values in zip(self._FIELDS, (cells, v1, v2, par, mv, older, vprev, True)):
+            getattr(self, name)[ids] = values
+        self.n += m
+        return ids
+
+    def finish(self, graph):
+        """Return the :class:`ApproxStore`: visible elements and their support, by cell."""
+        n = self.n
+        stored = _support(self.par[:n], self.vis[:n])
+        keep = np.flatnonzero(stored)
+        flat = graph.flat_of_padded[self.cell[keep]].astype(np.int64)
+        order = np.lexsort((self.v2[keep], self.v1[keep], flat))
+        keep, flat = keep[order], flat[order]
+        counts = np.bincount(flat, minlength=graph.height * graph.width)
+        offsets = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        cols = np.vstack([self.v1[keep], self.v2[keep]])
+        columns = cols.astype(storage_dtype(int(cols.max()) if cols.size else 0))
+        return ApproxStore(offsets, columns, self.vis[keep].copy(),
+                           self.mv[keep].astype(np.uint8), n)
 
 
 class _Front:
@@ -848,67 +885,30 @@ def _plan_elements(watch, graph, nobj, vt, held):
     return item
 
 
-def _numba_bi(graph, watch, num, den):
-    vt = _value_dtype(graph)
-    it = index_dtype(graph)
-    g, nslot = _slots(graph)
-    vi = np.dtype(vt).itemsize
-    # Per padded cell: cost, g2min, emin2 (vt), the element head (int64) and the pending
-    # table (nslot entries of 4 values and a move); the slot lists start at 1024 cells.
-    _plan_elements(watch, graph, 2, vt, graph.size * (3 * vi + 8 + nslot * (4 * vi + 1))
-                   + nslot * 1024 * np.dtype(it).itemsize)
-    cost = graph.cost[0].astype(vt)
-    offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
-    opp = _opposite(graph).astype(np.uint8)
-    top = np.iinfo(vt).max
-    g2min = np.where(graph.receives, top, -1).astype(vt)
-    goals = graph.goals.astype(np.int64)
-    els, el_head = _element_pool(graph, 2, goals, np.vstack([np.zeros(len(goals)), cost[goals]]),
-                                 vt)
-    # The pending entries: inline in a (cell, slot) table, and per slot the cells listed.
-    tv = np.empty((graph.size, nslot, 4), dtype=vt)
-    tv[:, :, 0] = top
-    tmv = np.zeros((graph.size, nslot), dtype=np.uint8)
-    emin2 = np.full(graph.size, top, dtype=vt)
-    s_cells = np.empty((nslot, max(1024, 8 * len(goals))), dtype=it)
-    s_f1 = np.full(nslot, -1, dtype=np.int64)
-    s_n = np.zeros(nslot, dtype=np.int64)
-    _nk.bi_seed(goals, cost, offset, step, opp, g, g2min, top, tv, tmv, s_f1, s_n, s_cells)
-    st = np.array([len(goals), 0, 0], dtype=np.int64)
-    watch.reached = lambda cells: el_head[cells] >= 0
-    watch.check(int(st[_nk.N_EL]))
-    while True:
-        pause = max(1, min(_PAUSE, watch.max_labels + 1 - int(st[_nk.N_EL])))
-        code = _nk.bi_run(st, num, den, g2min, cost, offset, step, opp, g, top, tv, tmv, s_f1,
-                          s_n, s_cells,
-                          *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv')), el_head,
-                          els['el_older'], emin2, pause)
-        if code == _nk.GROW:
-            need = int(st[_nk.NEED_E])
-            if need > s_cells.shape[1]:
-                cap = watch.grow('slot lists', need, max(2 * s_cells.shape[1], need),
-                                 nslot * np.dtype(it).itemsize, copied=s_cells.nbytes)
-                bigger = np.empty((nslot, cap), dtype=it)
-                bigger[:, :s_cells.shape[1]] = s_cells
-                s_cells = bigger
-            els.grow(int(st[_nk.NEED_EL]), int(st[_nk.N_EL]), watch)
-            continue
-        watch.check(int(st[_nk.N_EL]))
-        if code == _nk.DONE:
-            break
-    watch.reached = None
-    del tv, tmv, s_cells, g2min, emin2, cost
-    el_head = None
-    return _numba_finish(graph, els, int(st[_nk.N_EL]), watch)
+def _stream_dtype(graph, num, den):
+    """
+    Return ``(dtype, none)``: the value dtype of a compiled stream build, and its "no element" f2.
+
+    int32 when every value of a path (plus one move) and ``none`` fit; ``none
+    * den`` exceeds ``v * (den + num)`` for every such value ``v``, so that a
+    cell without an element never counts as covered.
+    """
+    n_free = int(graph.free.sum())
+    top = max(int(graph.step.max()), int(graph.cost.max()) if graph.cost.size else 0)
+    bound = top * (n_free + 2)
+    none = bound * (den + num) // den + 1
+    if none < np.iinfo(np.int32).max:
+        return np.int32, none
+    return np.int64, none
 
 
-def _stream_setup(graph, vt):
+def _stream_setup(graph, vt, none):
     """Return the per-cell rows, move tables and goal seeds shared by both stream builds."""
     info = np.zeros((graph.size, 4), dtype=vt)
     info[:, _C_COST] = graph.cost[0]
     info[:, _C_G2] = np.where(graph.receives, np.iinfo(vt).max, -1)
     info[:, _C_STAMP] = -1
-    info[:, _C_EV2] = np.iinfo(vt).max
+    info[:, _C_EV2] = none
     goals = graph.goals.astype(np.int64)
     info[goals, _C_EV2] = graph.cost[0, goals]
     qstep = np.unique(graph.step).astype(np.int64)
@@ -928,9 +928,9 @@ _PAUSE_LABELS = 1 << 20
 
 def _numba_stream(graph, watch, num, den):
     """Build two objectives with the compiled stream kernel; return the :class:`ApproxStore`."""
-    vt = _value_dtype(graph)
+    vt, none = _stream_dtype(graph, num, den)
     it = index_dtype(graph)
-    info, goals, qstep, qmoves, nqm = _stream_setup(graph, vt)
+    info, goals, qstep, qmoves, nqm = _stream_setup(graph, vt, none)
     g = len(goals)
     einf = np.zeros((graph.size, 2), dtype=vt)
     einf[:, _nk.E_MADE] = np.iinfo(vt).max

@@ -6,11 +6,12 @@ step lengths) with their fingerprint, the label store (``offsets``,
 ``columns``), the build method and time, and a SHA-256 digest of all of
 them.  An exact database also holds its successor hints (``successors``,
 :mod:`cellmap_planner.engine.successors`); an approximate one
-(``epsilon > 0``) holds ``epsilon``, ``visible`` and ``moves`` instead, and
-its fingerprint includes ``epsilon``; a file without ``epsilon`` is an exact
-database (epsilon 0).  :func:`read_database` refuses what no build
-produces: a stale file (another fingerprint than asked for, or format 1,
-written before the successor hints) with
+(``epsilon > 0``) holds ``epsilon`` and ``visible`` and ``moves`` instead,
+unless its labels are the exact ones (an epsilon too small to pay: then its
+successor hints); its fingerprint includes ``epsilon``; a file without
+``epsilon`` is an exact database (epsilon 0).  :func:`read_database` refuses
+what no build produces: a stale file (another fingerprint than asked for, or
+format 1, written before the successor hints) with
 :class:`~cellmap_planner.errors.StaleDatabase`, a truncated, damaged or
 foreign one with :class:`~cellmap_planner.errors.CorruptDatabase`.
 :meth:`cellmap_planner.ParetoDatabase.save` and
@@ -73,8 +74,9 @@ def write_database(path, problem, offsets, columns, *, method, build_seconds, ep
     Write a database to ``path`` (a numpy ``.npz`` archive, written atomically).
 
     The file holds the map, costs, goals and parameters with their
-    fingerprint, and a digest of its arrays; the successor hints of an exact
-    database; with ``epsilon > 0`` ``epsilon``, ``visible`` and ``moves``.
+    fingerprint, and a digest of its arrays; the successor hints of exact
+    labels; with ``epsilon > 0`` ``epsilon`` and, unless its labels are the
+    exact ones (``moves`` None), ``visible`` and ``moves`` instead of hints.
     """
     fingerprint = problem.fingerprint(epsilon)
     arrays = {
@@ -85,7 +87,9 @@ def write_database(path, problem, offsets, columns, *, method, build_seconds, ep
         'build_seconds': np.array(float(build_seconds)),
     }
     if epsilon > 0:
-        arrays.update({'epsilon': np.array(float(epsilon)), 'visible': visible, 'moves': moves})
+        arrays['epsilon'] = np.array(float(epsilon))
+    if moves is not None:
+        arrays.update({'visible': visible, 'moves': moves})
     else:
         arrays['successors'] = successors
     path = _file_path(path)
@@ -181,13 +185,13 @@ def read_database(path, fingerprint=None):
     if columns.size and (columns.min() < 0 or not _sorted_by_cell(offsets, columns)):
         raise CorruptDatabase(f'{path}: labels that no build produces (negative, or not '
                               'in strictly increasing order within a cell)')
-    if epsilon == 0:
+    if epsilon == 0 or 'moves' not in data:
         succ = data.get('successors')
         if (succ is None or succ.dtype != np.uint8 or succ.shape != (columns.shape[1],)
                 or (succ[offsets[problem.goals]] != 0).any()):
             raise CorruptDatabase(f'{path}: missing or inconsistent successor hints '
                                   f'({None if succ is None else (succ.dtype, succ.shape)})')
-        return StoredDatabase(problem, offsets, columns, str(method), float(seconds),
+        return StoredDatabase(problem, offsets, columns, str(method), float(seconds), epsilon,
                               successors=succ)
     visible, moves = data['visible'], data['moves']
     if (visible.dtype != np.bool_ or moves.dtype != np.uint8
@@ -205,7 +209,8 @@ def _stored_epsilon(path, data):
     present = [k for k in _APPROX_KEYS if k in data]
     if not present:
         return 0.0
-    if len(present) != len(_APPROX_KEYS):
+    # epsilon alone: the exact labels (an approximate build that did not pay).
+    if present != ['epsilon'] and len(present) != len(_APPROX_KEYS):
         missing = sorted(set(_APPROX_KEYS) - set(present))
         raise CorruptDatabase(f'{path}: approximate database without {", ".join(missing)}')
     eps = data['epsilon']

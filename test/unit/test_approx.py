@@ -8,6 +8,10 @@ non-dominated and no more than the exact labels of the cell, every route is
 re-walked by ``reference.walk_route`` (a simple path, its costs re-added)
 and so is every stored vector, support labels included.  The maps: random
 grids, smooth terrain and small Nav2-like inflation costmaps made here.
+
+Below :data:`~cellmap_planner.engine.approx.MIN_EPSILON` a build gives the
+exact labels; the tests of the approximate builds lower it (fixture
+``thin_always``) so that they run at every epsilon.
 """
 
 from fractions import Fraction
@@ -98,6 +102,12 @@ def instances(seed, count, layers=1):
         yield f'{"smooth" if kind == 1 else "inflation"} {i}', free, costs, goals
 
 
+@pytest.fixture
+def thin_always(monkeypatch):
+    """Make every build with epsilon > 0 an approximate one (no exact fallback)."""
+    monkeypatch.setattr(approx, 'MIN_EPSILON', {2: 0.0, 3: 0.0})
+
+
 # ---------------------------------------------------------------------------- checks
 
 def cell_sets(db, visible_only=True):
@@ -135,6 +145,7 @@ def assert_guarantee(approx_db, exact_db, epsilon):
 
 def assert_all_stored_walk(db, sample=None):
     """Re-walk the route of every stored vector (or of ``sample`` random ones), support too."""
+    assert db.moves is not None, 'the exact labels: their routes are checked by the queries'
     graph = GridGraph(db._problem)
     ids = np.arange(db.columns.shape[1])
     if sample is not None and sample < len(ids):
@@ -175,7 +186,7 @@ def assert_queries(db, exact_db, start):
 
 @pytest.mark.parametrize('epsilon', EPSILONS)
 @pytest.mark.parametrize('kernel', KERNELS)
-def test_guarantee_on_every_cell_two_objectives(kernel, epsilon):
+def test_guarantee_on_every_cell_two_objectives(kernel, epsilon, thin_always):
     for name, free, costs, goals in instances(11, 18):
         exact = build_database(free, costs, goals, kernel=kernel)
         db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
@@ -189,7 +200,7 @@ def test_guarantee_on_every_cell_two_objectives(kernel, epsilon):
 
 @pytest.mark.parametrize('epsilon', EPSILONS)
 @pytest.mark.parametrize('kernel', KERNELS)
-def test_guarantee_on_every_cell_three_objectives(kernel, epsilon):
+def test_guarantee_on_every_cell_three_objectives(kernel, epsilon, thin_always):
     for name, free, costs, goals in instances(23, 9 if LONG else 4, layers=2):
         exact = build_database(free, costs, goals, kernel=kernel)
         db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
@@ -203,7 +214,7 @@ def test_guarantee_on_every_cell_three_objectives(kernel, epsilon):
 
 @needs_numba
 @pytest.mark.parametrize('layers', [1, 2, 3])
-def test_numba_and_numpy_build_identical_databases(layers):
+def test_numba_and_numpy_build_identical_databases(layers, thin_always):
     count = (12 if layers < 3 else 4) if LONG else (6 if layers == 1 else 3 if layers == 2 else 2)
     for _, free, costs, goals in instances(31 + layers, count, layers):
         for epsilon in EPSILONS:
@@ -215,7 +226,7 @@ def test_numba_and_numpy_build_identical_databases(layers):
             assert [r.tolist() for r in a.routes(start)] == [r.tolist() for r in b.routes(start)]
 
 
-def test_guarantee_on_a_larger_inflation_map():
+def test_guarantee_on_a_larger_inflation_map(thin_always):
     rng = np.random.default_rng(5)
     free, cost = inflation_map(rng, 70, 90, racks=9, clutter=20)
     goals = random_free_cells(rng, free, 1)
@@ -228,7 +239,7 @@ def test_guarantee_on_a_larger_inflation_map():
 
 
 @pytest.mark.parametrize('kernel', KERNELS)
-def test_guarantee_on_a_nav2_like_warehouse(kernel):
+def test_guarantee_on_a_nav2_like_warehouse(kernel, thin_always):
     from cellmap_planner.io.robot_maps import warehouse_map
     world = warehouse_map((150, 170), seed=3)
     exact = build_database(world.free, world.cost, [world.goal], kernel=kernel)
@@ -253,6 +264,36 @@ def test_zero_epsilon_is_the_exact_database_bit_for_bit():
                     database_fingerprint(free, costs, goals)
                 assert db.columns.dtype == exact.columns.dtype
                 assert np.array_equal(db.columns, exact.columns)
+
+
+@pytest.mark.parametrize('kernel', KERNELS)
+def test_below_min_epsilon_the_database_is_the_exact_one(kernel, tmp_path):
+    for _, free, costs, goals in instances(17, 6):
+        exact = build_database(free, costs, goals, kernel=kernel)
+        epsilon = approx.MIN_EPSILON[2] / 2
+        db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
+        assert db.epsilon == epsilon and not db.exact and db.moves is None
+        assert np.array_equal(db.offsets, exact.offsets)
+        assert np.array_equal(db.columns, exact.columns)
+        assert db.num_labels == exact.num_labels and db.num_support == 0
+        assert db.fingerprint == database_fingerprint(free, costs, goals, epsilon=epsilon)
+        assert_guarantee(db, exact, epsilon)
+        rng = np.random.default_rng(len(goals))
+        for start in random_free_cells(rng, free, 3):
+            assert_queries(db, exact, start)
+            assert db.front(start).tolist() == exact.front(start).tolist()
+            with pytest.raises(CountsUnavailable):
+                db.path_counts(start)
+        db.save(tmp_path / 'db.npz')
+        back = ParetoDatabase.load(tmp_path / 'db.npz', fingerprint=db.fingerprint)
+        assert back.same_labels(db) and db.same_labels(back) and back.moves is None
+    # Three objectives: below their own least epsilon.
+    for _, free, costs, goals in instances(19, 2, layers=2):
+        epsilon = approx.MIN_EPSILON[3] / 2
+        assert approx.thins(2, epsilon) and not approx.thins(3, epsilon)
+        db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
+        assert db.moves is None and db.same_labels(db)
+        assert np.array_equal(db.columns, build_database(free, costs, goals).columns)
 
 
 def test_path_counts_are_refused_and_query_has_none():
@@ -417,7 +458,7 @@ def brute_least_cover(front, epsilon):
     return 0
 
 
-def test_least_labels_is_the_least_cover_and_bounds_every_build():
+def test_least_labels_is_the_least_cover_and_bounds_every_build(thin_always):
     from suite.approx import least_labels
     checked = 0
     for _, free, costs, goals in instances(41, 9):
