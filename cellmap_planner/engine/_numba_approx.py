@@ -1,24 +1,22 @@
 """
-Compiled (numba) kernels of the approximate build and of its route walk.
+Compiled (numba) kernels of the approximate builds and of their route walk.
 
 Imported only when numba imports (:mod:`cellmap_planner.engine.approx`
-falls back to numpy otherwise).  They compute exactly what the numpy build
-of :mod:`.approx` computes; the tests require identical databases.
+falls back to numpy otherwise).  They compute exactly what the numpy builds
+of :mod:`.approx` compute; the tests require identical databases.
 
-Pending candidates are *entries* of the slot of their f1: every pending f1
-is in ``(F, F + max step]`` for the layer ``F`` being settled, so ``R = max
-step / g + 1`` slots (``g`` the gcd of the step lengths) hold them all,
-slot ``(f1 // g) % R``.  With two objectives the candidates of one cell and
-layer are merged on arrival into the least one by ``(apex f2, r2, r1,
-move)``, what the numpy build takes from the whole group: one entry per
-cell and slot, kept in the table ``tv[cell, slot]`` itself, so that a label
-pulls by reading its cell's row.  With three or more objectives a cell may
-have several entries per slot: they are kept in per-slot arrays, linked
-from ``tbl[cell, slot]``.
+Two objectives (:func:`stream_run`): the exact layers of the label-setting
+sweep stream by, and a label that arrives uncovered gets a cover made from a
+neighbour's element.  Three or more (:func:`multi_run`): apex /
+representative labels; pending candidates are *entries* of the slot of
+their f1: every pending f1 is in ``(F, F + max step]`` for the layer ``F``
+being settled, so ``R = max step / g + 1`` slots (``g`` the gcd of the step
+lengths) hold them all, slot ``(f1 // g) % R``; a cell may have several
+entries per slot, linked from ``tbl[cell, slot]``.
 
-Kernels run in slices like the exact ones: they return GROW (a pool or the
-element arrays may be too small for the next layer, nothing done) or PAUSE
-(every ``pause`` elements, so that the driver can poll ``watch``).
+Kernels run in slices like the exact ones: they return when a buffer may be
+too small for the next layer (nothing done) or to let the driver poll its
+``watch`` (PAUSE).
 """
 
 import numba
@@ -34,37 +32,6 @@ N_EL, NEED_E, NEED_EL = range(3)
 def _le(r, a, num, den):
     """Return ``r <= (1 + num / den) a``."""
     return r * den <= a * (den + num)
-
-
-# Fields of a two-objective entry in the table: apex f2 (EMPTY: none), r1, r2, parent.
-T_A2, T_R1, T_R2, T_PAR = range(4)
-
-
-@numba.njit(cache=True, nogil=True, inline='always')
-def _push2(p, k, nf1, na2, nr1, nr2, y, mvd, empty, tv, tmv, s_f1, s_n, s_cells):
-    """Merge a candidate into the entry of cell ``p`` in slot ``k`` (f1 ``nf1``), or add it."""
-    if s_f1[k] < 0:
-        s_f1[k] = nf1
-        s_n[k] = 0
-    o2 = tv[p, k, T_A2]
-    if o2 == empty:
-        tv[p, k, T_A2] = na2
-        tv[p, k, T_R1] = nr1
-        tv[p, k, T_R2] = nr2
-        tv[p, k, T_PAR] = y
-        tmv[p, k] = mvd
-        i = s_n[k]
-        s_n[k] = i + 1
-        s_cells[k, i] = p
-        return
-    if na2 < o2 or (na2 == o2 and (
-            nr2 < tv[p, k, T_R2] or (nr2 == tv[p, k, T_R2] and (
-                nr1 < tv[p, k, T_R1] or (nr1 == tv[p, k, T_R1] and mvd < tmv[p, k]))))):
-        tv[p, k, T_A2] = na2
-        tv[p, k, T_R1] = nr1
-        tv[p, k, T_R2] = nr2
-        tv[p, k, T_PAR] = y
-        tmv[p, k] = mvd
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
@@ -88,147 +55,6 @@ def _next_layer(s_f1, s_n):
         if j != k and s_f1[j] >= 0 and s_n[j] > most:
             most = s_n[j]
     return k, f1, s_n[k], most
-
-
-@numba.njit(cache=True, nogil=True)
-def bi_seed(goals, cost, offset, step, opp, g, g2min, empty, tv, tmv, s_f1, s_n, s_cells):
-    """Push the moves out of the goal cells (elements ``0 .. G - 1``, in order)."""
-    nslot = s_f1.shape[0]
-    for i in range(goals.shape[0]):
-        c = goals[i]
-        for d in range(8):
-            p = c + offset[d]
-            na2 = cost[c] + cost[p]
-            if na2 < g2min[p]:
-                _push2(p, (step[d] // g) % nslot, step[d], na2, step[d], na2, i, opp[d], empty,
-                       tv, tmv, s_f1, s_n, s_cells)
-
-
-@numba.njit(cache=True, nogil=True)
-def bi_run(st, num, den, g2min, cost, offset, step, opp, g, empty, tv, tmv, s_f1, s_n, s_cells,
-           el_cell, el_vec, el_par, el_mv, el_head, el_older, emin2, pause):
-    """
-    Settle two-objective layers until done, a buffer is full or ``pause`` elements are added.
-
-    Pending candidates live in one slot per pending f1 (``(f1 // g) % R``, ``g`` the
-    gcd of the step lengths): the entry of a cell is ``tv[cell, slot]`` (fields
-    ``T_*``, apex f2 ``empty`` when there is none) and ``tmv[cell, slot]`` its move;
-    ``s_cells[slot, :s_n[slot]]`` lists the cells that got one (a cell whose entry
-    was pulled and pushed again is listed twice; the second finds it taken).
-    ``emin2[c]``: the least f2 of the elements of ``c`` (only below it is an element
-    weakly below a representative possible).
-    """
-    nslot = s_f1.shape[0]
-    n_el = st[N_EL]
-    stop = n_el + pause
-    cap = s_cells.shape[1]
-    elcap = el_cell.shape[0]
-    code = DONE
-    lab_c = np.empty(16, dtype=np.int64)
-    lab_el = np.empty(16, dtype=np.int64)
-    lab_a2 = np.empty(16, dtype=np.int64)
-    po = np.empty(nslot, dtype=np.int64)
-    ks = np.empty(8, dtype=np.int64)
-    while True:
-        k, f1, m, most = _next_layer(s_f1, s_n)
-        if k < 0:
-            break
-        # Worst case of the layer: 8 pushes per label into one slot, one element per label.
-        if most + 8 * m > cap or n_el + m > elcap:
-            st[NEED_E] = most + 8 * m
-            st[NEED_EL] = n_el + m
-            code = GROW
-            break
-        if lab_c.shape[0] < m:
-            lab_c = np.empty(2 * m, dtype=np.int64)
-            lab_el = np.empty(2 * m, dtype=np.int64)
-            lab_a2 = np.empty(2 * m, dtype=np.int64)
-        # The other pending slots, by increasing f1: the order of the pulls.
-        npo = 0
-        for j in range(nslot):
-            if j != k and s_f1[j] >= 0:
-                x = npo
-                while x > 0 and s_f1[po[x - 1]] > s_f1[j]:
-                    po[x] = po[x - 1]
-                    x -= 1
-                po[x] = j
-                npo += 1
-        nl = 0
-        for i in range(m):
-            c = s_cells[k, i]
-            a2 = tv[c, k, T_A2]
-            if a2 == empty:
-                continue
-            tv[c, k, T_A2] = empty
-            if a2 >= g2min[c]:
-                continue
-            r1, r2, par, mv = tv[c, k, T_R1], tv[c, k, T_R2], tv[c, k, T_PAR], tmv[c, k]
-            # Pull the entries pending at c, by increasing f1.
-            for x in range(npo):
-                kk = po[x]
-                y2 = tv[c, kk, T_A2]
-                if y2 == empty:
-                    continue
-                gone = a2 <= y2
-                if not gone:
-                    o1, o2 = tv[c, kk, T_R1], tv[c, kk, T_R2]
-                    mine = _le(r1, f1, num, den) and _le(r2, y2, num, den)
-                    theirs = _le(o1, f1, num, den) and _le(o2, y2, num, den)
-                    if mine or theirs:
-                        gone = True
-                        a2 = y2
-                        if theirs and (o2 < r2 or (o2 == r2 and o1 < r1) or not mine):
-                            r1, r2, par, mv = o1, o2, tv[c, kk, T_PAR], tmv[c, kk]
-                if gone:
-                    tv[c, kk, T_A2] = empty
-            g2min[c] = a2
-            # Reuse the best element of c weakly below the representative.
-            best = -1
-            if r2 >= emin2[c]:
-                y = el_head[c]
-                while y >= 0:
-                    v1, v2 = el_vec[0, y], el_vec[1, y]
-                    if v1 <= r1 and v2 <= r2 and (best < 0 or v2 < el_vec[1, best] or (
-                            v2 == el_vec[1, best] and v1 < el_vec[0, best])):
-                        best = y
-                    y = el_older[y]
-            if best < 0:
-                best = n_el
-                el_cell[best] = c
-                el_vec[0, best] = r1
-                el_vec[1, best] = r2
-                el_par[best] = par
-                el_mv[best] = mv
-                el_older[best] = el_head[c]
-                el_head[c] = best
-                n_el += 1
-                if r2 < emin2[c]:
-                    emin2[c] = r2
-            lab_c[nl] = c
-            lab_el[nl] = best
-            lab_a2[nl] = a2
-            nl += 1
-        s_n[k] = 0
-        s_f1[k] = -1
-        # Expand every label of the layer (pruned against the updated g2min).
-        for d in range(8):
-            ks[d] = ((f1 + step[d]) // g) % nslot
-        for j in range(nl):
-            c = lab_c[j]
-            a2 = lab_a2[j]
-            y = lab_el[j]
-            v1, v2 = el_vec[0, y], el_vec[1, y]
-            for d in range(8):
-                p = c + offset[d]
-                na2 = a2 + cost[p]
-                if na2 < g2min[p]:
-                    _push2(p, ks[d], f1 + step[d], na2, v1 + step[d], v2 + cost[p], y, opp[d],
-                           empty, tv, tmv, s_f1, s_n, s_cells)
-        if n_el >= stop:
-            code = PAUSE
-            break
-    st[N_EL] = n_el
-    return code
 
 
 # Fields of the integer part of a multi-objective entry: cell (-1: dead), parent element,
@@ -478,7 +304,7 @@ def multi_run(st, num, den, cost, offset, step, opp, g, receives, tbl, s_f1, s_n
               ef_size, ef_cap, ef_used, scratch, el_cell, el_vec, el_par, el_mv, el_head,
               el_older, pause):
     """
-    Settle layers of three or more objectives (see :func:`bi_run`).
+    Settle layers of three or more objectives until done, a pool is full or ``pause`` elements.
 
     Entries of a slot are ``ent_a`` (apex costs), ``ent_r`` (representative) and
     ``ent_i`` (fields ``M_*``); ``tbl[cell, slot]`` is the first entry of a cell

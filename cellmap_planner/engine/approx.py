@@ -1,87 +1,127 @@
 """
-epsilon-approximate Pareto databases: apex/representative labels with a proven bound.
+epsilon-approximate Pareto databases, with a proven bound.
 
-For ``epsilon > 0`` the build stores, for every free cell ``n``, a set ``U(n)``
+For ``epsilon > 0`` a build stores, for every free cell ``n``, a set ``U(n)``
 of vectors of real paths from ``n`` to the goal set such that
 
     (G) for every exact Pareto-optimal vector ``v`` of ``n`` some ``u`` in
         ``U(n)`` has ``u[i] <= (1 + epsilon) v[i]`` for every objective ``i``;
 
-``U(n)`` is an antichain (mutually non-dominated), and every ``u`` is the
-vector of a simple path that the database can walk back exactly (a route).
+``U(n)`` is an antichain (mutually non-dominated), no larger than the exact
+front of ``n``, and every ``u`` is the vector of a simple path that the
+database can walk back exactly (a route).  ``e = num / den <= epsilon`` is a
+rational (``den`` a power of two), so that every test ``r <= (1 + e) a`` is
+exact integer arithmetic: ``r * den <= a * (den + num)``.
 
-Labels
-------
+An *element* is ``(cell, vector, parent element, move)``: a real path, its
+first move and the element of the rest of it; a goal cell's element is its
+trivial path.  The database stores the *visible* elements (per cell the
+non-dominated ones: ``U(n)``) and, as *support*, every element on the route
+of a visible one; a stored element keeps its move, and the next element of
+its route is the stored vector ``u - (step, cost(n))`` of the next cell
+(the vectors of a cell are distinct).
+
+Below :data:`MIN_EPSILON` (by number of objectives) the approximate build
+costs more than the exact one it would replace, and :func:`thins` says so:
+the database is then the exact one, where every vector covers itself.
+
+Two objectives: the stream build
+--------------------------------
+The exact label-setting sweep runs as in the exact build (layers of
+increasing ``f1``; the exact label of cell ``n`` in layer ``F`` is the least
+``f2`` over the moves from the labels of layers ``F - step``), but its labels
+are not stored: they stream by, and each is checked when it arrives.  Let
+``y(n)`` be the newest element of ``n``.  A label ``v = (F, v2)`` of ``n``
+
+- is *covered* when ``y(n)[1] <= (1 + e) v2``;
+- else ``n`` gets a new element ``u = y + (step(n -> m), cost(n))``: over the
+  eight neighbours ``m``, the element ``y`` of ``m`` made in an earlier layer
+  with ``y[0] + step <= (1 + e) F`` whose ``u`` is the least by ``(u2, u1,
+  move)``.  Among the elements of ``m`` it suffices to search its staircase
+  (below): the newest that passes the test has the least ``f2``.
+
+Proof of (G).  (1) Every element of ``n`` made for a label of layer ``F``
+has ``u[0] <= (1 + e) F`` (the test), and is made only when no element of
+``n`` covers the label, in particular ``u[1] <= (1 + e) v2 < y(n)[1]``
+(shown in (2)): the elements of a cell have strictly decreasing ``f2`` in
+the order they are made, and the newest has the least.  (2) Claim: when the
+exact label ``v`` of ``n`` has arrived (layer ``F = v1``), some element ``u``
+of ``n`` has ``u <= (1 + e) v``.  By induction on ``v1``; a goal's label is
+its element.  Otherwise ``v = v' + (s, cost(n))`` for the exact label ``v'``
+of a neighbour ``m`` in layer ``v1 - s`` that the sweep extended (Bellman;
+the sweep is exact).  If ``y(n)`` covers ``v``: its ``f1`` is at most
+``(1 + e)`` times the layer it was made for, an earlier one, so ``y(n) <=
+(1 + e) v``.  Otherwise, by induction an element ``y'`` of ``m`` made by
+layer ``v1 - s`` has ``y' <= (1 + e) v'``; it passes the test (``y'[0] + s
+<= (1 + e) (v1 - s) + s <= (1 + e) v1``), and the chosen ``u`` has ``u2 <=
+y'[1] + cost(n) <= (1 + e) v'2 + cost(n) <= (1 + e) v2``, ``u1 <= (1 + e)
+v1``.  (3) A visible element dominates every element of its cell it
+replaced, so ``U(n)`` covers the exact front.  No error compounds: the
+induction compares each exact vector with the element chosen for it, and
+the element of the next cell is within ``(1 + e)`` of the next exact vector
+itself, never of another approximation.
+
+Routes are simple: a route that came back to ``n`` would end in an element
+``z`` of ``n`` made before the first one ``u`` (parents are made in earlier
+layers), and ``u >= z`` componentwise (costs are not negative, steps
+positive), while ``u[1] < z[1]`` by (1).  No cell holds more elements than
+exact labels: each is made for a different one.  The *staircase* of a cell:
+its visible elements in the order they were made (``f1`` increasing, ``f2``
+decreasing); each element links to the one before it in the staircase when
+it was made, and a new element drops from it those with ``f1`` at least its
+own.
+
+Three or more objectives: the apex build
+----------------------------------------
 A label at cell ``n`` is a pair (apex ``a``, representative ``r``): ``a`` is a
 component-wise lower bound of the vectors of the paths the label stands for,
-``r`` the vector of one real path from ``n`` (an *element*, below) with ``r <=
-(1 + e) a`` componentwise (A*pex, Zhang et al., ICAPS 2022; ``r`` need not be
-one of the paths ``a`` stands for, nor above ``a``).
-``e = num / den <= epsilon`` is a rational (``den`` a power of two), so that
-every test ``r <= (1 + e) a`` is exact integer arithmetic: ``r * den <= a *
-(den + num)``.  Extending a label by the move ``n -> m`` backwards (``d =
-(step, cost(p))`` for the predecessor ``p``, all components >= 0) gives ``(a
-+ d, r + d)``, and ``r + d <= (1 + e) a + d <= (1 + e) (a + d)``.  Merging two
-labels of one cell gives the apex ``min(a1, a2)`` with whichever of ``r1``,
-``r2`` is within ``(1 + e)`` of it (none: no merge).
+``r`` the vector of one real path from ``n`` (an element) with ``r <= (1 +
+e) a`` componentwise (A*pex, Zhang et al., ICAPS 2022; ``r`` need not be one
+of the paths ``a`` stands for, nor above ``a``).  Extending a label by the
+move ``n -> m`` backwards (``d = (step, cost(p))`` for the predecessor
+``p``, all components >= 0) gives ``(a + d, r + d)``, and ``r + d <= (1 +
+e) a + d <= (1 + e) (a + d)``.  Merging two labels of one cell gives the
+apex ``min(a1, a2)`` with whichever of ``r1``, ``r2`` is within ``(1 + e)``
+of it (none: no merge).
 
-Order
------
-Labels are settled (expanded) in layers of increasing apex ``f1``, as in the
-exact label-setting build; a candidate (a pushed extension) is dropped when
-its apex is weakly dominated by the apex of a label settled at its cell.
-Before a label of layer ``F`` at cell ``n`` is expanded it *pulls* the
-candidates still pending at ``n`` (apex ``f1`` in ``(F, F + max step]``):
-a pulled candidate whose apex it weakly dominates is deleted, one it can
-merge with is merged into it (its apex ``f1`` stays ``F``), the others stay.
-Candidates of one cell and layer are merged into the least one by ``(apex
-f2, r2, r1, move)`` (two objectives).
+Labels are settled (expanded) in layers of increasing apex ``f1``; a
+candidate (a pushed extension) is dropped when its apex is weakly dominated
+by the apex of a label settled at its cell.  Before a label of layer ``F``
+at cell ``n`` is expanded it *pulls* the candidates still pending at ``n``
+(apex ``f1`` in ``(F, F + max step]``): a pulled candidate whose apex it
+weakly dominates is deleted, one it can merge with is merged into it (its
+apex ``f1`` stays ``F``), the others stay.
 
-Proof of (G)
-------------
-Invariant (I): for every cell ``n`` and every exact Pareto vector ``v`` of
-``n``, some label settled at ``n`` has its apex ``a <= v``.  By induction on
-``v[0]``.  A goal cell settles ``(v, v)``.  Otherwise (Bellman) ``v = d +
-v'`` for an exact Pareto vector ``v'`` of the next cell ``m`` of an optimal
-path, ``v'[0] < v[0]``: by induction a label with apex ``a' <= v'`` was
-settled at ``m``, and when it was expanded it pushed the candidate ``a' + d
-<= v`` to ``n``.  From then on some candidate pending at ``n`` or some label
-settled at ``n`` has an apex ``<= v``: a merge only lowers an apex; a
-candidate is dropped or deleted only for an apex ``<= `` its own that is
-settled (or being settled) at ``n``; and every pending candidate is
-eventually taken.  A label's apex never changes once it is expanded, and it
-is expanded with apex ``f1 = F`` while every candidate it pushes or still
-pulls has ``f1 > F``: layers stay in order and the dominance test against
-the labels settled so far stays exact.  Every representative stays within
-``(1 + e)`` of its apex (seeds ``r = a``; extension and merge shown above;
-the element reuse below only replaces ``r`` by an element ``y <= r``).  So
-the label of (I) has ``r <= (1 + e) a <= (1 + e) v``, and the stored set
-(the non-dominated elements of ``n``, each weakly below some representative)
-holds a ``u <= r``: (G).  The error does not compound, because the invariant
-is about apexes, which are exact lower bounds, never about representatives;
-a candidate is never dropped because a *representative* covers it.
+Proof of (G).  Invariant (I): for every cell ``n`` and every exact Pareto
+vector ``v`` of ``n``, some label settled at ``n`` has its apex ``a <= v``.
+By induction on ``v[0]``.  A goal cell settles ``(v, v)``.  Otherwise
+(Bellman) ``v = d + v'`` for an exact Pareto vector ``v'`` of the next cell
+``m`` of an optimal path, ``v'[0] < v[0]``: by induction a label with apex
+``a' <= v'`` was settled at ``m``, and when it was expanded it pushed the
+candidate ``a' + d <= v`` to ``n``.  From then on some candidate pending at
+``n`` or some label settled at ``n`` has an apex ``<= v``: a merge only
+lowers an apex; a candidate is dropped or deleted only for an apex ``<=``
+its own that is settled (or being settled) at ``n``; and every pending
+candidate is eventually taken.  A label's apex never changes once it is
+expanded, and it is expanded with apex ``f1 = F`` while every candidate it
+pushes or still pulls has ``f1 > F``: layers stay in order and the
+dominance test against the labels settled so far stays exact.  Every
+representative stays within ``(1 + e)`` of its apex (seeds ``r = a``;
+extension and merge shown above; the element reuse below only replaces
+``r`` by an element ``y <= r``).  So the label of (I) has ``r <= (1 + e) a
+<= (1 + e) v``, and the stored set holds a ``u <= r``: (G).  The error does
+not compound, because the invariant is about apexes, which are exact lower
+bounds, never about representatives.
 
-Elements and routes
--------------------
-An element is ``(cell, vector, parent element, move)``: a real path, its
-first move and the element of the rest of it.  A label that settles with a
-representative ``r`` reuses the element ``y`` of its cell with ``y <= r``
-that has the smallest ``(f2, ..., f1)`` (a better real path, so still within
-the bound); only when there is none does ``r`` become a new element.  So the
-elements of a cell are distinct, none is weakly dominated by an older one,
-and the path of an element is simple: a path that came back to ``n`` would
-end in an older element ``y`` of ``n`` with ``y <= r`` (costs are not
-negative and steps positive), which reuse excludes.  The database stores the
-*visible* elements (per cell the non-dominated ones: ``U(n)``) and, as
-*support*, every element on the path of a visible one; a stored element
-keeps its move, and the next element of its route is the stored vector
-``u - (step, cost(n))`` of the next cell (vectors of a cell are distinct).
-
-What is not proven: that no cell stores more visible vectors than the exact
-database has labels.  A merge can produce an apex below no exact vector (in
-the notch between two consecutive exact vectors); its label covers none, yet
-its element can be non-dominated.  The tests check the bound against the
-exact build on every map they use.
+A label that settles with a representative ``r`` reuses the element ``y``
+of its cell with ``y <= r`` that has the smallest ``(f2, ..., f1)`` (a
+better real path, so still within the bound); only when there is none does
+``r`` become a new element.  So the elements of a cell are distinct, none is
+weakly dominated by an older one, and the path of an element is simple: a
+path that came back to ``n`` would end in an older element ``y`` of ``n``
+with ``y <= r``, which reuse excludes.  What is not proven here: that no cell
+stores more visible vectors than the exact database has labels (a merge can
+produce an apex below no exact vector); the tests check it on every map.
 """
 
 import heapq
@@ -403,8 +443,8 @@ def _within(r, a, num, den):
 def _stream_numpy(graph, watch, num, den):
     """Build two objectives with numpy (the stream build of :func:`_numba_stream`)."""
     top = np.iinfo(np.int64).max
-    info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, _stream_dtype(graph, num,
-                                                                                  den)[1])
+    none = _stream_dtype(graph, num, den)[1]
+    info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, none)
     g2, cost, ev2 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2]
     ev1 = np.zeros(graph.size, dtype=np.int64)
     made = np.full(graph.size, top, dtype=np.int64)
