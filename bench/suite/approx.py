@@ -114,7 +114,9 @@ def approx_child(kind, n, seed, epsilon, front_path=None, cover_epsilons=()):
     query = time.perf_counter() - t0
     if front_path is not None:
         np.save(front_path, q.front)
-    out = {'name': name, 'free': int(free.sum()), 'labels': db.num_labels,
+    kind = 'exact' if db.exact else (
+        'exact labels' if db.moves is None else 'stream' if db.num_objectives == 2 else 'apex')
+    out = {'name': name, 'kind': kind, 'free': int(free.sum()), 'labels': db.num_labels,
            'support': db.num_support, 'nbytes': db.nbytes, 'build': m.wall, 'cpu': m.cpu,
            'peak_kb': m.peak_kb, 'query': query, 'front': len(q.front), 'start': list(start)}
     if epsilon == 0 and db.num_objectives == 2:
@@ -167,7 +169,7 @@ def section_approx(cfg, ctx):
             label = f'{kind} {n} x {n}' if kind == 'warehouse' else kind
             if 'error' in r:
                 failed.append(f'{label} epsilon {eps:g}: {r["error"]}')
-                rows.append((label, f'{eps:g}') + ('-',) * 11)
+                rows.append((label, f'{eps:g}') + ('-',) * 12)
                 ctx.log(f'[approx] {label} epsilon {eps:g}: failed ({r["error"][:80]})')
                 continue
             front = np.load(path)
@@ -183,7 +185,7 @@ def section_approx(cfg, ctx):
             least = (exact or {}).get('least', {}).get(repr(eps)) if eps else None
             ratio_least = least / exact['labels'] if least is not None else None
             ratio_t = r['build'] / exact['build'] if exact and eps else None
-            rows.append((r['name'], f'{eps:g}', str(r['labels']), str(r['support']),
+            rows.append((r['name'], f'{eps:g}', r['kind'], str(r['labels']), str(r['support']),
                          fmt_ratio(ratio_l), fmt_ratio(ratio_least), fmt_sec(r['build']),
                          fmt_sec(r['cpu']),
                          fmt_ratio(ratio_t), f'{r["peak_kb"] / 1024:.0f}',
@@ -194,7 +196,7 @@ def section_approx(cfg, ctx):
             summary.append((f'approx: {label}, epsilon {eps:g}: labels, build, peak RSS, query',
                             f'{r["labels"]} labels, {r["build"]:.2f} s, '
                             f'+{r["peak_kb"] / 1024:.0f} MB, {r["query"] * 1e3:.3g} ms'))
-    table = Table(('instance', 'epsilon', 'labels', 'support', 'labels / exact',
+    table = Table(('instance', 'epsilon', 'build', 'labels', 'support', 'labels / exact',
                    'least possible / exact', 'build [s]',
                    'build CPU [s]', 'build / exact', 'peak RSS +MB', 'database MB',
                    'query [ms]', 'front size'), tuple(rows),
@@ -217,7 +219,10 @@ def section_approx(cfg, ctx):
         + '.  Each row is a fresh process; the peak is the resident size reached during the '
         'build (`VmHWM` reset just before) minus the size before it.  "labels" are the '
         'visible vectors (what `labels(cell)` and the fronts answer), "support" the extra '
-        'stored vectors on their routes.  "least possible / exact" (two objectives) is '
+        'stored vectors on their routes.  "build": the stream build (two objectives), the '
+        'apex build (three), or the exact labels where epsilon is below '
+        f'`approx.MIN_EPSILON` ({_min_epsilons()}), where an approximate build would cost more '
+        'than the exact one.  "least possible / exact" (two objectives) is '
         'the fewest labels any database meeting the guarantee can hold, over the exact '
         'labels: per cell the least cover of the exact front (`least_labels`, a lower bound '
         'for every algorithm).  Every approximate front from the start was checked '
@@ -227,6 +232,11 @@ def section_approx(cfg, ctx):
     return Section('approx', 'Approximate databases (epsilon)', text, (table,),
                    tuple(figures), check.checks, len(check.problems), tuple(check.problems),
                    tuple(summary))
+
+
+def _min_epsilons():
+    return ', '.join(f'{e:g} with {"two" if k == 2 else "three or more"} objectives'
+                     for k, e in sorted(approx.MIN_EPSILON.items()))
 
 
 def _front_figure(ctx, fronts, kind, n, epsilons):
