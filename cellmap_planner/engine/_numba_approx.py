@@ -826,10 +826,35 @@ C_COST, C_G2, C_STAMP, C_EV2 = range(4)
 E_V1, E_MADE = range(2)
 
 
+# Bits of a pass of the radix sort of a layer's cells.
+RADIX = 11
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _radix_sort(cells, n, spare, count, passes):
+    """Sort ``cells[:n]`` (non-negative) in ``passes`` passes of ``RADIX`` bits."""
+    if n < 64 or passes == 0:
+        return
+    mask = (1 << RADIX) - 1
+    for k in range(passes):
+        shift = RADIX * k
+        count[:] = 0
+        for i in range(n):
+            count[((cells[i] >> shift) & mask) + 1] += 1
+        for b in range(mask + 1):
+            count[b + 1] += count[b]
+        for i in range(n):
+            b = (cells[i] >> shift) & mask
+            spare[count[b]] = cells[i]
+            count[b] += 1
+        for i in range(n):
+            cells[i] = spare[i]
+
+
 @numba.njit(cache=True, nogil=True)
 def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm, layer_f1,
-               layer_end, r_cell, r_f2, touched, el_cell, el_vec, el_par, el_mv, el_older,
-               el_vprev, el_vis, el_stop, lab_stop):
+               layer_end, r_cell, r_f2, touched, spare, el_cell, el_vec, el_par, el_mv,
+               el_older, el_vprev, el_vis, el_stop, lab_stop, passes):
     """
     Sweep the exact two-objective layers; give every exact label that arrives uncovered a cover.
 
@@ -845,6 +870,10 @@ def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm
     The elements of a cell have strictly decreasing f2 in the order they are
     made; ``el_vprev`` links each to the previous one not dominated when it was
     made (the visible ones form a staircase), ``el_older`` to the previous one.
+    With ``passes > 0`` each layer's cells are sorted (radix passes of
+    ``RADIX`` bits; ``spare``: room for them), so that the sweeps of the
+    layers after it walk the cell rows in memory order (maps whose rows do
+    not fit the caches).
     Returns GROW (``el_*`` too small for the next layer), GROW_RING,
     GROW_LAYERS (``st[SB_NEED]`` entries), PAUSE (``el_stop`` elements or
     ``lab_stop`` exact labels reached) or DONE.
@@ -853,6 +882,7 @@ def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm
     rmask = r_cell.shape[0] - 1
     elcap = el_cell.shape[0]
     n_el = st[SB_EL]
+    count = np.empty((1 << RADIX) + 1, dtype=np.int64)
     while True:
         nl = st[SB_NL]
         f1 = -1
@@ -914,6 +944,7 @@ def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm
                             touched[nt] = p
                             nt += 1
             st[SB_H0 + q] = h + 1
+        _radix_sort(touched, nt, spare, count, passes)
         # Pass 2: settle the layer's exact labels; cover those that arrive uncovered.
         lim = f1 * (den + num)
         t = tail

@@ -964,6 +964,8 @@ def _stream_setup(graph, vt, none):
 _C_COST, _C_G2, _C_STAMP, _C_EV2 = range(4)
 # Exact labels a compiled stream build sweeps between two returns to Python.
 _PAUSE_LABELS = 1 << 20
+# Cells (padded) from which a compiled stream build sorts the cells of each layer.
+_SORTED_CELLS = 1 << 19
 
 
 def _numba_stream(graph, watch, num, den):
@@ -998,6 +1000,12 @@ def _numba_stream(graph, watch, num, den):
     layer_end = np.zeros(4096, dtype=np.int64)
     layer_end[0] = g
     touched = np.empty(n_free + 1, dtype=it)
+    spare = np.empty_like(touched)
+    # Sorting each layer's cells pays where the per-cell rows pass the caches (measured:
+    # -8 % at 1000 x 1000, -20 % at 2000 x 2000; +15 % at 400 x 400).
+    passes = 0
+    if graph.size >= _SORTED_CELLS:
+        passes = -(-(graph.size - 1).bit_length() // _nk.RADIX)
     st = np.zeros(_nk.SB_H0 + len(qstep), dtype=np.int64)
     st[_nk.SB_EL] = g
     st[_nk.SB_NL] = 1
@@ -1005,11 +1013,11 @@ def _numba_stream(graph, watch, num, den):
     while True:
         n = int(st[_nk.SB_EL])
         code = _nk.stream_run(st, num, den, info, einf, ehead, graph.offset, graph.step, qstep,
-                              qmoves, nqm, layer_f1, layer_end, ring_cell, ring_f2, touched,
+                              qmoves, nqm, layer_f1, layer_end, ring_cell, ring_f2, touched, spare,
                               *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv',
                                                  'el_older', 'el_vprev', 'el_vis')),
                               min(n + _PAUSE, watch.max_labels + 1),
-                              int(st[_nk.SB_LABELS]) + _PAUSE_LABELS)
+                              int(st[_nk.SB_LABELS]) + _PAUSE_LABELS, passes)
         if code == _nk.GROW:
             els.grow(int(st[_nk.SB_NEED]))
         elif code == _nk.GROW_LAYERS:
@@ -1024,7 +1032,7 @@ def _numba_stream(graph, watch, num, den):
             if code == _nk.DONE:
                 break
     n = int(st[_nk.SB_EL])
-    del info, einf, ehead, ring_cell, ring_f2, touched
+    del info, einf, ehead, ring_cell, ring_f2, touched, spare
     vec = els['el_vec']
     dtype = storage_dtype(int(vec[:, :n].max()) if n else 0)
     offsets, columns, visible, moves = _nk.stream_finish(
