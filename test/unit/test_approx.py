@@ -226,6 +226,21 @@ def test_numba_and_numpy_build_identical_databases(layers, thin_always):
             assert [r.tolist() for r in a.routes(start)] == [r.tolist() for r in b.routes(start)]
 
 
+@needs_numba
+def test_sorting_the_layers_changes_nothing(thin_always, monkeypatch):
+    """The compiled stream build sorts each layer's cells on large maps: the same database."""
+    from cellmap_planner.io.robot_maps import warehouse_map
+    world = warehouse_map((120, 140), seed=1)
+    for epsilon in (0.001, 0.02):
+        plain = build_database(world.free, world.cost, [world.goal], kernel='numba',
+                               epsilon=epsilon)
+        with monkeypatch.context() as patch:
+            patch.setattr(approx, '_SORTED_CELLS', 0)
+            sorted_ = build_database(world.free, world.cost, [world.goal], kernel='numba',
+                                     epsilon=epsilon)
+        assert sorted_.same_labels(plain) and plain.moves is not None
+
+
 def test_guarantee_on_a_larger_inflation_map(thin_always):
     rng = np.random.default_rng(5)
     free, cost = inflation_map(rng, 70, 90, racks=9, clutter=20)
