@@ -855,9 +855,9 @@ class _Pool:
         return sum(a.dtype.itemsize * (a.shape[0] if a.ndim == 2 else 1)
                    for a in self.arrays.values())
 
-    def grow(self, need, used, watch):
+    def grow(self, need, used, watch, factor=1.5):
         """
-        Give the pool room for ``need`` items (1.5 times as many, or ``need``).
+        Give the pool room for ``need`` items (``factor`` times as many, or ``need``).
 
         Only the ``used`` items are copied, and only items written take memory
         (the rest of the arrays is never touched); ``watch`` sees the copy,
@@ -865,7 +865,7 @@ class _Pool:
         """
         if need <= self.cap:
             return
-        cap = max(self.cap + self.cap // 2, int(need))
+        cap = max(int(self.cap * factor), int(need))
         copied = int(used) * self.item_bytes
         watch.grow('copy of the elements', copied, copied, 1)
         for name, old in self.arrays.items():
@@ -1019,7 +1019,7 @@ def _numba_stream(graph, watch, num, den):
                               min(n + _PAUSE, watch.max_labels + 1),
                               int(st[_nk.SB_LABELS]) + _PAUSE_LABELS, passes)
         if code == _nk.GROW:
-            els.grow(int(st[_nk.SB_NEED]))
+            els.grow(int(st[_nk.SB_NEED]), int(st[_nk.SB_EL]), watch, 2)
         elif code == _nk.GROW_LAYERS:
             layer_f1, layer_end = (np.concatenate([a, np.zeros_like(a)])
                                    for a in (layer_f1, layer_end))
