@@ -977,13 +977,17 @@ def _numba_stream(graph, watch, num, den):
     einf = np.zeros((graph.size, 2), dtype=vt)
     einf[:, _nk.E_MADE] = np.iinfo(vt).max
     einf[goals, _nk.E_MADE] = -1
-    ehead = np.full(graph.size, -1, dtype=np.int64)
-    ehead[goals] = np.arange(g)
     n_free = int(graph.free.sum())
-    els = _Pool({'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (np.int64, None),
-                 'el_mv': (np.uint8, None), 'el_older': (np.int64, None),
-                 'el_vprev': (np.int64, None), 'el_vis': (np.bool_, None)},
-                max(1024, 2 * n_free))
+    # Element ids: int32 when every element the watch allows has one.
+    most = watch.max_labels + 1
+    if watch.max_bytes is not None:
+        most = min(most, watch.max_bytes // max(1, watch.label_bytes) + 1)
+    et = np.int32 if most + n_free + g < np.iinfo(np.int32).max // 2 else np.int64
+    ehead = np.full(graph.size, -1, dtype=et)
+    ehead[goals] = np.arange(g)
+    els = _Pool({'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (et, None),
+                 'el_mv': (np.uint8, None), 'el_older': (et, None), 'el_vprev': (et, None),
+                 'el_vis': (np.bool_, None)}, max(1024, 2 * n_free))
     els['el_cell'][:g] = goals
     els['el_vec'][0, :g] = 0
     els['el_vec'][1, :g] = graph.cost[0, goals]
