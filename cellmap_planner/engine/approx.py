@@ -444,6 +444,10 @@ def _stream_numpy(graph, watch, num, den):
     """Build two objectives with numpy (the stream build of :func:`_numba_stream`)."""
     top = np.iinfo(np.int64).max
     none = _stream_dtype(graph, num, den)[1]
+    # Per padded cell: the info rows (4), ev1, made, the newest element and a layer's
+    # least f2 (int64).
+    watch.hold('working arrays', 8 * 8 * graph.size)
+    _StreamElements.plan(watch, graph)
     info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, none)
     g2, cost, ev2 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2]
     ev1 = np.zeros(graph.size, dtype=np.int64)
@@ -452,7 +456,7 @@ def _stream_numpy(graph, watch, num, den):
     ehead = np.full(graph.size, -1, dtype=np.int64)
     g = len(goals)
     ehead[goals] = np.arange(g)
-    els = _StreamElements(graph)
+    els = _StreamElements(watch)
     els.add(goals, np.zeros(g, dtype=np.int64), cost[goals], np.full(g, -1),
             np.full(g, GOAL_MOVE), np.full(g, -1), np.full(g, -1))
     offset, step = graph.offset, graph.step
@@ -460,10 +464,15 @@ def _stream_numpy(graph, watch, num, den):
     pending = {}   # f1 -> the step classes whose source layer is f1 - step
     for q in range(len(qstep)):
         pending.setdefault(int(qstep[q]), []).append(q)
+    watch.reached = lambda cells: ehead[cells] >= 0
     watch.check(els.n)
     while pending:
         f1 = min(pending)
         qs = pending.pop(f1)
+        # The layers kept and this one's candidates (cell, f2 and a flag each).
+        kept = sum(c.nbytes + v.nbytes for c, v in layers.values())
+        watch.hold('layers', kept + 17 * 8 * sum(len(layers[f1 - int(qstep[q])][0])
+                                                 for q in qs if f1 - int(qstep[q]) in layers))
         # The least f2 each cell receives from the source layers.
         cand_p, cand_v = [], []
         for q in qs:
@@ -491,6 +500,9 @@ def _stream_numpy(graph, watch, num, den):
         for f in [f for f in layers if f < f1 + 1 - int(qstep.max())]:
             del layers[f]
         watch.check(els.n)
+    watch.reached = None
+    del info, ev1, made, layers
+    ehead = None
     return els.finish(graph)
 
 
@@ -554,21 +566,37 @@ class _StreamElements:
 
     _FIELDS = ('cell', 'v1', 'v2', 'par', 'mv', 'older', 'vprev', 'vis')
 
-    def __init__(self, graph):
+    #: Bytes of one element (seven int64 fields and a flag).
+    ITEM = 7 * 8 + 1
+
+    def __init__(self, watch):
         self.n = 0
+        self.watch = watch
         cap = 1024
         for name in self._FIELDS:
             setattr(self, name, np.empty(cap, dtype=bool if name == 'vis' else np.int64))
+
+    @classmethod
+    def plan(cls, watch, graph):
+        """Declare to ``watch`` what the elements and :meth:`finish` take."""
+        watch.label_bytes = cls.ITEM
+        # The finish keeps the elements but their chains (two fields) and adds per element
+        # its stored flag, its stored index, flat cell and order, their sorted copies, its
+        # sort's work and at most its stored vector (twice), flag and move.
+        watch.plan_end(cls.ITEM - 16 + 1 + 6 * 8 + 4 * 8 + 2, 8 * (graph.height * graph.width))
 
     def add(self, cells, v1, v2, par, mv, older, vprev):
         m = len(cells)
         if self.n + m > len(self.cell):
             cap = max(2 * len(self.cell), self.n + m)
+            copied = self.n * self.ITEM
+            self.watch.grow('copy of the elements', copied, copied, 1)
             for name in self._FIELDS:
                 old = getattr(self, name)
-                new = np.empty(cap, dtype=old.dtype)
+                new = mapped_empty(cap, old.dtype)
                 new[:self.n] = old[:self.n]
                 setattr(self, name, new)
+            self.watch.release('copy of the elements')
         ids = np.arange(self.n, self.n + m)
         for name, values in zip(self._FIELDS, (cells, v1, v2, par, mv, older, vprev, True)):
             getattr(self, name)[ids] = values
@@ -578,6 +606,9 @@ class _StreamElements:
     def finish(self, graph):
         """Return the :class:`ApproxStore`: visible elements and their support, by cell."""
         n = self.n
+        self.older = self.vprev = None
+        self.watch.end()
+        self.watch.check(n)
         stored = _support(self.par[:n], self.vis[:n])
         keep = np.flatnonzero(stored)
         flat = graph.flat_of_padded[self.cell[keep]].astype(np.int64)
@@ -972,17 +1003,30 @@ def _numba_stream(graph, watch, num, den):
     """Build two objectives with the compiled stream kernel; return the :class:`ApproxStore`."""
     vt, none = _stream_dtype(graph, num, den)
     it = index_dtype(graph)
-    info, goals, qstep, qmoves, nqm = _stream_setup(graph, vt, none)
-    g = len(goals)
-    einf = np.zeros((graph.size, 2), dtype=vt)
-    einf[:, _nk.E_MADE] = np.iinfo(vt).max
-    einf[goals, _nk.E_MADE] = -1
+    g = len(graph.goals)
     n_free = int(graph.free.sum())
     # Element ids: int32 when every element the watch allows has one.
     most = watch.max_labels + 1
     if watch.max_bytes is not None:
-        most = min(most, watch.max_bytes // max(1, watch.label_bytes) + 1)
+        most = min(most, watch.max_bytes // (2 * np.dtype(vt).itemsize + 4) + 1)
     et = np.int32 if most + n_free + g < np.iinfo(np.int32).max // 2 else np.int64
+    vi, ii, ei = (np.dtype(t).itemsize for t in (vt, it, et))
+    ring0 = 1 << max(12, (2 * g).bit_length())
+    # Per padded cell: the info and element rows (6 values) and the newest element; the
+    # touched cells twice; the ring of the exact layers, the layer table.
+    watch.hold('working arrays', graph.size * (6 * vi + ei) + 2 * (n_free + 1) * ii)
+    watch.hold('ring', ring0 * (ii + vi))
+    watch.hold('layer table', 4096 * 16)
+    # An element: cell, vector, parent, move, older, previous visible and flag; the
+    # finish adds, per element, its stored flag and at most its stored vector, flag and
+    # move, and per cell its fill counter and mixed flag.
+    item = ii + 2 * vi + 3 * ei + 2
+    watch.label_bytes = item
+    watch.plan_end(item - ei + 1 + 2 * 4 + 2, 9 * (graph.height * graph.width + 1))
+    info, goals, qstep, qmoves, nqm = _stream_setup(graph, vt, none)
+    einf = np.zeros((graph.size, 2), dtype=vt)
+    einf[:, _nk.E_MADE] = np.iinfo(vt).max
+    einf[goals, _nk.E_MADE] = -1
     ehead = np.full(graph.size, -1, dtype=et)
     ehead[goals] = np.arange(g)
     els = _Pool({'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (et, None),
@@ -996,7 +1040,7 @@ def _numba_stream(graph, watch, num, den):
     els['el_older'][:g] = -1
     els['el_vprev'][:g] = -1
     els['el_vis'][:g] = True
-    ring_cell = np.empty(1 << max(12, (2 * g).bit_length()), dtype=it)
+    ring_cell = np.empty(ring0, dtype=it)
     ring_f2 = np.empty(len(ring_cell), dtype=vt)
     ring_cell[:g] = goals
     ring_f2[:g] = graph.cost[0, goals]
@@ -1013,6 +1057,7 @@ def _numba_stream(graph, watch, num, den):
     st = np.zeros(_nk.SB_H0 + len(qstep), dtype=np.int64)
     st[_nk.SB_EL] = g
     st[_nk.SB_NL] = 1
+    watch.reached = lambda cells: ehead[cells] >= 0
     watch.check(g)
     while True:
         n = int(st[_nk.SB_EL])
@@ -1025,20 +1070,30 @@ def _numba_stream(graph, watch, num, den):
         if code == _nk.GROW:
             els.grow(int(st[_nk.SB_NEED]), int(st[_nk.SB_EL]), watch, 2)
         elif code == _nk.GROW_LAYERS:
+            watch.grow('layer table', 2 * len(layer_f1), 2 * len(layer_f1), 16,
+                       copied=16 * len(layer_f1))
             layer_f1, layer_end = (np.concatenate([a, np.zeros_like(a)])
                                    for a in (layer_f1, layer_end))
         elif code == _nk.GROW_RING:
+            need = 1 << (max(int(st[_nk.SB_NEED]), 2 * len(ring_cell)) - 1).bit_length()
+            watch.grow('ring', need, need, ii + vi, copied=len(ring_cell) * (ii + vi + 8))
             ring_cell, ring_f2 = _regrown_ring(
                 (ring_cell, ring_f2), int(st[_nk.SB_OLD]), int(layer_end[st[_nk.SB_NL] - 1]),
-                int(st[_nk.SB_NEED]))
+                need)
         else:
             watch.check(int(st[_nk.SB_EL]))
             if code == _nk.DONE:
                 break
     n = int(st[_nk.SB_EL])
-    del info, einf, ehead, ring_cell, ring_f2, touched, spare
+    watch.reached = None
+    del info, einf, ring_cell, ring_f2, touched, spare
+    ehead = None
     vec = els['el_vec']
     dtype = storage_dtype(int(vec[:, :n].max()) if n else 0)
+    # The finish reads neither the chains of the elements nor the pool's spare room.
+    del els.arrays['el_older'], els.arrays['el_vprev']
+    watch.end(els.item_bytes + 1 + 2 * np.dtype(dtype).itemsize + 2)
+    watch.check(n)
     offsets, columns, visible, moves = _nk.stream_finish(
         n, els['el_cell'], vec, els['el_par'], els['el_mv'], els['el_vis'],
         graph.flat_of_padded, graph.height * graph.width, np.zeros(0, dtype=dtype))
