@@ -22,6 +22,8 @@ too small for the next layer (nothing done) or to let the driver poll its
 import numba
 import numpy as np
 
+from ._numba_kernels import _dominated, _insert, _move_block
+
 DONE, GROW, PAUSE = 0, 1, 3
 # Slots of the state vector: elements, and the sizes a GROW return asks for (entries of a
 # slot, elements).
@@ -84,15 +86,7 @@ def _front_dominated(pool, start, size, vec):
             else:
                 hi = mid
         return lo > start and pool[lo - 1, 1] <= vec[1]
-    for i in range(start, start + size):
-        ok = True
-        for k in range(ncost):
-            if pool[i, k] > vec[k]:
-                ok = False
-                break
-        if ok:
-            return True
-    return False
+    return _dominated(pool, start, size, vec)
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
@@ -115,16 +109,9 @@ def _front_insert(pool, f_start, f_size, f_cap, used, c, vec):
             end += 1
         gone = end - lo
         if gone == 0 and size == f_cap[c]:
-            cap = max(4, 2 * f_cap[c])
-            ns = used[0]
-            used[0] = ns + cap
-            for i in range(size):
-                pool[ns + i, 0] = pool[s0 + i, 0]
-                pool[ns + i, 1] = pool[s0 + i, 1]
+            ns = _move_block(pool, f_start, f_cap, used, c, size)
             lo = ns + (lo - s0)
             end = ns + (end - s0)
-            f_start[c] = ns
-            f_cap[c] = cap
             s0 = ns
         tail = s0 + size
         if gone == 0:
@@ -139,32 +126,7 @@ def _front_insert(pool, f_start, f_size, f_cap, used, c, vec):
         pool[lo, 1] = vec[1]
         f_size[c] = size + 1 - gone
         return
-    w = s0
-    for i in range(s0, s0 + size):
-        gone = True
-        for k in range(ncost):
-            if vec[k] > pool[i, k]:
-                gone = False
-                break
-        if not gone:
-            if w != i:
-                for k in range(ncost):
-                    pool[w, k] = pool[i, k]
-            w += 1
-    size = w - s0
-    if size == f_cap[c]:
-        cap = max(4, 2 * f_cap[c])
-        ns = used[0]
-        used[0] = ns + cap
-        for i in range(size):
-            for k in range(ncost):
-                pool[ns + i, k] = pool[s0 + i, k]
-        f_start[c] = ns
-        f_cap[c] = cap
-        s0 = ns
-    for k in range(ncost):
-        pool[s0 + size, k] = vec[k]
-    f_size[c] = size + 1
+    _insert(pool, f_start, f_size, f_cap, used, c, vec)
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
