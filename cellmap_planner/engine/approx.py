@@ -169,9 +169,14 @@ def validate_epsilon(epsilon, method='label_setting'):
 
 
 #: Least epsilon at which an approximate build pays, by number of objectives (two, and
-#: three or more): below it the build costs more than the exact one it would replace (see
-#: docs/results.md), and the database is the exact one (each vector covers itself).
-MIN_EPSILON = {2: 0.008, 3: 0.03}
+#: three or more): below it the build costs more than the exact one it would replace, and
+#: the database is the exact one (each vector covers itself, so (G) holds trivially).
+#: Measured side by side with the exact build, one thread, one process, CPU medians
+#: (load 4-10): the stream build on the warehouses 400 x 400 and 1000 x 1000 takes 1.13 and
+#: 1.22 x the exact time at 0.005, 0.87 and 0.98-0.99 x at 0.008, 0.74 and 0.92-0.95 x at
+#: 0.01; the apex build on 60 x 60 with two smooth layers 2.2 x at 0.02, 0.97-0.99 x at
+#: 0.03, 0.67 x at 0.04.  The thresholds keep a margin to those crossings.
+MIN_EPSILON = {2: 0.01, 3: 0.04}
 
 
 def thins(num_objectives, epsilon):

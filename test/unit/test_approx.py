@@ -281,6 +281,22 @@ def test_zero_epsilon_is_the_exact_database_bit_for_bit():
                 assert np.array_equal(db.columns, exact.columns)
 
 
+def test_an_approximate_build_runs_from_min_epsilon_on():
+    # The rule: from MIN_EPSILON of its number of objectives on (three and more share one).
+    for nobj in (2, 3, 4, 5):
+        least = approx.MIN_EPSILON[min(nobj, 3)]
+        assert approx.thins(nobj, least) and approx.thins(nobj, 1.0)
+        assert not approx.thins(nobj, least * (1 - 1e-9)) and not approx.thins(nobj, 0.0)
+    assert approx.MIN_EPSILON[2] <= approx.MIN_EPSILON[3]
+    # At MIN_EPSILON itself the build thins: moves and fewer labels than the exact one.
+    free = np.ones((24, 24), dtype=bool)
+    costs = reference.smooth_terrain(np.random.default_rng(3), 24, 24)
+    exact = build_database(free, costs, [(12, 21)])
+    db = build_database(free, costs, [(12, 21)], epsilon=approx.MIN_EPSILON[2])
+    assert db.moves is not None and db.num_labels < exact.num_labels
+    assert_guarantee(db, exact, approx.MIN_EPSILON[2])
+
+
 @pytest.mark.parametrize('kernel', KERNELS)
 def test_below_min_epsilon_the_database_is_the_exact_one(kernel, tmp_path):
     for _, free, costs, goals in instances(17, 6):
