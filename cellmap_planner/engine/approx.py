@@ -271,7 +271,7 @@ class ApproxStore:
     def nbytes(self):
         """Return the memory of the arrays [bytes]."""
         return int(self.offsets.nbytes + self.columns.nbytes + self.visible.nbytes
-                   + self.moves.nbytes)
+                   + (0 if self.moves is None else self.moves.nbytes))
 
 
 def build(graph, watch, epsilon, kernel='numpy'):
