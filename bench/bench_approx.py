@@ -35,7 +35,7 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args(argv)
     print('| instance | epsilon | build | labels | support | labels / exact | build [s] | '
-          'CPU [s] | build / exact | peak RSS +MB | query [ms] | front |')
+          'CPU [s] | CPU / exact | peak RSS +MB | query [ms] | front |')
     print('|' + '---|' * 12)
     for spec in args.instances:
         kind, n = spec.split(':')
@@ -48,7 +48,7 @@ def main(argv=None):
             if eps == 0:
                 exact = r
             lab = f'{r["labels"] / exact["labels"]:.3f}' if exact and eps else '-'
-            tim = f'{r["build"] / exact["build"]:.3f}' if exact and eps else '-'
+            tim = f'{r["cpu"] / exact["cpu"]:.3f}' if exact and eps else '-'
             print(f'| {spec} | {eps:g} | {r["kind"]} | {r["labels"]} | {r["support"]} | {lab} | '
                   f'{r["build"]:.2f} | {r["cpu"]:.2f} | {tim} | {r["peak_kb"] / 1024:.0f} | '
                   f'{r["query"] * 1e3:.3g} | {r["front"]} |', flush=True)

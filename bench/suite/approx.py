@@ -184,7 +184,9 @@ def section_approx(cfg, ctx):
             ratio_l = r['labels'] / exact['labels'] if exact and eps else None
             least = (exact or {}).get('least', {}).get(repr(eps)) if eps else None
             ratio_least = least / exact['labels'] if least is not None else None
-            ratio_t = r['build'] / exact['build'] if exact and eps else None
+            # CPU seconds: one thread, so they match the wall time on a quiet machine and
+            # vary less than it on a loaded one.
+            ratio_t = r['cpu'] / exact['cpu'] if exact and eps else None
             rows.append((r['name'], f'{eps:g}', r['kind'], str(r['labels']), str(r['support']),
                          fmt_ratio(ratio_l), fmt_ratio(ratio_least), fmt_sec(r['build']),
                          fmt_sec(r['cpu']),
@@ -198,7 +200,7 @@ def section_approx(cfg, ctx):
                             f'+{r["peak_kb"] / 1024:.0f} MB, {r["query"] * 1e3:.3g} ms'))
     table = Table(('instance', 'epsilon', 'build', 'labels', 'support', 'labels / exact',
                    'least possible / exact', 'build [s]',
-                   'build CPU [s]', 'build / exact', 'peak RSS +MB', 'database MB',
+                   'build CPU [s]', 'build CPU / exact', 'peak RSS +MB', 'database MB',
                    'query [ms]', 'front size'), tuple(rows),
                   'One thread, numba; the query: front, routes and coverage from the start.')
     figures = []
@@ -216,7 +218,9 @@ def section_approx(cfg, ctx):
         + (f', {cfg.approx_smooth} x {cfg.approx_smooth} all free with two smooth layers and '
            'the demo world with a second smooth layer (three objectives)'
            if cfg.approx_smooth else '')
-        + '.  Each row is a fresh process; the peak is the resident size reached during the '
+        + '.  Each row is a fresh process (the ratio of build times is that of CPU seconds, '
+        'one thread each: on a loaded machine they vary less than the wall time); the peak '
+        'is the resident size reached during the '
         'build (`VmHWM` reset just before) minus the size before it.  "labels" are the '
         'visible vectors (what `labels(cell)` and the fronts answer), "support" the extra '
         'stored vectors on their routes.  "build": the stream build (two objectives), the '
