@@ -20,6 +20,10 @@ Pareto-optimal vector ``v`` it stores the vector ``u`` of a real path with
 ``coverage`` then answer on those stored vectors (coverage: the cells of the
 routes of the front); exact path counts are not available there
 (:class:`~cellmap_planner.errors.CountsUnavailable`).
+
+A database holds its labels in one store (:mod:`cellmap_planner.engine.stores`:
+the exact labels or an approximate build's elements) and asks it every
+query; it never asks which kind it holds.
 """
 
 from dataclasses import dataclass
@@ -33,11 +37,11 @@ from .alternatives import choose_alternatives, validate_alternatives
 from .engine import approx, get_engine, iterative, METHODS
 from .engine import repair as incremental
 from .engine.common import LabelEstimate, Watch
-from .errors import BuildCancelled, CountsUnavailable, DatabaseTooLarge, InvalidParameter
+from .engine.stores import make_store
+from .errors import BuildCancelled, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
 from .grid import as_cells, validate_problem
 from .memory import give_back
-from .pareto import front_rows
 from .store import storage
 
 __all__ = ['DEFAULT_MAX_LABELS', 'ParetoAlternatives', 'ParetoDatabase', 'ParetoQuery',
@@ -375,20 +379,13 @@ class ParetoDatabase:
                  repair=None, graph=None):
         self._problem = problem
         self._engine = get_engine(kernel)
-        self._offsets = offsets
-        self._columns = columns
         self._epsilon = float(epsilon)
-        self._store = None
-        self._successors = None
-        if self._epsilon > 0:
-            if visible is None:
-                visible = np.ones(columns.shape[1], dtype=bool)
-            self._store = approx.ApproxStore(offsets, columns, visible, moves)
-        else:
-            if successors is None:
-                successors = self._engine.successors(
-                    offsets, columns, graph if graph is not None else GridGraph(problem))
-            self._successors = successors
+        if moves is None and successors is None:
+            successors = self._engine.successors(
+                offsets, columns, graph if graph is not None else GridGraph(problem))
+        # The labels and their queries (exact or approximate: engine.stores).
+        self._labels = make_store(offsets, columns, self._engine, epsilon=self._epsilon,
+                                  visible=visible, moves=moves, successors=successors)
         self.method = method
         #: Wall-clock seconds the build took.
         self.build_seconds = float(build_seconds)
@@ -416,26 +413,17 @@ class ParetoDatabase:
     @property
     def exact(self):
         """Return True for an exact database (``epsilon == 0``)."""
-        return self._store is None
+        return self._epsilon == 0
 
     @property
     def visible(self):
         """Return, per stored label, whether it is visible: bool (n,) (all True when exact)."""
-        if self._store is None:
-            view = np.ones(self._columns.shape[1], dtype=bool)
-        else:
-            view = self._store.visible.view()
-        view.setflags(write=False)
-        return view
+        return _read_only(self._labels.visible)
 
     @property
     def moves(self):
         """Return the first move of each stored label's route (approximate databases), or None."""
-        if self._store is None or self._store.moves is None:
-            return None
-        view = self._store.moves.view()
-        view.setflags(write=False)
-        return view
+        return _read_only(self._labels.moves)
 
     @property
     def successors(self):
@@ -443,13 +431,11 @@ class ParetoDatabase:
         Return the successor hint of each stored label: uint8 (n,), or None when approximate.
 
         Bit ``d`` is set when the neighbour through ``MOTIONS[d]`` stores the
-        label's successor (:mod:`cellmap_planner.engine.successors`).
+        label's successor (:mod:`cellmap_planner.engine.successors`).  A
+        database with ``epsilon > 0`` whose labels are the exact ones (an
+        epsilon too small to pay) has them too.
         """
-        if self._successors is None:
-            return None
-        view = self._successors.view()
-        view.setflags(write=False)
-        return view
+        return _read_only(self._labels.successors)
 
     @property
     def repair(self):
@@ -470,8 +456,8 @@ class ParetoDatabase:
 
     def _previous(self):
         """Return what a repair reads of this database."""
-        return incremental.Previous(self._problem, self._offsets, self._columns,
-                                    self._successors, self._epsilon, self.fingerprint)
+        return incremental.Previous(self._problem, self._labels.offsets, self._labels.columns,
+                                    self._labels.successors, self._epsilon, self.fingerprint)
 
     @property
     def shape(self):
@@ -511,54 +497,38 @@ class ParetoDatabase:
     @property
     def num_labels(self):
         """Return the number of stored objective vectors, all cells together (visible ones)."""
-        if self._store is None:
-            return int(self._columns.shape[1])
-        return int(self._store.visible.sum())
+        return self._labels.num_labels
 
     @property
     def num_support(self):
         """Return the number of support labels of an approximate database (0 when exact)."""
-        return int(self._columns.shape[1]) - self.num_labels
+        return int(self._labels.columns.shape[1]) - self.num_labels
 
     @property
     def nbytes(self):
-        """Return the memory the labels, their hints and their index take [bytes]."""
-        if self._store is not None:
-            return self._store.nbytes
-        return int(self._columns.nbytes + self._offsets.nbytes + self._successors.nbytes)
+        """Return the memory the labels, their index and their per-label arrays take [bytes]."""
+        return self._labels.nbytes
 
     @property
     def offsets(self):
         """Return the CSR index: int64 (H * W + 1,), labels of flat cell i at offsets[i:i+2]."""
-        view = self._offsets.view()
-        view.setflags(write=False)
-        return view
+        return _read_only(self._labels.offsets)
 
     @property
     def columns(self):
         """Return every stored label: (1 + K, n) int32 or int64, one row per objective."""
-        view = self._columns.view()
-        view.setflags(write=False)
-        return view
+        return _read_only(self._labels.columns)
 
     def same_labels(self, other):
         """
         Return True when ``other`` stores the same labels for the same inputs.
 
         Same fingerprint, same CSR index, the same label values in the same
-        storage dtype and the same successor hints (or, approximate, the same
+        storage dtype and the same per-label arrays (successor hints, or
         visibility and moves): the identity every kernel and method must reach.
         """
         return (isinstance(other, ParetoDatabase) and self.fingerprint == other.fingerprint
-                and self._columns.dtype == other._columns.dtype
-                and np.array_equal(self._offsets, other._offsets)
-                and np.array_equal(self._columns, other._columns)
-                and self.epsilon == other.epsilon
-                and (self._store is not None or np.array_equal(self._successors,
-                                                               other._successors))
-                and (self._store is None or (
-                    np.array_equal(self._store.visible, other._store.visible)
-                    and np.array_equal(self._store.moves, other._store.moves))))
+                and self.epsilon == other.epsilon and self._labels.same(other._labels))
 
     @property
     def fingerprint(self):
@@ -569,7 +539,7 @@ class ParetoDatabase:
 
     def __repr__(self):
         h, w = self.shape
-        kind = '' if self._store is None else f', epsilon {self._epsilon:g}'
+        kind = '' if self.exact else f', epsilon {self._epsilon:g}'
         return (f'<ParetoDatabase {h}x{w}, {self.num_objectives} objectives, '
                 f'{len(self._problem.goals)} goal cells, {self.num_labels} labels{kind}>')
 
@@ -585,17 +555,11 @@ class ParetoDatabase:
         if not pair:
             raise InvalidParameter(f'cell: expected one (row, col) cell, got {cell!r:.80}')
         flat = as_cells(cell, self._problem.free, 'cell')
-        a, b = self._offsets[flat[0]], self._offsets[flat[0] + 1]
-        if self._store is not None:
-            ids = np.arange(a, b)[self._store.visible[a:b]]
-            return self._columns[:, ids].T.astype(np.int64)
-        return self._columns[:, a:b].T.astype(np.int64)
+        return self._labels.labels(flat[0])
 
     def front(self, start):
         """Return the Pareto front from ``start``: int64 (m, 1 + K), rows ascending."""
-        if self._store is not None:
-            return approx.front_ids(self._store, self._start_cells(start))[0]
-        return self._roots(self._start_cells(start)).front
+        return self._labels.front(self._start_cells(start))
 
     def path_counts(self, start):
         """
@@ -607,20 +571,13 @@ class ParetoDatabase:
             On an approximate database (``epsilon > 0``).
 
         """
-        if self._store is not None:
-            raise CountsUnavailable(
-                f'path_counts: this database is approximate (epsilon={self._epsilon:g}); its '
-                'vectors are those of representative paths, exact counts exist only for an '
-                'exact database (epsilon=0)')
-        roots, answer = self._answer(self._start_cells(start), counts=True)
-        return [] if answer is None else self._counts(roots, answer)
+        return self._labels.path_counts(self._get_graph(), self._start_cells(start),
+                                        self._epsilon)
 
     def routes(self, start):
         """Return one route per front row: int64 arrays (L, 2) of ``(row, col)``."""
-        if self._store is not None:
-            return self._approx_routes(self._start_cells(start))[1]
-        roots, answer = self._answer(self._start_cells(start), routes=True)
-        return [] if answer is None else answer.routes
+        return self._labels.answer(self._get_graph(), self._start_cells(start),
+                                   routes=True).routes
 
     def coverage(self, start):
         """
@@ -628,10 +585,8 @@ class ParetoDatabase:
 
         On an approximate database: the cells of the routes of the front.
         """
-        if self._store is not None:
-            return self._route_coverage(self._approx_routes(self._start_cells(start))[1])
-        roots, answer = self._answer(self._start_cells(start), coverage=True)
-        return self._coverage(answer)
+        return self._labels.answer(self._get_graph(), self._start_cells(start),
+                                   coverage=True).coverage
 
     def query(self, start, *, counts=True, coverage=True):
         """
@@ -643,19 +598,10 @@ class ParetoDatabase:
         """
         starts = self._start_cells(start)
         cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
-        if self._store is not None:
-            front, routes = self._approx_routes(starts)
-            result = ParetoQuery(cells, front, None, tuple(routes),
-                                 self._route_coverage(routes) if coverage else None)
-        else:
-            roots, answer = self._answer(starts, counts=counts, routes=True, coverage=coverage)
-            if answer is None:
-                got, routes = (() if counts else None), ()
-            else:
-                got = tuple(self._counts(roots, answer)) if counts else None
-                routes = tuple(answer.routes)
-            result = ParetoQuery(cells, roots.front, got, routes,
-                                 self._coverage(answer) if coverage else None)
+        found = self._labels.answer(self._get_graph(), starts, counts=counts, routes=True,
+                                    coverage=coverage)
+        got = None if found.counts is None else tuple(found.counts)
+        result = ParetoQuery(cells, found.front, got, tuple(found.routes), found.coverage)
         for array in (result.start, result.front) + result.routes:
             array.setflags(write=False)
         if result.coverage is not None:
@@ -693,30 +639,20 @@ class ParetoDatabase:
         max_routes, max_share, corridor = validate_alternatives(max_routes, max_share, corridor)
         starts = self._start_cells(start)
         cells = np.stack(np.divmod(starts, self.shape[1]), axis=1)
-        cover, every = None, None
-        if self._store is not None:
-            front, routes = self._approx_routes(starts)
-            roots = None
-            if coverage:
-                cover = self._route_coverage(routes)
-        else:
-            # With coverage, one walk of the DAG gives the counts of every row too.
-            whole = coverage and counts
-            roots, answer = self._answer(starts, counts=whole, routes=True, coverage=coverage)
-            front, routes = roots.front, ([] if answer is None else answer.routes)
-            if coverage:
-                cover = self._coverage(answer)
-            if whole and answer is not None:
-                every = self._counts(roots, answer)
+        # With coverage, one walk of the DAG gives the counts of every row too.
+        found = self._labels.answer(self._get_graph(), starts, counts=coverage and counts,
+                                    routes=True, coverage=coverage)
+        front, routes, cover, every = found.front, found.routes, found.coverage, found.counts
         choice = choose_alternatives(front, routes, self.shape, max_routes, max_share,
                                      corridor)
         rows = choice.rows
         got = None
-        if counts and roots is not None:
-            if every is not None or not len(rows):
-                got = tuple(every[r] for r in rows.tolist()) if every is not None else ()
+        if counts:
+            if every is None:
+                every = self._labels.row_counts(self._get_graph(), starts, rows)
+                got = None if every is None else tuple(every)
             else:
-                got = tuple(self._row_counts(roots, rows))
+                got = tuple(every[r] for r in rows.tolist())
         result = ParetoAlternatives(cells, front[rows], got,
                                     tuple(routes[r] for r in rows.tolist()), rows,
                                     choice.shares, len(front), choice.order, cover)
@@ -726,91 +662,14 @@ class ParetoDatabase:
             cover.setflags(write=False)
         return result
 
-    def _row_counts(self, roots, rows):
-        """Return the exact path counts of some front ``rows``: a walk below their roots only."""
-        keep = np.isin(roots.row, rows)
-        ids, row = roots.ids[keep], roots.row[keep]
-        g = self._get_graph()
-        root_cells = np.searchsorted(self._offsets, ids, side='right') - 1
-        answer = self._engine.answer(self._offsets, self._columns, self._successors, g, ids,
-                                     g.to_padded(root_cells), counts=True)
-        per_row = dict.fromkeys(rows.tolist(), 0)
-        for r, c in zip(row.tolist(), answer.counts):
-            per_row[r] += c
-        return [per_row[r] for r in rows.tolist()]
-
     def _start_cells(self, start):
         return as_cells(start, self._problem.free, 'start')
-
-    def _approx_routes(self, starts):
-        """Return ``(front, routes)`` of an approximate database: one route per front row."""
-        front, ids, row = approx.front_ids(self._store, starts)
-        if len(front) == 0:
-            return front, []
-        lead = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
-        return front, self._engine_routes(ids[lead])
-
-    def _engine_routes(self, ids):
-        g = self._get_graph()
-        if self._store.moves is None:
-            # The exact labels (an approximate build that would not pay): their routes.
-            cells = g.to_padded(np.searchsorted(self._offsets, ids, side='right') - 1)
-            return self._engine.answer(self._offsets, self._columns, g, ids, cells,
-                                       route_roots=np.arange(len(ids))).routes
-        return approx.walk_routes(self._store, g, ids, self.kernel)
-
-    def _route_coverage(self, routes):
-        h, w = self.shape
-        coverage = np.zeros((h, w), dtype=bool)
-        for route in routes:
-            coverage[route[:, 0], route[:, 1]] = True
-        return coverage
 
     def _get_graph(self):
         with self._graph_lock:
             if self._graph is None:
                 self._graph = GridGraph(self._problem)
             return self._graph
-
-    def _roots(self, starts):
-        """Return the front from the start cells and the labels behind it (:class:`_Roots`)."""
-        off = self._offsets
-        sizes = off[starts + 1] - off[starts]
-        ids = np.repeat(off[starts] - np.cumsum(sizes) + sizes, sizes) + np.arange(sizes.sum())
-        return _Roots(*front_rows(ids, self._columns[:, ids].T.astype(np.int64),
-                                  len(starts) > 1))
-
-    def _answer(self, starts, counts=False, routes=False, coverage=False):
-        """
-        Return ``(roots, answer)``: the roots and what the engine found below them.
-
-        ``answer`` (:class:`~cellmap_planner.engine.common.Answer`) is None
-        for an empty front.  Routes are asked from the first root of each
-        front row.
-        """
-        roots = self._roots(starts)
-        if len(roots.front) == 0:
-            return roots, None
-        g = self._get_graph()
-        root_cells = np.searchsorted(self._offsets, roots.ids, side='right') - 1
-        lead = np.flatnonzero(np.r_[True, roots.row[1:] != roots.row[:-1]]) if routes else None
-        answer = self._engine.answer(self._offsets, self._columns, self._successors, g,
-                                     roots.ids, g.to_padded(root_cells), counts=counts,
-                                     route_roots=lead, coverage=coverage)
-        return roots, answer
-
-    @staticmethod
-    def _counts(roots, answer):
-        """Return the path count of every front row (the roots of a row add up)."""
-        per_row = [0] * len(roots.front)
-        for r, c in zip(roots.row.tolist(), answer.counts):
-            per_row[r] += c
-        return per_row
-
-    def _coverage(self, answer):
-        if answer is None:
-            return np.zeros(self.shape, dtype=bool)
-        return answer.coverage
 
     # -- persistence -------------------------------------------------------------------
 
@@ -821,12 +680,10 @@ class ParetoDatabase:
         The file holds the map, costs, goals and parameters with their
         fingerprint, and a digest of its arrays (see :mod:`cellmap_planner.store.storage`).
         """
-        extra = {'successors': self._successors}
-        if self._store is not None:
-            extra = {'epsilon': self._epsilon}
-            if self._store.moves is not None:
-                extra.update(visible=self._store.visible, moves=self._store.moves)
-        storage.write_database(path, self._problem, self._offsets, self._columns,
+        extra = self._labels.file_arrays()
+        if not self.exact:
+            extra['epsilon'] = self._epsilon
+        storage.write_database(path, self._problem, self._labels.offsets, self._labels.columns,
                                method=self.method, build_seconds=self.build_seconds, **extra)
 
     @classmethod
@@ -852,13 +709,10 @@ class ParetoDatabase:
                    successors=stored.successors)
 
 
-@dataclass(frozen=True, eq=False)
-class _Roots:
-    """The front from some start cells and the labels behind it."""
-
-    #: int64 (m, 1 + K): the front, rows ascending.
-    front: np.ndarray
-    #: The root labels (columns), grouped by front row.
-    ids: np.ndarray
-    #: The front row of each root.
-    row: np.ndarray
+def _read_only(array):
+    """Return a read-only view of ``array`` (None stays None)."""
+    if array is None:
+        return None
+    view = array.view()
+    view.setflags(write=False)
+    return view

@@ -6,7 +6,9 @@ and compute identical databases and answers: the compiled numba kernels
 (:mod:`.compiled`, default when numba imports) and the numpy ones
 (:mod:`.label_setting` and :mod:`.numpy_query`).  The paper's iterative
 update (:mod:`.iterative`) is a second build method, in numpy.  The rules
-every engine shares live in :mod:`.common`.  Nothing here imports the
+every engine shares live in :mod:`.common`; the approximate builds in
+:mod:`.approx`; the label stores a database queries (exact and
+approximate, one interface) in :mod:`.stores`.  Nothing here imports the
 database facade, files, pictures or ROS.
 """
 

@@ -20,7 +20,7 @@ import os
 from cellmap_planner import (build_database, CorruptDatabase, DatabaseTooLarge,
                              InvalidParameter, ParetoDatabase, StaleDatabase)
 from cellmap_planner.database import database_fingerprint
-from cellmap_planner.engine import approx, compiled
+from cellmap_planner.engine import approx, compiled, stores
 from cellmap_planner.engine.common import Watch
 from cellmap_planner.errors import CountsUnavailable
 from cellmap_planner.graph import GridGraph
@@ -150,7 +150,7 @@ def assert_all_stored_walk(db, sample=None):
     ids = np.arange(db.columns.shape[1])
     if sample is not None and sample < len(ids):
         ids = np.sort(np.random.default_rng(0).choice(ids, size=sample, replace=False))
-    routes = approx.walk_routes(db._store, graph, ids, db.kernel)
+    routes = approx.walk_routes(db._labels, graph, ids, db.kernel)
     free, costs, goals = db.free, db.costs, [tuple(g) for g in db.goals]
     cells = np.searchsorted(db.offsets, ids, side='right') - 1
     for i, cell, route in zip(ids.tolist(), cells.tolist(), routes):
@@ -507,3 +507,41 @@ def test_least_labels_is_the_least_cover_and_bounds_every_build(thin_always):
                 assert one == brute_least_cover(v, epsilon), (c, v.tolist(), epsilon)
                 checked += 1
     assert checked > 500
+
+
+@pytest.mark.parametrize('kernel', KERNELS)
+def test_every_kind_of_store_answers_through_one_interface(kernel):
+    # Exact, approximate, and epsilon > 0 below MIN_EPSILON (the exact labels with the
+    # answers of an approximate database): the database only delegates to its store.
+    free = np.ones((20, 22), dtype=bool)
+    free[5:15, 10] = False
+    costs = reference.smooth_terrain(np.random.default_rng(5), 20, 22)
+    goal = [(10, 19)]
+    kinds = {'exact': 0.0, 'approximate': 0.05, 'exact labels': approx.MIN_EPSILON[2] / 2}
+    dbs = {k: build_database(free, costs, goal, kernel=kernel, epsilon=e)
+           for k, e in kinds.items()}
+    assert isinstance(dbs['exact']._labels, stores.ExactLabels)
+    assert isinstance(dbs['approximate']._labels, stores.ApproxLabels)
+    assert isinstance(dbs['exact labels']._labels, stores.ExactLabels)
+    assert dbs['exact labels'].successors is not None and dbs['approximate'].successors is None
+    for name, db in dbs.items():
+        assert isinstance(db._labels, stores.LabelStore)
+        for start in [(2, 2), (18, 1), [(2, 2), (3, 5)]]:
+            q = db.query(start)
+            assert q.front.tolist() == db.front(start).tolist()
+            assert [r.tolist() for r in q.routes] == [r.tolist() for r in db.routes(start)]
+            assert np.array_equal(q.coverage, db.coverage(start))
+            for route in q.routes:
+                assert q.coverage[route[:, 0], route[:, 1]].all()
+            if db.exact:
+                assert list(q.counts) == db.path_counts(start)
+            else:
+                assert q.counts is None
+                # Its coverage is that of its routes.
+                cover = np.zeros(db.shape, dtype=bool)
+                for route in q.routes:
+                    cover[route[:, 0], route[:, 1]] = True
+                assert np.array_equal(q.coverage, cover)
+            alt = db.alternatives(start, max_routes=3, coverage=True)
+            assert (alt.counts is None) == (not db.exact)
+            assert np.array_equal(alt.coverage, q.coverage)
