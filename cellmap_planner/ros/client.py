@@ -31,8 +31,8 @@ subscriptions use the QoS the README states for whole answers: RELIABLE,
 ``pareto_paths`` with a history of :data:`PATHS_DEPTH` (at least the Paths
 of one answer), ``pareto_front`` of :data:`ANSWER_DEPTH`.
 
-``PlannerClient(node, coverage=True)`` also waits, up to
-:data:`COVERAGE_WAIT` seconds once the routes are in, for the answer's
+``PlannerClient(node, coverage=True)`` also waits, up to ``coverage_wait``
+seconds (default :data:`COVERAGE_WAIT`) once the routes are in, for the answer's
 ``pareto_set`` grid (the front names its stamp).  That grid is latched and
 the node publishes only the newest coverage, so with many clients an older
 one may never come: then :attr:`PlannerAnswer.coverage` is None rather than
@@ -171,9 +171,10 @@ class PlannerClient:
     executor) uses :meth:`send` and :meth:`wait` instead.
     """
 
-    def __init__(self, node, namespace='', coverage=False):
+    def __init__(self, node, namespace='', coverage=False, coverage_wait=COVERAGE_WAIT):
         self.node = node
         self.coverage = bool(coverage)
+        self.coverage_wait = float(coverage_wait)
         prefix = namespace.rstrip('/') + '/' if namespace else ''
         self._lock = threading.Lock()
         self._pending = {}
@@ -238,7 +239,7 @@ class PlannerClient:
     def _settled(self, pending):
         """Return True when ``pending`` is done, or has its routes and waited for coverage."""
         return pending.done.is_set() or (
-            pending.routed is not None and time.monotonic() - pending.routed >= COVERAGE_WAIT)
+            pending.routed is not None and time.monotonic() - pending.routed >= self.coverage_wait)
 
     # -- requests ---------------------------------------------------------------------
 

@@ -42,6 +42,10 @@ __all__ = ['DemoClient', 'main']
 _RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 
+#: Seconds the demo waits for its answer's pareto_set grid once the routes are in.
+_COVERAGE_WAIT = 20.0
+
+
 class ClientError(Exception):
     """The client could not get an answer (timeout, empty answer)."""
 
@@ -52,7 +56,9 @@ class DemoClient(Node):
     def __init__(self):
         super().__init__('cellmap_demo_client')
         self.last_status = None
-        self.client = PlannerClient(self, coverage=True)
+        # The only client of its node, so the grid of its answer comes: wait for it even
+        # while the node is busy (its pareto_set thread may wait for the GIL for a while).
+        self.client = PlannerClient(self, coverage=True, coverage_wait=_COVERAGE_WAIT)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics,
                                  _RELIABLE)
         self.get_plan = self.create_client(GetPlan, 'get_plan')
