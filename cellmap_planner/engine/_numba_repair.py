@@ -58,6 +58,33 @@ NONE = -1
 INF = np.int64(1) << np.int64(62)
 
 
+@numba.njit(inline='always', nogil=True)
+def pool_take(st, pool, used, head, nfree):
+    """
+    Return a row of ``pool`` (events or deferred candidates) to fill: a freed one, else a new one.
+
+    Freed rows form a list through their column 0 (``E_NEXT``, ``D_NEXT``),
+    its head at ``st[head]`` and its length at ``st[nfree]``; ``st[used]``
+    is the high water (the driver grows the pool before a layer).
+    """
+    e = st[head]
+    if e >= 0:
+        st[head] = pool[e, 0]
+        st[nfree] -= 1
+    else:
+        e = st[used]
+        st[used] = e + 1
+    return e
+
+
+@numba.njit(inline='always', nogil=True)
+def pool_give(st, pool, e, head, nfree):
+    """Put row ``e`` of ``pool`` back on its free list (:func:`pool_take`)."""
+    pool[e, 0] = st[head]
+    st[head] = e
+    st[nfree] += 1
+
+
 @numba.njit(cache=True, nogil=True)
 def layer_demand(st, idx, g, qstep, moves_of, lay_of, lay_dif, ehead, dhead):
     """
@@ -268,13 +295,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                     ci[m, X_OHI] = hi
                     ci[m, X_OSTATE] = oc[1, b_lo - 1] if b_lo > lo else INF
                     if b_lo < hi:
-                        e = st[EV_FREE]
-                        if e >= 0:
-                            st[EV_FREE] = ev[e, E_NEXT]
-                            st[EV_NFREE] -= 1
-                        else:
-                            e = st[EV_USED]
-                            st[EV_USED] = e + 1
+                        e = pool_take(st, ev, EV_USED, EV_FREE, EV_NFREE)
                         b = oc[0, b_lo] // g
                         ev[e, E_CELL] = m
                         ev[e, E_SINCE] = f1
@@ -287,13 +308,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                     if seeded:
                         ci[n, X_G2] = INF
                         if seed_g2[a] != INF:
-                            e = st[DN_FREE]
-                            if e >= 0:
-                                st[DN_FREE] = dn[e, D_NEXT]
-                                st[DN_NFREE] -= 1
-                            else:
-                                e = st[DN_USED]
-                                st[DN_USED] = e + 1
+                            e = pool_take(st, dn, DN_USED, DN_FREE, DN_NFREE)
                             dn[e, D_CELL] = n
                             dn[e, D_VAL] = seed_g2[a]
                             dn[e, D_NEXT] = dhead[0]
@@ -343,13 +358,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                     if v == NONE:
                         continue
                     st[N_DEFER] += 1
-                    e = st[DN_FREE]
-                    if e >= 0:
-                        st[DN_FREE] = dn[e, D_NEXT]
-                        st[DN_NFREE] -= 1
-                    else:
-                        e = st[DN_USED]
-                        st[DN_USED] = e + 1
+                    e = pool_take(st, dn, DN_USED, DN_FREE, DN_NFREE)
                     b = (t + s) // g
                     dn[e, D_CELL] = n
                     dn[e, D_VAL] = v + cost[n]
@@ -399,9 +408,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                         ehead[b] = e
                         ecnt[b] += 1
                 if not keep:
-                    ev[e, E_NEXT] = st[EV_FREE]
-                    st[EV_FREE] = e
-                    st[EV_NFREE] += 1
+                    pool_give(st, ev, e, EV_FREE, EV_NFREE)
                 e = nxt_e
         # C. Candidates: the sources of the layers one step before, moved into the active
         #    cells next to them, then the deferred ones.
@@ -429,9 +436,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                     nxt_e = dn[e, D_NEXT]
                     m = dn[e, D_CELL]
                     v = dn[e, D_VAL]
-                    dn[e, D_NEXT] = st[DN_FREE]
-                    st[DN_FREE] = e
-                    st[DN_NFREE] += 1
+                    pool_give(st, dn, e, DN_FREE, DN_NFREE)
                     e = nxt_e
                     moves = 1
                 for d in range(moves):
@@ -568,25 +573,37 @@ def shifted_offsets(oo, cells, start, gain):
 
 
 @numba.njit(cache=True, nogil=True)
-def copy_cells(oo, oc, no, nc, c0, c1):
-    """Copy the labels of flat cells ``c0:c1`` (none of them changed) to their new places."""
+def copy_cells(oo, oc, no, nc, c0, c1, runs):
+    """
+    Copy the labels of flat cells ``c0:c1`` (none of them changed) to their new places.
+
+    A block of at least ``runs[0, 1]`` labels is only recorded (``runs[0, 0]``
+    counts them, row ``1 + k`` is ``(old start, new start, length)``): the
+    driver copies those with numpy (a memcpy; numba's slice copies of bytes
+    run at a third of its speed).
+    """
     s_old, e_old, s_new = oo[c0], oo[c1], no[c0]
+    if e_old - s_old >= runs[0, 1]:
+        k = runs[0, 0] + 1
+        runs[k, 0], runs[k, 1], runs[k, 2] = s_old, s_new, e_old - s_old
+        runs[0, 0] = k
+        return
     for r in range(oc.shape[0]):
         nc[r, s_new:s_new + e_old - s_old] = oc[r, s_old:e_old]
 
 
 @numba.njit(cache=True, nogil=True)
-def carry_hints(oo, old, no, new, cells):
+def carry_hints(oo, old, no, new, cells, runs):
     """Copy the hints ``old`` (1, n) of the cells not in ``cells`` (sorted) to ``new`` (1, n')."""
     cur = 0
     for a in range(cells.shape[0]):
-        copy_cells(oo, old, no, new, cur, cells[a])
+        copy_cells(oo, old, no, new, cur, cells[a], runs)
         cur = cells[a] + 1
-    copy_cells(oo, old, no, new, cur, oo.shape[0] - 1)
+    copy_cells(oo, old, no, new, cur, oo.shape[0] - 1, runs)
 
 
 @numba.njit(cache=True, nogil=True)
-def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new):
+def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new, runs):
     """
     Write the new CSR: old labels, and the diffs (grouped: :func:`group_by_cell`).
 
@@ -597,7 +614,7 @@ def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new):
     cur = 0
     for a in range(cells.shape[0]):
         c = cells[a]
-        copy_cells(oo, oc, no, nc, cur, c)
+        copy_cells(oo, oc, no, nc, cur, c, runs)
         i, hi = oo[c], oo[c + 1]
         k, k_end = start[a], start[a + 1]
         o = no[c]
@@ -616,4 +633,4 @@ def fill(oo, oc, no, nc, cells, start, dif_f1, dif_new):
                 o += 1
             k += 1
         cur = c + 1
-    copy_cells(oo, oc, no, nc, cur, oo.shape[0] - 1)
+    copy_cells(oo, oc, no, nc, cur, oo.shape[0] - 1, runs)

@@ -23,8 +23,8 @@ from ._numba_repair import (activation_list, ADDED, close_layer, copy_cells, D_C
                             DN_FREE, DN_NFREE, DN_USED, DONE, E_CELL, E_NEXT, E_SINCE, EV_FREE,
                             EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED, F_REC, F_WATCH, IDX, INF,
                             layer_demand, LID, LOW_BITS, N_ACT, N_DEFER, N_STEP, N_WINDOW, NACT,
-                            NDIF, NL, NSEED, NSRC, PAUSE, REMOVED, SETTLED, SRC_KEEP,
-                            STATE_SLOTS, TOP, TST_SHIFT, walk_over, WORK)
+                            NDIF, NL, NSEED, NSRC, PAUSE, pool_give, pool_take, REMOVED,
+                            SETTLED, SRC_KEEP, STATE_SLOTS, TOP, TST_SHIFT, walk_over, WORK)
 
 # Slots of its state vector beyond the two-objective kernel's: pool rows used, candidates of
 # the layer, rows of the diffs' runs.
@@ -170,13 +170,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                     mi[m, M_OCUR] = b_lo
                     mi[m, M_OHI] = hi
                     if b_lo < hi:
-                        e = st[EV_FREE]
-                        if e >= 0:
-                            st[EV_FREE] = ev[e, E_NEXT]
-                            st[EV_NFREE] -= 1
-                        else:
-                            e = st[EV_USED]
-                            st[EV_USED] = e + 1
+                        e = pool_take(st, ev, EV_USED, EV_FREE, EV_NFREE)
                         b = oc[0, b_lo] // g
                         ev[e, E_CELL] = m
                         ev[e, E_SINCE] = f1
@@ -190,13 +184,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                         if goal_seed:
                             if st[DN_USED] + 1 > dn.shape[0]:
                                 dn = _grown_rows(dn, st[DN_USED] + 1)
-                            e = st[DN_FREE]
-                            if e >= 0:
-                                st[DN_FREE] = dn[e, D_NEXT]
-                                st[DN_NFREE] -= 1
-                            else:
-                                e = st[DN_USED]
-                                st[DN_USED] = e + 1
+                            e = pool_take(st, dn, DN_USED, DN_FREE, DN_NFREE)
                             dn[e, D_CELL] = n
                             for c in range(ncost):
                                 dn[e, 2 + c] = seed_vec[a, c]
@@ -294,13 +282,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                     if st[DN_USED] + count > dn.shape[0]:
                         dn = _grown_rows(dn, st[DN_USED] + count)
                     for i in range(count):
-                        e = st[DN_FREE]
-                        if e >= 0:
-                            st[DN_FREE] = dn[e, D_NEXT]
-                            st[DN_NFREE] -= 1
-                        else:
-                            e = st[DN_USED]
-                            st[DN_USED] = e + 1
+                        e = pool_take(st, dn, DN_USED, DN_FREE, DN_NFREE)
                         b = (t + s) // g
                         dn[e, D_CELL] = n
                         for c in range(ncost):
@@ -379,9 +361,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                         ehead[b] = e
                         ecnt[b] += 1
                 if not keep:
-                    ev[e, E_NEXT] = st[EV_FREE]
-                    st[EV_FREE] = e
-                    st[EV_NFREE] += 1
+                    pool_give(st, ev, e, EV_FREE, EV_NFREE)
                 e = nxt_e
         # C. Candidates into the lists of the active cells: sources one step before, moved,
         #    then the deferred ones.
@@ -438,9 +418,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                                           else dn[row, 2 + c])
                 if moves == 1:
                     nxt_e = dn[e, D_NEXT]
-                    dn[e, D_NEXT] = st[DN_FREE]
-                    st[DN_FREE] = e
-                    st[DN_NFREE] += 1
+                    pool_give(st, dn, e, DN_FREE, DN_NFREE)
                     e = nxt_e
         # D. Settle: per touched cell, its candidates in lexicographic order, less those a
         #    vector of its new front or an earlier one weakly dominates; then the diff,
@@ -678,7 +656,7 @@ def _front_insert(mi, n, col, pool, vec, st):
 
 
 @numba.njit(cache=True, nogil=True)
-def fill_runs(oo, oc, no, nc, cells, start, dif_f1, rstart, rlen, dvec):
+def fill_runs(oo, oc, no, nc, cells, start, dif_f1, rstart, rlen, dvec, runs):
     """
     Write the new CSR: old labels, the runs of the diffs in place of the old runs.
 
@@ -689,7 +667,7 @@ def fill_runs(oo, oc, no, nc, cells, start, dif_f1, rstart, rlen, dvec):
     cur = 0
     for a in range(cells.shape[0]):
         c = cells[a]
-        copy_cells(oo, oc, no, nc, cur, c)
+        copy_cells(oo, oc, no, nc, cur, c, runs)
         i, hi = oo[c], oo[c + 1]
         k, k_end = start[a], start[a + 1]
         o = no[c]
@@ -709,7 +687,7 @@ def fill_runs(oo, oc, no, nc, cells, start, dif_f1, rstart, rlen, dvec):
                 o += 1
             k += 1
         cur = c + 1
-    copy_cells(oo, oc, no, nc, cur, oo.shape[0] - 1)
+    copy_cells(oo, oc, no, nc, cur, oo.shape[0] - 1, runs)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -148,6 +148,8 @@ __all__ = ['Outcome', 'Previous', 'RepairReport', 'attempt', 'changed_cells', 'w
 #: Units of work (cells activated, cursor steps, labels settled) between two polls.
 _PAUSE_WORK = 1 << 18
 _INT32_MAX = int(np.iinfo(np.int32).max)
+#: Blocks of at least this many unchanged labels are copied with numpy, not in the kernels.
+_LONG_COPY = 1 << 15
 #: Above this fraction of the free cells changed, a full build is made without trying.
 MAX_CHANGED_FRACTION = 0.2
 #: The repair gives up once its work passes this many units per label of the previous
@@ -340,7 +342,10 @@ def _hints(oo, old, offsets, columns, graph, touched, changed, successors):
     every other cell keeps its labels, and so its hints, copied in blocks.
     """
     new = np.empty(columns.shape[1], dtype=np.uint8)
-    _r.carry_hints(oo, _read_only(old).reshape(1, -1), offsets, new.reshape(1, -1), touched)
+    old = _read_only(old).reshape(1, -1)
+    runs = _runs(old)
+    _r.carry_hints(oo, old, offsets, new.reshape(1, -1), touched, runs)
+    _copy_runs(old, new.reshape(1, -1), runs)
     cells = _with_neighbours(graph, np.union1d(touched, changed))
     successors(offsets, columns, graph, cells, new)
     return new, len(cells)
@@ -348,15 +353,17 @@ def _hints(oo, old, offsets, columns, graph, touched, changed, successors):
 
 def _with_neighbours(graph, cells):
     """Return the flat ``cells`` and their eight neighbours on the map, sorted, unique."""
-    w = graph.width
+    h, w = graph.height, graph.width
     rows, cols = np.divmod(np.asarray(cells, dtype=np.int64), w)
-    out = []
+    # A mark per cell of the map (a scan of H * W bytes) rather than sorting nine times
+    # the cells: a change reaching 10 % of a 1000 x 1000 map took 40 ms to sort.
+    mark = np.zeros((h, w), dtype=bool)
     for dr in (-1, 0, 1):
         for dc in (-1, 0, 1):
             r, c = rows + dr, cols + dc
-            inside = (r >= 0) & (r < graph.height) & (c >= 0) & (c < w)
-            out.append(r[inside] * w + c[inside])
-    return np.unique(np.concatenate(out))
+            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+            mark[r[inside], c[inside]] = True
+    return np.flatnonzero(mark)
 
 
 @dataclass(eq=False)
@@ -479,7 +486,9 @@ def _repair_bi(oo, oc, graph, changed, watch, max_work, f1_top):
     del gain, slot
     stats['cells_changed'] = len(cells)
     columns = _columns(watch, 2, int(offsets[-1]), dtype)
-    _r.fill(oo, oc, offsets, columns, cells, start, f1, grouped)
+    runs = _runs(oc)
+    _r.fill(oo, oc, offsets, columns, cells, start, f1, grouped, runs)
+    _copy_runs(oc, columns, runs)
     return offsets, _narrowed(columns), stats, cells
 
 
@@ -542,8 +551,23 @@ def _repair_multi(oo, oc, graph, changed, watch, max_work, f1_top):
     del gain, slot
     stats['cells_changed'] = len(cells)
     columns = _columns(watch, 1 + ncost, int(offsets[-1]), _storage(oc, st))
-    _rm.fill_runs(oo, oc, offsets, columns, cells, start, f1, rstart, rlen, dvec)
+    runs = _runs(oc)
+    _rm.fill_runs(oo, oc, offsets, columns, cells, start, f1, rstart, rlen, dvec, runs)
+    _copy_runs(oc, columns, runs)
     return offsets, _narrowed(columns), stats, cells
+
+
+def _runs(old):
+    """Return the table of the long blocks a copy kernel leaves to :func:`_copy_runs`."""
+    runs = np.empty((old.shape[1] // _LONG_COPY + 2, 3), dtype=np.int64)
+    runs[0, :2] = 0, _LONG_COPY
+    return runs
+
+
+def _copy_runs(old, new, runs):
+    """Copy the blocks of unchanged labels recorded in ``runs`` (``copy_cells``) with numpy."""
+    for s_old, s_new, n in runs[1:1 + runs[0, 0]].tolist():
+        new[:, s_new:s_new + n] = old[:, s_old:s_old + n]
 
 
 def _read_only(array):

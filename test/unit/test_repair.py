@@ -109,6 +109,24 @@ def test_random_local_changes_repair_to_the_fresh_database(always_repair, seed):
 
 
 @needs_numba
+@pytest.mark.parametrize('long_copy', [1, 7, 1 << 40])
+def test_unchanged_blocks_copied_by_numpy_or_the_kernels(always_repair, monkeypatch,
+                                                          long_copy):
+    # The kernels leave the blocks of unchanged labels of at least _LONG_COPY labels to
+    # numpy (every block with 1, a mix with 7, none with 2 ** 40): the same databases,
+    # two objectives and three.
+    monkeypatch.setattr(incremental, '_LONG_COPY', long_copy)
+    rng = np.random.default_rng(70)
+    for trial in range(24):
+        free, cost, goals = _random_world(rng)
+        costs = cost if trial % 2 else np.stack([cost, rng.integers(0, 5, cost.shape)])
+        db0 = build_database(free, costs, goals)
+        free1, cost1 = _local_change(rng, free, cost, goals)
+        costs1 = cost1 if trial % 2 else np.stack([cost1, costs[1]])
+        _repaired(free1, costs1, goals, db0)
+
+
+@needs_numba
 def test_a_repair_computes_the_hints_of_the_changed_cells_only():
     # A 0-cost map whose far corner gets a box of cost: only the labels behind it change
     # (nothing leads through it to the goal at the other corner), their hints and their
