@@ -974,6 +974,7 @@ class PlannerNode(LifecycleNode):
             'incoming_requests': status.ready,
             'answered_requests': counters.get('answered', 0),
             'failed_requests': counters.get('failed_requests', 0),
+            'answers_reused': counters.get('answers_reused', 0),
             'ignored_requests': self._counters['ignored_requests'],
             'errors': self._counters['errors'],
             'last_error': self._last_error,

@@ -71,6 +71,8 @@ _STALE = 'not composed since the inputs changed'
 # --------------------------------------------------------------------------- plain data
 
 _ZERO = Stamp(0, 0)
+#: Queries kept per served database, the most recent ones (see ``PlanningService._query``).
+_ANSWERS_KEPT = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -417,6 +419,10 @@ class Served:
     generation: int
     source: str = 'build'       # build, repair or cache
     seconds: float = 0.0        # wall-clock time the builder took
+    # Its latest queries by start and kind (read-only results, shared by the requests
+    # that ask the same of this database: PlanningService._query).
+    answers: collections.OrderedDict = field(default_factory=collections.OrderedDict,
+                                             repr=False)
 
     @property
     def geometry(self):
@@ -532,7 +538,11 @@ def _check_grid(grid, name, max_cells):
 
 
 def _readonly(array, dtype):
-    out = np.array(array, dtype=dtype)
+    """Return ``array`` read-only in ``dtype``: itself when it owns its data in it, else a copy."""
+    # The converted grids of a costmap are new arrays: copying them again cost 2 % of the
+    # node's CPU on a 1000 x 1000 costmap republished every second.
+    out = array if isinstance(array, np.ndarray) and array.dtype == dtype \
+        and array.flags.owndata else np.array(array, dtype=dtype)
     out.setflags(write=False)
     return out
 
@@ -596,6 +606,7 @@ class PlanningService:
         self._waiting = collections.deque()
         self._ready = collections.deque()
         self._counters = collections.Counter()
+        self._answers_lock = threading.Lock()   # the kept answers of served databases
         self._stopped = False
 
     # -- inputs ----------------------------------------------------------------------
@@ -1141,15 +1152,7 @@ class PlanningService:
         comp = served.composition
         try:
             start = req.start_cell(comp.geometry, comp.free)
-            full = not req.routes_only
-            if full and self.config.alternatives:
-                cells = int(math.floor(self.config.alternative_corridor
-                                       / comp.geometry.resolution + 0.5))
-                result = served.db.alternatives(start, self.config.alternatives,
-                                                self.config.alternative_max_share, cells,
-                                                counts=served.db.exact, coverage=True)
-            else:
-                result = served.db.query(start, counts=full, coverage=full)
+            result = self._query(served, start, not req.routes_only)
             if len(result.front) == 0:
                 cell = tuple(int(v) for v in result.start[0]) if len(result.start) == 1 \
                     else [tuple(int(v) for v in c) for c in result.start]
@@ -1161,6 +1164,37 @@ class PlanningService:
             return Outcome(req, served, error=exc)
         except Exception as exc:  # a bug must not lose the request: it fails, with the trace
             return Outcome(req, served, error=exc, trace=traceback.format_exc())
+
+    def _query(self, served, start, full):
+        """
+        Return the answer of ``served``'s database for ``start`` (whole, or routes only).
+
+        A database never changes and its answers are read-only, so a start asked
+        again of the same database (a robot standing still, RViz, several
+        clients) gets the result computed before: the last ``_ANSWERS_KEPT``
+        are kept with the served database, and go with it.
+        """
+        key = (np.asarray(start, dtype=np.int64).tobytes(), full)
+        kept = served.answers
+        with self._answers_lock:
+            result = kept.get(key)
+            if result is not None:
+                kept.move_to_end(key)
+                self._counters['answers_reused'] += 1
+                return result
+        if full and self.config.alternatives:
+            cells = int(math.floor(self.config.alternative_corridor
+                                   / served.composition.geometry.resolution + 0.5))
+            result = served.db.alternatives(start, self.config.alternatives,
+                                            self.config.alternative_max_share, cells,
+                                            counts=served.db.exact, coverage=True)
+        else:
+            result = served.db.query(start, counts=full, coverage=full)
+        with self._answers_lock:
+            kept[key] = result
+            while len(kept) > _ANSWERS_KEPT:
+                kept.popitem(last=False)
+        return result
 
     def _finish(self, outcome):
         req = outcome.request

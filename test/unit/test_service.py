@@ -366,6 +366,31 @@ def test_a_routes_only_request_gets_the_front_and_its_routes():
         assert walk_route(free_rule(MAP), COST, [(0, 3)], route, start=(2, 0)) == tuple(row)
 
 
+def test_a_start_asked_again_of_a_database_reuses_its_query():
+    service, rec, _ = make_service()
+    set_world(service)
+    build_all(service)
+    for start in [(2, 0), (2, 0), (0, 0), (2, 0)]:
+        service.submit(Request(start))
+    service.submit(Request((2, 0), source='get_plan', routes_only=True))
+    serve_all(service)
+    first, again, other, third, short = (o.result for o in rec.outcomes)
+    # The same read-only query for the same start and kind, whoever asked.
+    assert again is first and third is first and other is not first and short is not first
+    assert not first.front.flags.writeable and not first.coverage.flags.writeable
+    assert first.front.tolist() == expected_front(MAP, COST, [(0, 3)], (2, 0)).front.tolist()
+    assert service.status().counters['answers_reused'] == 2
+    # A new database (a new cost grid) computes its own.
+    service.set_cost('cost_map', grid(COST + 1, stamp=5))
+    build_all(service)
+    service.submit(Request((2, 0)))
+    serve_all(service)
+    fresh = rec.outcomes[-1].result
+    assert fresh is not first
+    assert fresh.front.tolist() == expected_front(MAP, COST + 1, [(0, 3)], (2, 0)).front.tolist()
+    assert service.status().counters['answers_reused'] == 2
+
+
 def test_requests_fail_with_typed_errors():
     service, rec, _ = make_service()
     set_world(service)
