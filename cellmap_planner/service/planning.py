@@ -525,8 +525,9 @@ def _check_grid(grid, name, max_cells):
                           f'{width} cells (H, W)')
     if data.dtype.kind not in 'iu':
         raise InvalidGrid(f'{name}: expected integer cell values, got dtype {data.dtype}')
-    bad = (data < _GRID_MIN) | (data > _GRID_MAX)
-    if bad.any():
+    # Two reductions first (a costmap every second): the cells only for the message.
+    if data.min() < _GRID_MIN or data.max() > _GRID_MAX:
+        bad = (data < _GRID_MIN) | (data > _GRID_MAX)
         row, col = (int(v) for v in np.argwhere(bad)[0])
         raise InvalidGrid(f'{name}: cell values must be -1 (unknown) or 0..100; cell '
                           f'({row}, {col}) holds {int(data[row, col])}')
@@ -621,7 +622,7 @@ class PlanningService:
         with self._cond:
             if self._relabel(self._map, grid):
                 return False
-            reuse = self._known_slot('map', grid)
+            reuse = self._known_slot('map', grid, self._map)
         if reuse is not None:
             slot = replace(reuse, grid=grid)
         else:
@@ -658,7 +659,7 @@ class PlanningService:
             if self._relabel(self._layers[name], grid):
                 self._warn_mismatch(name, grid)     # each time it comes, as it does not fit
                 return False
-            reuse = self._known_slot(name, grid)
+            reuse = self._known_slot(name, grid, self._layers[name])
         if reuse is not None:
             slot = replace(reuse, grid=grid)
         else:
@@ -745,11 +746,15 @@ class PlanningService:
         slot.grid = grid
         return True
 
-    def _known_slot(self, name, grid):
-        """Return the slot of a composition in use that holds ``grid``'s content, or None."""
+    def _known_slot(self, name, grid, compared=None):
+        """
+        Return the slot of a composition in use that holds ``grid``'s content, or None.
+
+        ``compared``: a slot already found to differ (the current one), not compared again.
+        """
         for comp in self._compositions():
             slot = comp.slots.get(name)
-            if slot is not None and slot.grid.same_content(grid):
+            if slot is not None and slot is not compared and slot.grid.same_content(grid):
                 return slot
         return None
 
@@ -823,7 +828,9 @@ class PlanningService:
             for _, slot in layers:
                 free &= ~slot.blocked
             free.setflags(write=False)
-            costs = np.stack([slot.costs for _, slot in layers])
+            # One layer (a costmap every second): a view of its read-only costs, no copy.
+            costs = layers[0][1].costs[np.newaxis] if len(layers) == 1 else \
+                np.stack([slot.costs for _, slot in layers])
             costs.setflags(write=False)
             self._stack = (versions, free, costs)
         return self._stack[1], self._stack[2]
