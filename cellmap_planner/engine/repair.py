@@ -115,6 +115,15 @@ cost), an obstacle that closes the aisle most routes take, a costmap shifted
 as a whole (a new localisation) all cost as much as a build or more, and are
 built from scratch once the rule sees it.
 
+Its floor is writing the new database whole: the cells without diffs are
+copied in blocks (numpy's memcpy for blocks of ``_LONG_COPY`` labels or
+more), 9 bytes a label with their hints.  Measured here: 0.03 to 0.05 s of
+CPU for the 18.8 M labels of the 1000 x 1000 warehouse, 0.2 s or more for
+the 127 M of the 2000 x 2000 one, most of a small change's repair.  Sharing
+the unchanged cells' storage with the previous database would remove it; it
+needs queries that read a cell's labels through start and end indices
+instead of the CSR (not done).
+
 It runs on one thread.  Memory: besides the new database, one row per
 padded cell (64 bytes, 128 with three or more objectives) whose pages only
 the cells the repair reaches touch (zero-filled lazily), the diffs (two
