@@ -110,8 +110,7 @@ def test_random_local_changes_repair_to_the_fresh_database(always_repair, seed):
 
 @needs_numba
 @pytest.mark.parametrize('long_copy', [1, 7, 1 << 40])
-def test_unchanged_blocks_copied_by_numpy_or_the_kernels(always_repair, monkeypatch,
-                                                          long_copy):
+def test_unchanged_blocks_copied_by_numpy_or_the_kernels(always_repair, monkeypatch, long_copy):
     # The kernels leave the blocks of unchanged labels of at least _LONG_COPY labels to
     # numpy (every block with 1, a mix with 7, none with 2 ** 40): the same databases,
     # two objectives and three.
