@@ -36,7 +36,7 @@ import numpy as np
 from .alternatives import choose_alternatives, validate_alternatives
 from .engine import approx, get_engine, iterative, METHODS
 from .engine import repair as incremental
-from .engine.common import LabelEstimate, Watch
+from .engine.common import LabelEstimate, ProbeStopped, Watch
 from .engine.stores import make_store
 from .errors import BuildCancelled, DatabaseTooLarge, InvalidParameter
 from .graph import GridGraph
@@ -324,21 +324,30 @@ def _inputs_bytes(problem):
 
 def _with_epsilon_hint(exc, epsilon, graph, watch, engine):
     """Return ``exc`` (a refused build) with the least probed epsilon whose build fits."""
+    # The probes together sweep at most about as many exact labels as the refused build
+    # settled (or approx.PROBE_WORK): the hint costs about what the refusal did.
+    work = [max(int(exc.labels or 0), approx.PROBE_WORK)]
+
     def fits(eps):
         if not approx.thins(graph.cost.shape[0] + 1, eps):
-            return False, None, None   # its database would be the exact one, refused
+            return False, None, None, None   # its database would be the exact one, refused
+        # Refused as soon as its estimate passes the budget (not twice over, as a build
+        # the caller keeps: a probe refused too early only makes the hint larger).
         probe = Watch(watch.max_labels, watch.cancel, None, max_bytes=watch.max_bytes,
-                      estimator=watch.estimator)
+                      estimator=watch.estimator, early_factor=1.0, max_work=work[0])
         for what in ('inputs', 'index'):
             probe.hold(what, watch.held[what])
         try:
             return True, int(approx.build(graph, probe, eps, engine.name).visible.sum()), \
-                probe.peak
+                probe.peak, None
+        except ProbeStopped as stopped:
+            return True, stopped.labels, stopped.peak, stopped.share
         except DatabaseTooLarge as exc:
-            return False, None, exc.estimated_bytes
+            return False, None, exc.estimated_bytes, None
         except MemoryError:
-            return False, None, None
+            return False, None, None, None
         finally:
+            work[0] = max(0, work[0] - probe.work)
             probe.reached = None
             give_back()
 

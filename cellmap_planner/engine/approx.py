@@ -143,8 +143,9 @@ except Exception as exc:  # numba missing or broken in this environment
 else:
     IMPORT_ERROR = None
 
-__all__ = ['ApproxStore', 'GOAL_MOVE', 'MIN_EPSILON', 'build', 'epsilon_ratio', 'find_vectors',
-           'front_ids', 'suggest_epsilon', 'thins', 'validate_epsilon', 'walk_routes', 'warmup']
+__all__ = ['ApproxStore', 'GOAL_MOVE', 'MIN_EPSILON', 'PROBE_EPSILONS', 'PROBE_WORK', 'build',
+           'epsilon_ratio', 'find_vectors', 'front_ids', 'suggest_epsilon', 'thins',
+           'validate_epsilon', 'walk_routes', 'warmup']
 
 # Exponent of the power-of-two denominator of the rational epsilon (at most).
 _DEN_BITS = 30
@@ -203,30 +204,51 @@ def epsilon_ratio(graph, epsilon):
 
 #: Epsilons a refused build tries, least first (see :func:`suggest_epsilon`).
 PROBE_EPSILONS = (0.01, 0.05, 0.2)
+#: Exact labels the probes of one hint sweep in all, at least (about 0.15 s of a stream
+#: build; more when the refused build settled more, see ``database._with_epsilon_hint``).
+PROBE_WORK = 1 << 22
 
 
 def suggest_epsilon(fits, epsilon=0.0):
     """
-    Return a sentence naming the least probed epsilon whose build fits.
+    Return a sentence naming the least probed epsilon whose build fits, or may fit.
 
     ``fits(eps)`` builds the approximate database within the refused build's
-    limits and returns ``(True, labels, peak bytes)``, or ``(False, None,
-    peak bytes or None)`` when it is refused too (with its estimated peak,
-    when it was refused for its memory).  Epsilons of
-    :data:`PROBE_EPSILONS` above ``epsilon`` are tried from the least up,
-    until one fits: a smaller epsilon keeps more labels, so the probes before
-    it are refused (most of them early, from their estimate), and only the
-    one that fits is built to its end.
+    limits and returns ``(True, labels, peak bytes, share)``, or ``(False,
+    None, peak bytes or None, None)`` when it is refused too (with its
+    estimated peak, when it was refused for its memory).  ``share`` is None
+    for a build that ran to its end: it fits, with those labels and peak
+    (checked).  Otherwise the probe was stopped unrefused when the hint's
+    work was used up (:class:`~cellmap_planner.engine.common.ProbeStopped`):
+    it *may* fit, and the sentence says so, with its estimate (``labels``
+    and ``peak`` after ``share`` of the reachable cells, or None).
+
+    An estimate cannot see the fronts of the cells not reached yet, so only a
+    build to its end checks that an epsilon fits: at a tenth of the reachable
+    cells, the final count was 1.1 times the estimate on the 2000 x 2000
+    warehouse at epsilon 0.05 (1.7 times at 0.01), and about 8 and 10 times
+    on open smooth terrain and on a 300 x 300 office map.  A refusal from the
+    estimate is safe the other way: the estimate stayed below the final
+    count on every map measured.  Epsilons of :data:`PROBE_EPSILONS` above
+    ``epsilon`` are tried from the least up, until one fits or may fit.
     """
     last = None
     for eps in PROBE_EPSILONS:
         if eps <= epsilon:
             continue
-        ok, labels, peak = fits(eps)
-        if ok:
+        ok, labels, peak, share = fits(eps)
+        if ok and share is None and labels is not None:
             return (f'; an approximate database fits: epsilon={eps:g} (checked: {labels} '
                     f'labels, a build peak of {peak / 2 ** 20:.1f} MB; every exact Pareto '
                     f'vector within a factor {1 + eps:g})')
+        if ok:
+            below = '' if last is None else f'; epsilon={last[0]:g} does not fit'
+            seen = ('no estimate yet' if labels is None else
+                    f'its estimate after {share:.0%} of the reachable cells is about {labels} '
+                    f'stored vectors and a build peak of about {peak / 2 ** 20:.1f} MB, '
+                    'which can be far below the final size')
+            return (f'; an approximate database may fit: epsilon={eps:g} (not built: {seen}'
+                    f'{below}; every exact Pareto vector within a factor {1 + eps:g})')
         last = (eps, peak)
     need = ''
     if last is not None and last[1] is not None:
@@ -501,6 +523,7 @@ def _stream_numpy(graph, watch, num, den):
                 pending.setdefault(f1 + int(qstep[q]), []).append(q)
             _stream_covers(f1, cells, v2, num, den, offset, step, cost, ev1, ev2, made, ehead,
                            els)
+            watch.work += len(cells)
         # Layers no step can reach again.
         for f in [f for f in layers if f < f1 + 1 - int(qstep.max())]:
             del layers[f]
@@ -594,13 +617,15 @@ class _StreamElements:
         m = len(cells)
         if self.n + m > len(self.cell):
             cap = max(2 * len(self.cell), self.n + m)
-            copied = self.n * self.ITEM
+            # One field after the other: each old one is freed before the next is copied.
+            copied = self.n * 8
             self.watch.grow('copy of the elements', copied, copied, 1)
             for name in self._FIELDS:
                 old = getattr(self, name)
                 new = mapped_empty(cap, old.dtype)
                 new[:self.n] = old[:self.n]
                 setattr(self, name, new)
+                del old, new
             self.watch.release('copy of the elements')
         ids = np.arange(self.n, self.n + m)
         for name, values in zip(self._FIELDS, (cells, v1, v2, par, mv, older, vprev, True)):
@@ -898,17 +923,22 @@ class _Pool:
 
         Only the ``used`` items are copied, and only items written take memory
         (the rest of the arrays is never touched); ``watch`` sees the copy,
-        which briefly holds the used items twice.
+        which briefly holds the used items of one field twice: the fields are
+        copied one after the other, and each old array is freed before the
+        next is copied (nothing else holds them between two kernel calls).
         """
         if need <= self.cap:
             return
         cap = max(int(self.cap * factor), int(need))
-        copied = int(used) * self.item_bytes
+        copied = int(used) * max(a.dtype.itemsize * (a.shape[0] if a.ndim == 2 else 1)
+                                 for a in self.arrays.values())
         watch.grow('copy of the elements', copied, copied, 1)
-        for name, old in self.arrays.items():
+        for name in list(self.arrays):
+            old = self.arrays.pop(name)
             new = self.alloc(old.shape[:-1] + (cap,), old.dtype)
             new[..., :used] = old[..., :used]
             self.arrays[name] = new
+            del old, new
         watch.release('copy of the elements')
 
     def __getitem__(self, name):
@@ -1035,9 +1065,10 @@ def _numba_stream(graph, watch, num, den):
     einf[goals, _nk.E_MADE] = -1
     ehead = np.full(graph.size, -1, dtype=et)
     ehead[goals] = np.arange(g)
-    els = _Pool({'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (et, None),
-                 'el_mv': (np.uint8, None), 'el_older': (et, None), 'el_vprev': (et, None),
-                 'el_vis': (np.bool_, None)}, max(1024, 2 * n_free), _plain_empty)
+    fields = {'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (et, None),
+              'el_mv': (np.uint8, None), 'el_older': (et, None), 'el_vprev': (et, None),
+              'el_vis': (np.bool_, None)}
+    els = _stream_pool(fields, max(1024, 2 * n_free), watch)
     els['el_cell'][:g] = goals
     els['el_vec'][0, :g] = 0
     els['el_vec'][1, :g] = graph.cost[0, goals]
@@ -1087,6 +1118,8 @@ def _numba_stream(graph, watch, num, den):
                 (ring_cell, ring_f2), int(st[_nk.SB_OLD]), int(layer_end[st[_nk.SB_NL] - 1]),
                 need)
         else:
+            if code != _nk.DONE:        # (a finished probe is checked, never stopped)
+                watch.work = int(st[_nk.SB_LABELS])
             watch.check(int(st[_nk.SB_EL]))
             if code == _nk.DONE:
                 break
@@ -1104,6 +1137,25 @@ def _numba_stream(graph, watch, num, den):
         n, els['el_cell'], vec, els['el_par'], els['el_mv'], els['el_vis'],
         graph.flat_of_padded, graph.height * graph.width, np.zeros(0, dtype=dtype))
     return ApproxStore(offsets, columns, visible, moves, n)
+
+
+def _stream_pool(fields, cap, watch):
+    """
+    Return the element pool of a compiled stream build, of ``cap`` items or more.
+
+    Under a budget, of as many items as the budget leaves room for: its
+    untouched pages take no memory, and a pool that never grows is never
+    copied (a copy holds a field twice, which the estimate of the peak does
+    not foresee); where the system refuses so large an allocation, of ``cap``.
+    """
+    room = watch.room_labels()
+    if room is None or room + 1 <= cap:
+        # No budget, or one that the default capacity passes: it never grows within it.
+        return _Pool(fields, cap, _plain_empty)
+    try:
+        return _Pool(fields, min(room + 1, watch.max_labels + 1), _plain_empty)
+    except MemoryError:
+        return _Pool(fields, cap, _plain_empty)
 
 
 def _plain_empty(shape, dtype):

@@ -25,9 +25,9 @@ import numpy as np
 from ..conventions import label_dtype
 from ..errors import BuildCancelled, DatabaseTooLarge
 
-__all__ = ['Answer', 'BITS_STEP', 'Dag', 'EARLY_FACTOR', 'LabelEstimate', 'Watch', 'count_bits',
-           'index_dtype', 'lex_less', 'limbs_to_int', 'reachable', 'storage_dtype',
-           'working_dtype']
+__all__ = ['Answer', 'BITS_STEP', 'Dag', 'EARLY_FACTOR', 'LabelEstimate', 'ProbeStopped', 'Watch',
+           'count_bits', 'index_dtype', 'lex_less', 'limbs_to_int', 'reachable',
+           'storage_dtype', 'working_dtype']
 
 # Seconds between two calls of the progress callback.
 PROGRESS_PERIOD = 0.25
@@ -48,6 +48,21 @@ SAMPLE_CELLS = 1 << 16
 MIN_SAMPLE_HITS = 64
 #: Labels a build settles between two estimates (or a sixteenth of those so far).
 ESTIMATE_LABELS = 1 << 16
+
+
+class ProbeStopped(Exception):
+    """
+    A probe build (the builds an epsilon hint tries) used up its work and stopped unrefused.
+
+    Raised by :meth:`Watch.check` only for a watch with ``max_work`` set,
+    never for a build the caller keeps.  ``labels``, ``peak`` [bytes] and
+    ``share``: its last estimate of its final labels and peak, and the share
+    of the reachable cells it had reached then (all None before an estimate).
+    """
+
+    def __init__(self, labels, peak, share):
+        super().__init__('probe stopped unrefused')
+        self.labels, self.peak, self.share = labels, peak, share
 
 
 class Watch:
@@ -71,16 +86,24 @@ class Watch:
     - early, when :attr:`estimator` (set by the caller) and :attr:`reached`
       (set by the build: which padded cells hold a label) tell that its final
       labels, estimated from the labels per reached cell
-      (:class:`LabelEstimate`), would pass it ``EARLY_FACTOR`` times.
+      (:class:`LabelEstimate`), would pass it ``early_factor`` times
+      (:data:`EARLY_FACTOR` unless given).
+
+    A *probe* (``max_work`` given) also stops, with :class:`ProbeStopped`,
+    once its :attr:`work` (set by a build that counts it: the exact labels a
+    stream build sweeps) passes ``max_work``.
 
     ``peak`` is the largest estimate of the peak that the build reached.
     """
 
     def __init__(self, max_labels, cancel=None, progress=None, *, max_bytes=None,
-                 estimator=None):
+                 estimator=None, early_factor=EARLY_FACTOR, max_work=None):
         self.max_labels, self.cancel, self.progress = max_labels, cancel, progress
         self.max_bytes = max_bytes
         self.estimator = estimator
+        self.early_factor, self.max_work = early_factor, max_work
+        self.work = 0
+        self.guess = None
         self.reached = None
         self.label_bytes = 8
         self.held = {}
@@ -180,6 +203,11 @@ class Watch:
             self._check_estimate(labels)
         if self.cancel is not None and self.cancel():
             raise BuildCancelled(f'build cancelled after {labels} labels')
+        if self.max_work is not None and self.work > self.max_work:
+            if self.guess is None:
+                raise ProbeStopped(None, None, None)
+            raise ProbeStopped(int(self.guess), self.peak_bytes(self.guess),
+                               self.estimator.reached_share)
         if self.progress is not None and time.monotonic() >= self.next_report:
             self.progress(labels)
             self.next_report = time.monotonic() + PROGRESS_PERIOD
@@ -197,11 +225,13 @@ class Watch:
             return
         self._next_estimate = labels + max(ESTIMATE_LABELS, labels // 16)
         guess = self.estimator.labels(labels, self.reached, self._fits)
-        if guess is not None and not self._fits(guess):
-            self._refuse(labels, guess)
+        if guess is not None:
+            self.guess = guess
+            if not self._fits(guess):
+                self._refuse(labels, guess)
 
     def _fits(self, labels):
-        return self.peak_bytes(labels / EARLY_FACTOR) <= self.max_bytes
+        return self.peak_bytes(labels / self.early_factor) <= self.max_bytes
 
     def _parts(self):
         parts = ', '.join(f'{what} {_size(nbytes)}' for what, nbytes in self.held.items()

@@ -11,16 +11,19 @@ and gives its memory back; a build that fits stays within it too.  Nothing
 here is timed.
 """
 
+from functools import partial
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
 from types import SimpleNamespace
 
 from cellmap_planner import build_database, memory
-from cellmap_planner.engine import compiled
-from cellmap_planner.engine.common import EARLY_FACTOR, LabelEstimate, reachable, Watch
+from cellmap_planner.engine import approx, common, compiled
+from cellmap_planner.engine.common import (EARLY_FACTOR, LabelEstimate, ProbeStopped, reachable,
+                                           Watch)
 from cellmap_planner.errors import DatabaseTooLarge
 from cellmap_planner.graph import GridGraph
 from cellmap_planner.grid import validate_problem
@@ -129,6 +132,84 @@ def test_a_refusal_names_an_epsilon_whose_build_fits_the_same_budget():
     # Nothing fits: the message says what the cheapest one would take.
     with pytest.raises(DatabaseTooLarge, match=r'epsilon=0\.2 would take about'):
         build_database(free, cost, goals, max_bytes=budget // 3)
+
+
+def _hint(m, budget, kernel):
+    """Return ``(epsilon, 'fits' or 'may fit')`` of a refused exact build's hint, or None."""
+    with pytest.raises(DatabaseTooLarge) as info:
+        build_database(m.free, m.cost, [m.goal], kernel=kernel, max_bytes=budget)
+    found = re.search(r'(fits|may fit): epsilon=([0-9.]+) \((checked|not built)', str(info.value))
+    if found is None:
+        return None
+    assert (found[1] == 'fits') == (found[3] == 'checked')
+    return float(found[2]), found[1]
+
+
+def open_terrain(n, seed):
+    return SimpleNamespace(free=np.ones((n, n), dtype=bool),
+                           cost=smooth_terrain((n, n), seed=seed), goal=(n // 2, n - 3))
+
+
+#: Maps whose exact build needs 1.4 to 6 times what the approximate ones need.
+HINT_MAPS = {
+    'office300': lambda: office_map((300, 300), seed=3),
+    'terrain150': lambda: open_terrain(150, 2), 'terrain120': lambda: open_terrain(120, 5)}
+
+
+# The numpy builds of the larger maps take long: the smallest covers that kernel.
+@pytest.mark.parametrize('name, kernel', [
+    pytest.param(name, 'numba', marks=needs_numba) for name in HINT_MAPS] + [
+    ('terrain120', 'numpy')])
+@pytest.mark.parametrize('work', [None, 2000])
+def test_a_hint_names_an_epsilon_that_fits_or_says_that_it_may(name, kernel, work,
+                                                               monkeypatch):
+    # With little work for the probes, and estimates as often as on a large map, the
+    # probes stop before their end: the hint then says that an epsilon may fit, never
+    # that it fits.
+    if work is not None:
+        monkeypatch.setattr(approx, 'PROBE_WORK', work)
+    monkeypatch.setattr(approx, '_PAUSE_LABELS', 256)
+    monkeypatch.setattr(approx, '_PAUSE', 128)
+    monkeypatch.setattr(common, 'ESTIMATE_LABELS', 32)
+    m = HINT_MAPS[name]()
+    build = partial(build_database, m.free, m.cost, [m.goal], kernel=kernel)
+    exact = build().build_bytes
+    peaks = [build(epsilon=eps).build_bytes for eps in approx.PROBE_EPSILONS]
+    hints = []
+    for peak in peaks:
+        for budget in (int(peak * 0.98), int(peak * 1.3)):
+            if budget >= exact:
+                continue
+            hint = _hint(m, budget, kernel)
+            if hint is None:
+                continue
+            hints.append(hint)
+            if hint[1] == 'fits':
+                assert build(epsilon=hint[0], max_bytes=budget).build_bytes <= budget
+    hows = {how for _, how in hints}
+    # The probes of the terrains sweep fewer labels than PROBE_WORK: built to their end.
+    if work is not None or name.startswith('terrain'):
+        assert ('fits' if work is None else 'may fit') in hows, hints
+
+
+def test_a_probe_stops_unrefused_when_its_work_is_used_up():
+    watch = Watch(10 ** 9, max_bytes=10 ** 6, max_work=1000)
+    watch.work = 1000
+    watch.check(10)
+    watch.work = 1001
+    with pytest.raises(ProbeStopped) as info:
+        watch.check(10)
+    assert info.value.labels is None        # no estimate yet
+    free, cost, goals = problem(1, n=60)
+    graph = GridGraph(validate_problem(free, cost, goals))
+    watch = Watch(10 ** 9, max_bytes=10 ** 8, estimator=LabelEstimate(graph, reachable),
+                  max_work=0)
+    watch.reached = lambda cells: np.ones(len(cells), dtype=bool)
+    watch.work = 1
+    with pytest.raises(ProbeStopped) as info:
+        watch.check(1000)
+    assert info.value.labels == 1000 and info.value.share == 1.0
+    assert info.value.peak == watch.peak_bytes(1000)
 
 
 def test_reachable_cells_are_those_a_path_leads_from():
