@@ -11,6 +11,8 @@ Two parts, each measurement in a fresh process:
   reset just before the call), resident size after (minus before), and the
   head of the message.  ``--python`` lists interpreters to compare (another
   checkout's ``.venv/bin/python``): each runs every case, alternating.
+  ``--check-hint``: the epsilon a refusal names (as one that fits or may fit)
+  is then built with the same budget, in a fresh process too.
 * ``node``: the planner node with ``max_database_mb`` = ``--budget-mb`` gets
   the same map (``map``) and its cost (``cost_map``, 0..100); once it holds
   them (its resting size), its high-water mark is reset and the goal is
@@ -21,12 +23,13 @@ No unbounded exact build of a large map is run: a 2000 x 2000 one passes
 13 GB.  Check ``free -g`` first: the library part needs about 2 GB.
 
 Run:  .venv/bin/python bench/bench_memory.py [library node] [--size 2000] [--budget-mb 512]
-      [--reference 1000] [--python A B]
+      [--reference 1000] [--python A B] [--check-hint]
 """
 
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -48,7 +51,7 @@ def _status(pid, key):
     return 0
 
 
-def child(n, budget):
+def child(n, budget, epsilon=0.0):
     """Measure one build in this process (``budget`` 0: none) and print it as JSON."""
     import gc
 
@@ -68,10 +71,10 @@ def child(n, budget):
     before = _status('self', 'VmRSS')
     with open('/proc/self/clear_refs', 'w', encoding='ascii') as stream:
         stream.write('5')
-    out = {'n': n, 'budget': budget}
+    out = {'n': n, 'budget': budget, 'epsilon': epsilon}
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        db = build_database(m.free, m.cost, [m.goal], max_bytes=budget or None)
+        db = build_database(m.free, m.cost, [m.goal], max_bytes=budget or None, epsilon=epsilon)
         out.update(built=True, labels=db.num_labels, mb=db.nbytes / 2 ** 20)
         del db
     except DatabaseTooLarge as exc:
@@ -82,12 +85,13 @@ def child(n, budget):
     print(json.dumps(out))
 
 
-def run_child(python, n, budget):
+def run_child(python, n, budget, epsilon=0.0):
     env = dict(os.environ)
     env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     here = os.path.dirname(os.path.abspath(__file__))
     done = subprocess.run([python, os.path.join(here, 'bench_memory.py'), '--child', str(n),
-                           str(budget)], capture_output=True, text=True, env=env, timeout=1800)
+                           str(budget), str(epsilon)], capture_output=True, text=True, env=env,
+                          timeout=1800)
     if done.returncode != 0:
         return {'error': done.stderr[-2000:]}
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -100,14 +104,25 @@ def library(args):
     for python in args.python:
         for n, b in ((args.reference, 0), (args.size, budget)):
             r = run_child(python, n, b)
-            if 'error' in r:
-                print(f'  {python}: {n}: failed: {r["error"]}')
-                continue
-            what = (f'built {r["labels"]} labels ({r["mb"]:.0f} MB)' if r['built']
-                    else 'refused: ' + r['message'][:160] + '...')
-            print(f'  {python}: warehouse {n}, budget {b / 2 ** 20:g} MiB: {r["seconds"]:.2f} s '
-                  f'({r.get("cpu", 0):.2f} CPU s), peak +{r["peak"] / 2 ** 20:.0f} MB, after '
-                  f'{r["after"] / 2 ** 20:+.0f} MB; {what}  [load {_load()}]')
+            _report(python, r)
+            hint = re.search(r'(fits|may fit): epsilon=([0-9.]+) \((checked|not built)',
+                             r.get('message', ''))
+            if hint is not None:
+                print(f'    hint: {hint[0]}...')
+                if args.check_hint:
+                    _report(python, run_child(python, n, b, float(hint[2])))
+
+
+def _report(python, r):
+    if 'error' in r:
+        print(f'  {python}: failed: {r["error"]}')
+        return
+    what = (f'built {r["labels"]} labels ({r["mb"]:.0f} MB)' if r['built']
+            else 'refused: ' + r['message'][:160] + '...')
+    print(f'  {python}: warehouse {r["n"]}, budget {r["budget"] / 2 ** 20:g} MiB, epsilon '
+          f'{r.get("epsilon", 0):g}: {r["seconds"]:.2f} s ({r.get("cpu", 0):.2f} CPU s), peak '
+          f'+{r["peak"] / 2 ** 20:.0f} MB, after {r["after"] / 2 ** 20:+.0f} MB; {what}  '
+          f'[load {_load()}]')
 
 
 def node(args):
@@ -159,7 +174,7 @@ def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
     if argv[:1] == ['--child']:
-        child(int(argv[1]), int(argv[2]))
+        child(int(argv[1]), int(argv[2]), *(float(a) for a in argv[3:4]))
         return 0
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('parts', nargs='*', default=['library', 'node'],
@@ -168,6 +183,8 @@ def main(argv=None):
     parser.add_argument('--budget-mb', type=float, default=512.0)
     parser.add_argument('--reference', type=int, default=1000)
     parser.add_argument('--python', nargs='+', default=[sys.executable])
+    parser.add_argument('--check-hint', action='store_true',
+                        help='build the epsilon a refusal names, with the same budget')
     args = parser.parse_args(argv)
     # Imported here: a child (--child) may run another checkout's package, which this
     # folder's helpers need not fit.

@@ -259,11 +259,13 @@ CHILD = textwrap.dedent("""
     from cellmap_planner.errors import DatabaseTooLarge
     from cellmap_planner.io.robot_maps import warehouse_map
     n, budget, kernel = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+    epsilon = float(sys.argv[4])
     # Every kernel the measured build may load (numba's code stays in memory), by a
     # build refused in the same way on a small map.
     warm = warehouse_map((120, 120), seed=0)
     try:
-        build_database(warm.free, warm.cost, [warm.goal], kernel=kernel, max_bytes=2 ** 20)
+        build_database(warm.free, warm.cost, [warm.goal], kernel=kernel, max_bytes=2 ** 20,
+                       epsilon=epsilon)
     except DatabaseTooLarge:
         pass
     m = warehouse_map((n, n), seed=0)
@@ -273,7 +275,8 @@ CHILD = textwrap.dedent("""
     memory.reset_peak()
     out = {'rest': rest}
     try:
-        db = build_database(m.free, m.cost, [m.goal], max_bytes=budget, kernel=kernel)
+        db = build_database(m.free, m.cost, [m.goal], max_bytes=budget, kernel=kernel,
+                            epsilon=epsilon)
         out.update(built=True, labels=db.num_labels, build_bytes=db.build_bytes)
         del db
     except DatabaseTooLarge as exc:
@@ -286,9 +289,10 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def run_child(n, budget, kernel):
+def run_child(n, budget, kernel, epsilon=0.0):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    done = subprocess.run([sys.executable, '-c', CHILD, str(n), str(budget), kernel],
+    done = subprocess.run([sys.executable, '-c', CHILD, str(n), str(budget), kernel,
+                           str(epsilon)],
                           capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -319,10 +323,15 @@ def test_a_budget_bounds_the_resident_size_of_a_refused_build(kernel):
 @pytest.mark.skipif(memory.peak_bytes() is None or not memory.reset_peak(),
                     reason='needs /proc/self (VmHWM, clear_refs)')
 @needs_numba
-def test_a_budget_bounds_the_resident_size_of_a_build_that_fits():
-    first = run_child(500, 2 ** 40, 'numba')
+@pytest.mark.parametrize('epsilon', [0.0, 0.05])
+def test_a_budget_bounds_the_resident_size_of_a_build_that_fits(epsilon):
+    # (The stream build's element pool, as large as the budget allows, costs only the
+    # pages it writes.)
+    first = run_child(500, 2 ** 40, 'numba', epsilon)
     budget = first['build_bytes']
-    out = run_child(500, budget, 'numba')
+    out = run_child(500, budget, 'numba', epsilon)
     assert out['built'] and out['labels'] == first['labels']
     assert out['peak'] <= 1.25 * budget + SLACK, out
-    assert out['after'] <= 16 * MB, out
+    if epsilon == 0:
+        # (An approximate database's arrays, once deleted, stay in the heap until a trim.)
+        assert out['after'] <= 16 * MB, out
