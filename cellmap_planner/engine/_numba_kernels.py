@@ -1000,6 +1000,8 @@ def _find_f1(columns, lo, hi, t1):
 # Slots of the state vector of a query walk: next root, nodes, edges, and the sizes
 # a GROW_* return asks for.
 Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
+# Return code of a query walk that met a hint to no label (a crafted file).
+BAD_HINT = 5
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1023,9 +1025,13 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
     ``edge_dst``; ``covered[p]`` is set on the cell of every node.  The
     moves of a node's edges are the bits of its label's successor hint
     ``succ`` (:mod:`~cellmap_planner.engine.successors`): only those
-    neighbours are searched, and each search finds its label.  Returns
-    GROW_RING or GROW_OUT (state kept, nothing done) when a buffer may be
-    too small for the next layer, DONE at the end.
+    neighbours are searched, and each search finds its label.  With two
+    objectives a label is its cell and f1: entries are pushed without their
+    label (``q_id`` unused), which is searched once, when its node is made
+    (half the searches: most nodes are reached through two edges or more).
+    Returns GROW_RING or GROW_OUT (state kept, nothing done) when a buffer
+    may be too small for the next layer, BAD_HINT for a two-objective hint
+    to no label (a crafted file), DONE at the end.
     """
     nq, cap = q_id.shape
     mask = cap - 1
@@ -1088,6 +1094,12 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                             nd = x
                         x = node_chain[x]
                 if nd < 0:
+                    if two and src < nq:
+                        fp = flat_of_padded[p]
+                        lab = _find_f1(columns, offsets[fp], offsets[fp + 1], f1)
+                        if lab < 0 or columns[0, lab] != f1:
+                            st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
+                            return BAD_HINT
                     nd = nn
                     if not two:
                         node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
@@ -1099,21 +1111,20 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                     covered[p] = True
                     nn += 1
                     bits = succ[lab]
-                    if bits != 0:
+                    if bits != 0 and not two:
+                        # (Two objectives find a label by f1 alone: no cost load.)
                         for a in range(ncost):
                             tcost[a] = columns[a + 1, lab] - cost[a, p]
                     for d in range(8):
                         if (bits >> d) & 1:
                             to = p + offset[d]
-                            fp = flat_of_padded[to]
-                            if two:
-                                found = _find_f1(columns, offsets[fp], offsets[fp + 1],
-                                                 f1 - step[d])
-                            else:
+                            found = -1
+                            if not two:
+                                fp = flat_of_padded[to]
                                 found = _find(columns, offsets[fp], offsets[fp + 1],
                                               f1 - step[d], tcost)
-                            if found < 0:
-                                continue    # a hint no build writes (a crafted file)
+                                if found < 0:
+                                    continue    # a hint no build writes (a crafted file)
                             q = qof[d]
                             k = q_tail[q] & mask
                             q_id[q, k] = found
@@ -1261,7 +1272,7 @@ _FIB = np.uint64(0x9E3779B97F4A7C15)
 
 @numba.njit(cache=True, nogil=True)
 def route_walk(st, offsets, columns, succ, cost, offset, step, first_move, padded_width,
-               flat_of_padded, root_ids, root_cells, cap, hkey, hpos, hroute, hbits):
+               flat_of_padded, root_ids, root_cells, base, hkey, hpos, hroute, hbits):
     """
     Walk one route from each root label along its first successor hint, without the DAG.
 
@@ -1269,74 +1280,113 @@ def route_walk(st, offsets, columns, succ, cost, offset, step, first_move, padde
     padded cell ``p``, the move ``d = first_move[succ[label]]`` (the lowest
     bit of its hint: the first move in motion order to a successor) and the
     label ``(f1 - step[d], *(c - cost[:, p]))`` of that neighbour, down to a
-    goal label (hint 0).  Returns ``(cells, ends)``: ``cells[:ends[-1]]``
-    are the ``(row, col)`` of the routes one after the other, route ``r``
-    ending at ``ends[r]``.  ``cap`` must hold every route (a route of length
-    f1 has at most ``f1 // min(step) + 1`` cells).  The walk from a label is
+    goal label (hint 0).  Returns ``(cells, ends)``: the ``(row, col)`` of
+    the routes one after the other, route ``r`` ending at ``ends[r]``.
+
+    The routes advance in turn, one step each (their label searches are
+    independent, so the processor overlaps their memory loads, which bound
+    a walk of one route at a time).  Route ``r`` writes its own cells into
+    ``cells[base[r]:base[r + 1]]`` (room for every cell a route of its
+    length can have: ``f1 // min(step) + 1``).  The walk from a label is
     always the same, so routes that meet share their rest: a hash table of
     ``2 ** hbits`` slots (``hkey`` zero, label + 1 once used) maps each
-    walked label to its position ``hpos`` in route ``hroute``, whose rest a
-    later route reaching that label copies instead of walking again.  When
-    the table is three quarters full (``st[0] = 1``: the driver walks again
-    with a larger one) or the routes pass ``cap`` cells (``st[0] = 2``:
-    hints that no build writes, which may lead in a circle) the walk stops,
-    and the ends of the routes not walked stay -1.
+    walked label to its position ``hpos`` in the cells of route ``hroute``;
+    a route reaching such a label stops there and links to it, and the
+    routes are put together from their own cells and the links at the end.
+    When the table is three quarters full (``st[0] = 1``: the driver walks
+    again with a larger one) or a route passes its room (``st[0] = 2``:
+    hints that no build writes, which may lead in a circle) the walk stops.
     """
+    nr = root_ids.shape[0]
     ncost = cost.shape[0]
     tcost = np.empty(ncost, dtype=np.int64)
-    cells = np.empty((cap, 2), dtype=np.int64)
-    ends = np.full(root_ids.shape[0], -1, dtype=np.int64)
+    cells = np.empty((base[nr], 2), dtype=np.int64)
+    lab = root_ids.copy()
+    cell = root_cells.copy()
+    k = base[:nr].copy()
+    own_end = np.empty(nr, dtype=np.int64)
+    link = np.full(nr, -1, dtype=np.int64)
+    link_pos = np.zeros(nr, dtype=np.int64)
+    active = np.arange(nr)
+    n_active = nr
     hmask = hkey.shape[0] - 1
     room = hkey.shape[0] - hkey.shape[0] // 4
     shift = np.uint64(64 - hbits)
-    k = 0
-    for r in range(root_ids.shape[0]):
-        lab, p = root_ids[r], root_cells[r]
-        while True:
-            h = np.int64((np.uint64(lab) * _FIB) >> shift)
-            while hkey[h] != 0 and hkey[h] != lab + 1:
+    while n_active > 0:
+        i = 0
+        while i < n_active:
+            r = active[i]
+            x, p = lab[r], cell[r]
+            h = np.int64((np.uint64(x) * _FIB) >> shift)
+            while hkey[h] != 0 and hkey[h] != x + 1:
                 h = (h + 1) & hmask
-            if hkey[h] != 0:
-                a, b = hpos[h], ends[hroute[h]]
-                if k + b - a > cap:
-                    st[0] = 2
-                    return cells, ends
-                for i in range(a, b):
-                    cells[k, 0] = cells[i, 0]
-                    cells[k, 1] = cells[i, 1]
-                    k += 1
-                break
-            room -= 1
-            if room < 0:
-                st[0] = 1
-                return cells, ends
-            if k >= cap:
-                st[0] = 2
-                return cells, ends
-            hkey[h] = lab + 1
-            hpos[h] = k
-            hroute[h] = r
-            cells[k, 0] = p // padded_width - 1
-            cells[k, 1] = p % padded_width - 1
-            k += 1
-            bits = succ[lab]
-            if bits == 0:
-                break
-            d = first_move[bits]
-            for a in range(ncost):
-                tcost[a] = columns[a + 1, lab] - cost[a, p]
-            p = p + offset[d]
-            fp = flat_of_padded[p]
-            if ncost == 1:
-                lab = _find_f1(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d])
+            done = hkey[h] != 0
+            if done:
+                if hroute[h] == r:
+                    st[0] = 2           # back on its own cells: crafted hints in a circle
+                    return cells[:0], own_end
+                link[r] = hroute[h]
+                link_pos[r] = hpos[h]
             else:
-                lab = _find(columns, offsets[fp], offsets[fp + 1], columns[0, lab] - step[d],
-                            tcost)
-            if lab < 0:
-                st[0] = 2           # a hint no build writes (a crafted file)
-                return cells, ends
-        ends[r] = k
-    return cells, ends
+                room -= 1
+                if room < 0:
+                    st[0] = 1
+                    return cells[:0], own_end
+                if k[r] >= base[r + 1]:
+                    st[0] = 2
+                    return cells[:0], own_end
+                hkey[h] = x + 1
+                hpos[h] = k[r]
+                hroute[h] = r
+                cells[k[r], 0] = p // padded_width - 1
+                cells[k[r], 1] = p % padded_width - 1
+                k[r] += 1
+                bits = succ[x]
+                done = bits == 0
+                if not done:
+                    d = first_move[bits]
+                    f1 = columns[0, x] - step[d]
+                    for a in range(ncost):
+                        tcost[a] = columns[a + 1, x] - cost[a, p]
+                    p = p + offset[d]
+                    fp = flat_of_padded[p]
+                    if ncost == 1:
+                        x = _find_f1(columns, offsets[fp], offsets[fp + 1], f1)
+                    else:
+                        x = _find(columns, offsets[fp], offsets[fp + 1], f1, tcost)
+                    if x < 0:
+                        st[0] = 2       # a hint no build writes (a crafted file)
+                        return cells[:0], own_end
+                    lab[r], cell[r] = x, p
+            if done:
+                own_end[r] = k[r]
+                n_active -= 1
+                active[i] = active[n_active]
+            else:
+                i += 1
+    # Route r: its own cells, then those of the route it met from the meeting point on, ...
+    ends = np.empty(nr, dtype=np.int64)
+    total = 0
+    for r in range(nr):
+        q, a = r, base[r]
+        while q >= 0:
+            total += own_end[q] - a
+            q, a = link[q], link_pos[q]
+            if total > base[nr]:
+                st[0] = 2               # routes linked in a circle: crafted hints
+                return cells[:0], own_end
+        ends[r] = total
+    out = np.empty((total, 2), dtype=np.int64)
+    j = 0
+    for r in range(nr):
+        q, a = r, base[r]
+        while q >= 0:
+            for i in range(a, own_end[q]):
+                out[j, 0] = cells[i, 0]
+                out[j, 1] = cells[i, 1]
+                j += 1
+            q, a = link[q], link_pos[q]
+    return out, ends
 
 
 @numba.njit(cache=True, nogil=True)

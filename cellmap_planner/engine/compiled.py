@@ -761,6 +761,8 @@ def _walk(offsets, columns, successors, graph, root_ids, root_cells):
                           node_chain, edge_start, edge_dst, root_local, tcost, covered)
         if code == _k.GROW_RING:
             queues.grow(st[_k.Q_NEED_RING])
+        elif code == _k.BAD_HINT:
+            raise CorruptDatabase(ASTRAY)
         elif code == _k.GROW_OUT:
             nodes = max(2 * len(node_cell), int(st[_k.Q_NEED_NODES]))
             node_id = _resized(node_id, nodes)
@@ -808,7 +810,8 @@ def answer(engine, offsets, columns, successors, graph, root_ids, root_cells, co
 
     Routes never need the DAG: the hint walk (:func:`label_routes`) follows
     the first successor from each root, the first edge of the DAG, and
-    shares the rest of routes that meet.
+    shares the rest of routes that meet (faster than following the first
+    edges of a DAG walked anyway: its nodes of one route lie far apart).
     """
     got_routes = None
     if route_roots is not None:
@@ -855,7 +858,13 @@ def routes(dag, graph, nodes):
                           np.asarray(nodes, dtype=np.int64))
     flat = graph.flat_of_padded[cells]
     rc = np.stack(np.divmod(flat.astype(np.int64), graph.width), axis=1)
-    return np.split(rc, ends[:-1])
+    return _split(rc, ends)
+
+
+def _split(cells, ends):
+    """Return the routes ``cells[ends[r - 1]:ends[r]]`` (views; np.split is slower)."""
+    ends = ends.tolist()
+    return [cells[a:b] for a, b in zip([0] + ends[:-1], ends)]
 
 
 def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
@@ -870,7 +879,9 @@ def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
     # per cell of that bound.
     f1 = columns[0, root_ids].astype(np.int64)
     longest = np.minimum(f1 // int(graph.step.min()) + 1, np.count_nonzero(graph.free))
-    cap = int(longest.sum())
+    base = np.zeros(len(longest) + 1, dtype=np.int64)
+    np.cumsum(longest, out=base[1:])
+    cap = int(base[-1])
     hbits = max(4, (cap - 1).bit_length())
     it = np.int32 if max(cap, columns.shape[1] + 1) < 2 ** 31 else np.int64
     offset, step = graph.offset.astype(np.int64), graph.step.astype(np.int64)
@@ -882,9 +893,9 @@ def label_routes(offsets, columns, successors, graph, root_ids, root_cells):
         st[0] = 0
         cells, ends = _k.route_walk(st, offsets, columns, successors, graph.cost, offset, step,
                                     FIRST_MOVE, graph.padded_width, graph.flat_of_padded,
-                                    root_ids, root_cells, cap, hkey, hpos, hroute, hbits)
+                                    root_ids, root_cells, base, hkey, hpos, hroute, hbits)
         if st[0] == 0:
-            return np.split(cells[:int(ends[-1])], ends[:-1])
+            return _split(cells, ends)
         if st[0] == 2:
             raise CorruptDatabase(ASTRAY)
         hbits += 1

@@ -217,7 +217,7 @@ class ExactLabels(LabelStore):
         walk_counts = counts and not self.approximate
         walk_cover = coverage and not self.approximate
         walk_routes = routes or (coverage and self.approximate)
-        got_counts, got_routes, cover = [], [], np.zeros((graph.height, graph.width), bool)
+        got_counts, got_routes, cover = [], [], None
         if len(roots.front) and (walk_counts or walk_routes or walk_cover):
             found = self._walk(graph, roots, roots.ids, walk_counts, walk_routes, walk_cover)
             if walk_counts:
@@ -226,8 +226,12 @@ class ExactLabels(LabelStore):
                     got_counts[r] += c
             if walk_routes:
                 got_routes = list(found.routes)
-            cover = (found.coverage if walk_cover
-                     else _route_coverage((graph.height, graph.width), got_routes))
+            if walk_cover:
+                cover = found.coverage
+            elif coverage:
+                cover = _route_coverage((graph.height, graph.width), got_routes)
+        if coverage and cover is None:
+            cover = np.zeros((graph.height, graph.width), bool)
         return StoreAnswer(roots.front, got_counts if walk_counts else None,
                            got_routes if routes else None, cover if coverage else None)
 
