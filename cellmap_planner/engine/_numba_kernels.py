@@ -1004,6 +1004,67 @@ Q_ROOT, Q_NODES, Q_EDGES, Q_NEED_RING, Q_NEED_NODES, Q_NEED_EDGES = range(6)
 BAD_HINT = 5
 
 
+@numba.njit(cache=True, nogil=True, inline='always')
+def _bi_layer(f1, ri, nn, ne, r, offsets, columns, succ, offset, flat_of_padded, root_ids,
+              root_cells, q_cell, q_tag, q_head, q_tail, q_end, qof, mask, stamp, node_at,
+              node_id, node_cell, edge_start, edge_dst, root_local, covered):
+    """
+    Take one layer of a two-objective DAG walk (see dag_run); return ``(ri, nn, ne)``.
+
+    In three passes over the layer, each of independent steps, so that the
+    processor overlaps their memory loads: the entries become nodes (a
+    label is its cell and f1: one node per cell), the new nodes find their
+    labels, then push their successors.  Nodes and edges are numbered as
+    one pass would.  ``ri`` is ``-1 - ri`` for a hint to no label.
+    """
+    nq = q_cell.shape[0]
+    layer = nn
+    for src in range(nq + 1):
+        first, last = (q_head[src], q_end[src]) if src < nq else (0, r)
+        for i in range(first, last):
+            lab = -1
+            if src < nq:
+                k = i & mask
+                p, tag = q_cell[src, k], q_tag[src, k]
+            else:
+                lab, p, tag = root_ids[ri], root_cells[ri], -2 - ri
+                ri += 1
+            if stamp[p] == f1:
+                nd = node_at[p]
+            else:
+                nd = nn
+                stamp[p] = f1
+                node_at[p] = nn
+                node_id[nn] = lab
+                node_cell[nn] = p
+                covered[p] = True
+                nn += 1
+            if tag >= 0:
+                edge_dst[tag] = nd
+            else:
+                root_local[-2 - tag] = nd
+    for x in range(layer, nn):
+        if node_id[x] < 0:
+            fp = flat_of_padded[node_cell[x]]
+            lab = _find_f1(columns, offsets[fp], offsets[fp + 1], f1)
+            if lab < 0 or columns[0, lab] != f1:
+                return -1 - ri, nn, ne      # a hint no build writes (a crafted file)
+            node_id[x] = lab
+    for x in range(layer, nn):
+        edge_start[x] = ne
+        bits = succ[node_id[x]]
+        p = node_cell[x]
+        for d in range(8):
+            if (bits >> d) & 1:
+                q = qof[d]
+                k = q_tail[q] & mask
+                q_cell[q, k] = p + offset[d]
+                q_tag[q, k] = ne
+                q_tail[q] += 1
+                ne += 1
+    return ri, nn, ne
+
+
 @numba.njit(cache=True, nogil=True)
 def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_padded,
             root_ids, root_cells, q_id, q_cell, q_tag, q_head, q_tail, run_f1, run_end, r_head,
@@ -1073,6 +1134,17 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
         for q in range(nq):
             tail0[q] = q_tail[q]
             run_next[q] = f1 - qstep[q]
+        if two:
+            ri, nn, ne = _bi_layer(f1, ri, nn, ne, r, offsets, columns, succ, offset,
+                                   flat_of_padded, root_ids, root_cells, q_cell, q_tag,
+                                   q_head, q_tail, q_end, qof, mask, stamp, node_at, node_id,
+                                   node_cell, edge_start, edge_dst, root_local, covered)
+            if ri < 0:
+                st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = -1 - ri, nn, ne
+                return BAD_HINT
+            _take_layer(r_head, q_head, q_end)
+            _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
+            continue
         # The layer's entries straight from the queues (pushes go to later layers, and the
         # room check keeps them clear of the entries read here), then its roots.
         for src in range(nq + 1):

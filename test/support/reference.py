@@ -34,7 +34,7 @@ import numpy as np
 __all__ = [
     'BruteForceResult', 'KING_MOVES', 'MAX_FREE_CELLS', 'Problem', 'brute_force', 'dominates',
     'pareto_filter',
-    'random_problem', 'smooth_terrain', 'tiny_problems', 'walk_route',
+    'random_problem', 'smooth_terrain', 'spatial_share', 'tiny_problems', 'walk_route',
 ]
 
 #: The eight king moves (d_row, d_col), written out here on purpose rather
@@ -310,3 +310,16 @@ def smooth_terrain(rng, height, width, *, low=0, high=100, waves=6):
     span = field.max() - field.min()
     field = (field - field.min()) / (span if span > 0 else 1.0)
     return np.rint(low + field * (high - low)).astype(np.int64)
+
+
+def spatial_share(a, b, corridor):
+    """
+    Return the spatial share of two routes by issue 19's definition, cell by cell.
+
+    The larger of the fractions of ``a``'s cells within ``corridor`` cells
+    (Chebyshev distance) of some cell of ``b``, and of ``b``'s of ``a``.
+    """
+    def near(x, y):
+        return sum(any(max(abs(int(p[0]) - int(q[0])), abs(int(p[1]) - int(q[1]))) <= corridor
+                       for q in y) for p in x) / len(x)
+    return max(near(a, b), near(b, a))

@@ -22,14 +22,6 @@ KERNELS = [pytest.param('numba', marks=pytest.mark.skipif(
     not compiled.AVAILABLE, reason='numba unavailable')), 'numpy']
 
 
-def share(a, b, corridor):
-    """Return the spatial share by the definition, cell by cell."""
-    def near(x, y):
-        return sum(any(max(abs(int(p[0]) - int(q[0])), abs(int(p[1]) - int(q[1]))) <= corridor
-                       for q in y) for p in x) / len(x)
-    return max(near(a, b), near(b, a))
-
-
 def check_rules(db, start, alt, max_routes, max_share, corridor):
     """Assert every rule of an answer of ``db.alternatives`` (see the module docstring)."""
     q = db.query(start, coverage=False, counts=db.exact)
@@ -47,7 +39,7 @@ def check_rules(db, start, alt, max_routes, max_share, corridor):
         assert alt.counts is None
     for i in range(len(rows)):
         for j in range(i + 1, len(rows)):
-            value = share(alt.routes[i], alt.routes[j], corridor)
+            value = reference.spatial_share(alt.routes[i], alt.routes[j], corridor)
             assert value <= max_share
             assert alt.shares[i, j] == alt.shares[j, i] == pytest.approx(value)
     if len(rows) < max_routes:
@@ -127,5 +119,5 @@ def test_route_share_is_the_definition():
         a = rng.integers(0, 12, (int(rng.integers(1, 9)), 2))
         b = rng.integers(0, 12, (int(rng.integers(1, 9)), 2))
         c = int(rng.integers(0, 4))
-        assert route_share(a, b, c) == pytest.approx(share(a, b, c))
+        assert route_share(a, b, c) == pytest.approx(reference.spatial_share(a, b, c))
         assert route_share(a, b, c) == route_share(b, a, c)
