@@ -1,5 +1,5 @@
 """
-Queries against a one-thread build of the same database, before and after the successor hints.
+Queries against a one-thread build of the same database, before and after a change.
 
 Issue 19's targets: on Nav2-like warehouse costmaps a full query (front,
 exact counts, routes, coverage) within 1 % and a routes-only query
@@ -23,7 +23,7 @@ coverage) of every process must be identical; the script says so and exits
 with status 1 otherwise.  Each figure is the median over the rounds.
 
 Run:  .venv/bin/python bench/bench_query.py [--instances warehouse:400 warehouse:1000]
-      [--rounds 2] [--repeat 15] [--baseline 2fc979c] [--before-python PYTHON]
+      [--rounds 2] [--repeat 15] [--baseline 7cc8670] [--before-python PYTHON]
 """
 
 import argparse
@@ -36,8 +36,9 @@ import sys
 import tempfile
 import time
 
-#: Main before issue 19 (the successor hints).
-BASELINE = '2fc979c'
+#: Main before the third session on issue 19 (before: 2fc979c, main before the successor
+#: hints).
+BASELINE = '7cc8670'
 BEFORE_PYTHON = '/work/main/.venv/bin/python'
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: What is timed: label -> (method, keyword arguments).

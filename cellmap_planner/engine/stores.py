@@ -195,6 +195,12 @@ class ExactLabels(LabelStore):
 
     def _roots(self, starts):
         off = self.offsets
+        if len(starts) == 1:
+            # One cell: its labels are the front, distinct and ascending (a query's
+            # common case, without the grouping below).
+            a, b = int(off[starts[0]]), int(off[starts[0] + 1])
+            return _Roots(self.columns[:, a:b].T.astype(np.int64), np.arange(a, b),
+                          np.arange(b - a))
         sizes = off[starts + 1] - off[starts]
         ids = np.repeat(off[starts] - np.cumsum(sizes) + sizes, sizes) + np.arange(sizes.sum())
         return _Roots(*front_rows(ids, self.columns[:, ids].T.astype(np.int64),
