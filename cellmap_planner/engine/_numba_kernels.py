@@ -1091,8 +1091,8 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
     label (``q_id`` unused), which is searched once, when its node is made
     (half the searches: most nodes are reached through two edges or more).
     Returns GROW_RING or GROW_OUT (state kept, nothing done) when a buffer
-    may be too small for the next layer, BAD_HINT for a two-objective hint
-    to no label (a crafted file), DONE at the end.
+    may be too small for the next layer, BAD_HINT for a hint to no label (a
+    crafted file), DONE at the end.
     """
     nq, cap = q_id.shape
     mask = cap - 1
@@ -1195,8 +1195,9 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                                 fp = flat_of_padded[to]
                                 found = _find(columns, offsets[fp], offsets[fp + 1],
                                               f1 - step[d], tcost)
-                                if found < 0:
-                                    continue    # a hint no build writes (a crafted file)
+                                if found < 0:   # a hint no build writes (a crafted file)
+                                    st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
+                                    return BAD_HINT
                             q = qof[d]
                             k = q_tail[q] & mask
                             q_id[q, k] = found
@@ -1424,6 +1425,8 @@ def route_walk(st, offsets, columns, succ, cost, offset, step, first_move, padde
                     fp = flat_of_padded[p]
                     if ncost == 1:
                         x = _find_f1(columns, offsets[fp], offsets[fp + 1], f1)
+                        if x >= 0 and columns[0, x] != f1:
+                            x = -1
                     else:
                         x = _find(columns, offsets[fp], offsets[fp + 1], f1, tcost)
                     if x < 0:

@@ -106,8 +106,9 @@ def _successors(offsets, columns, successors, g, ids, cells_p):
     to = cells_p + g.offset[move]
     found = find_labels(offsets, columns, g.to_flat(to), vals[0] - g.step[move],
                         vals[1:] - g.cost[:, cells_p])
-    keep = found >= 0       # all of them, but for hints that no build writes (a crafted file)
-    return ids[keep], move[keep], found[keep], to[keep]
+    if (found < 0).any():   # hints that no build writes (a crafted file)
+        raise CorruptDatabase(ASTRAY)
+    return ids, move, found, to
 
 
 def label_routes(offsets, columns, successors, graph, root_ids, root_cells):

@@ -173,20 +173,24 @@ def test_an_approximate_database_has_no_hints():
     assert db.successors is None
 
 
+@pytest.mark.parametrize('layers', [1, 2])
 @pytest.mark.parametrize('kernel', KERNELS)
-def test_hints_that_lead_nowhere_are_a_corrupt_database(kernel):
+def test_hints_that_lead_nowhere_are_a_corrupt_database(kernel, layers):
     # Hints that no build writes (a crafted file whose digest matches): every move away from
-    # the goal, so routes reach no label (or the map's edge).  Queries refuse them.
+    # the goal, so routes reach no label (or the map's edge).  Queries refuse them, and so
+    # does the walk of every optimal path (counts, coverage).
     free = np.ones((10, 12), bool)
     cost = np.arange(120).reshape(10, 12) % 7
+    if layers == 2:
+        cost = np.stack([cost, np.arange(120).reshape(10, 12) % 5])
     problem = validate_problem(free, cost, [(5, 11)])
     db = build_database(free, cost, [(5, 11)], kernel=kernel)
     hints = np.where(db.successors != 0, np.uint8(1 << 1), np.uint8(0))    # (0, -1): left
     bad = ParetoDatabase(problem, db.offsets, db.columns, method=db.method, build_seconds=0,
                          successors=hints, kernel=kernel)
     for start in [(5, 0), (2, 6)]:
-        for ask in (bad.routes, bad.query, lambda s: bad.query(s, counts=False,
-                                                               coverage=False)):
+        for ask in (bad.routes, bad.query, bad.coverage, bad.path_counts,
+                    lambda s: bad.query(s, counts=False, coverage=False)):
             with pytest.raises(CorruptDatabase, match='successor hints'):
                 ask(start)
         bad.front(start)        # the front does not read the hints
