@@ -1089,7 +1089,8 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
     neighbours are searched, and each search finds its label.  With two
     objectives a label is its cell and f1: entries are pushed without their
     label (``q_id`` unused), which is searched once, when its node is made
-    (half the searches: most nodes are reached through two edges or more).
+    (half the searches: most nodes are reached through two edges or more),
+    one layer in passes (:func:`_bi_layer`).
     Returns GROW_RING or GROW_OUT (state kept, nothing done) when a buffer
     may be too small for the next layer, BAD_HINT for a hint to no label (a
     crafted file), DONE at the end.
@@ -1145,8 +1146,9 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
             _take_layer(r_head, q_head, q_end)
             _close_runs(run_f1, run_end, r_tail, q_tail, tail0, run_next)
             continue
-        # The layer's entries straight from the queues (pushes go to later layers, and the
-        # room check keeps them clear of the entries read here), then its roots.
+        # Three or more objectives: the layer's entries straight from the queues (pushes go to
+        # later layers, and the room check keeps them clear of the entries read here), then
+        # its roots.
         for src in range(nq + 1):
             first, last = (q_head[src], q_end[src]) if src < nq else (0, r)
             for i in range(first, last):
@@ -1159,22 +1161,13 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                 nd = -1
                 if stamp[p] == f1:
                     x = node_at[p]
-                    if two:
-                        nd = x
                     while x >= 0 and nd < 0:
                         if node_id[x] == lab:
                             nd = x
                         x = node_chain[x]
                 if nd < 0:
-                    if two and src < nq:
-                        fp = flat_of_padded[p]
-                        lab = _find_f1(columns, offsets[fp], offsets[fp + 1], f1)
-                        if lab < 0 or columns[0, lab] != f1:
-                            st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
-                            return BAD_HINT
                     nd = nn
-                    if not two:
-                        node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
+                    node_chain[nn] = node_at[p] if stamp[p] == f1 else -1
                     stamp[p] = f1
                     node_at[p] = nn
                     node_id[nn] = lab
@@ -1183,21 +1176,18 @@ def dag_run(st, offsets, columns, succ, cost, offset, step, qof, qstep, flat_of_
                     covered[p] = True
                     nn += 1
                     bits = succ[lab]
-                    if bits != 0 and not two:
-                        # (Two objectives find a label by f1 alone: no cost load.)
+                    if bits != 0:
                         for a in range(ncost):
                             tcost[a] = columns[a + 1, lab] - cost[a, p]
                     for d in range(8):
                         if (bits >> d) & 1:
                             to = p + offset[d]
-                            found = -1
-                            if not two:
-                                fp = flat_of_padded[to]
-                                found = _find(columns, offsets[fp], offsets[fp + 1],
-                                              f1 - step[d], tcost)
-                                if found < 0:   # a hint no build writes (a crafted file)
-                                    st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
-                                    return BAD_HINT
+                            fp = flat_of_padded[to]
+                            found = _find(columns, offsets[fp], offsets[fp + 1], f1 - step[d],
+                                          tcost)
+                            if found < 0:   # a hint no build writes (a crafted file)
+                                st[Q_ROOT], st[Q_NODES], st[Q_EDGES] = ri, nn, ne
+                                return BAD_HINT
                             q = qof[d]
                             k = q_tail[q] & mask
                             q_id[q, k] = found

@@ -1,17 +1,18 @@
 """
-Distinct alternatives through the node on a warehouse costmap, as its inputs change.
+Distinct alternatives through the node on a warehouse and a terrain as the costmap changes.
 
 A node with ``max_alternatives`` serves a small Nav2-like warehouse
-(``warehouse_map``) or a terrain with obstacles; a test node publishes map, cost grid and goal, asks from
-several starts, then publishes a changed cost grid (a block of high cost)
-and asks again.  Every answer must hold issue 19's rules against the library
-database of the inputs the node holds at that moment (a reference independent
-of the node): the rows it names are rows of the full front, the shortest
-first, ascending; each received path, turned back into cells and re-walked
-by ``reference.walk_route``, re-adds exactly its row's vector; its exact
-count is the library's; any two paths share at most ``max_share`` by the
-definition (``reference.spatial_share``); below ``max_routes`` no further
-front route could be added; and the rows are the library's alternatives.
+(``warehouse_map``) or a terrain with obstacles; a test node publishes map,
+cost grid and goal, asks from several starts, then publishes a changed cost
+grid (a block of high cost) and asks again.  Every answer must hold issue
+19's rules against the library database of the inputs the node holds at that
+moment (a reference independent of the node): the rows it names are rows of
+the full front, the shortest first, ascending; each received path, turned
+back into cells and re-walked by ``reference.walk_route``, re-adds exactly
+its row's vector; its exact count is the library's; any two paths share at
+most ``max_share`` by the definition (``reference.spatial_share``); below
+``max_routes`` no further front route could be added; and the rows are the
+library's alternatives.
 """
 
 from cellmap_planner.answer import front_answer
