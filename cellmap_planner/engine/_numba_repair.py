@@ -85,6 +85,18 @@ def pool_give(st, pool, e, head, nfree):
     st[nfree] += 1
 
 
+@numba.njit(inline='always', nogil=True)
+def first_at(oc, lo, hi, t):
+    """Return the first index ``j`` in ``[lo, hi)`` with ``oc[0, j] >= t`` (``hi`` if none)."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if oc[0, mid] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @numba.njit(cache=True, nogil=True)
 def layer_demand(st, idx, g, qstep, moves_of, lay_of, lay_dif, ehead, dhead):
     """
@@ -284,13 +296,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                     ci[m, X_WSINCE] = f1
                     ml = flat[m]
                     lo, hi = (oo[ml], oo[ml + 1]) if ml >= 0 else (0, 0)
-                    b_lo, b_hi = lo, hi
-                    while b_lo < b_hi:
-                        mid = (b_lo + b_hi) >> 1
-                        if oc[0, mid] < f1:
-                            b_lo = mid + 1
-                        else:
-                            b_hi = mid
+                    b_lo = first_at(oc, lo, hi, f1)
                     ci[m, X_OCUR] = b_lo
                     ci[m, X_OHI] = hi
                     ci[m, X_OSTATE] = oc[1, b_lo - 1] if b_lo > lo else INF
@@ -326,13 +332,7 @@ def bi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, ci, seeds, 
                 # replace them (phase 0), then the diffs that add a label at an f1 where it
                 # had none (phase 1).
                 mlo, mhi = oo[ml], oo[ml + 1]
-                j, b_hi = mlo, mhi
-                while j < b_hi:
-                    mid = (j + b_hi) >> 1
-                    if oc[0, mid] < f1 - s:
-                        j = mid + 1
-                    else:
-                        b_hi = mid
+                j = first_at(oc, mlo, mhi, f1 - s)
                 k2 = ci[m, X_LAST] - 1
                 phase = 0
                 while True:

@@ -21,10 +21,11 @@ import numpy as np
 
 from ._numba_repair import (activation_list, ADDED, close_layer, copy_cells, D_CELL, D_NEXT,
                             DN_FREE, DN_NFREE, DN_USED, DONE, E_CELL, E_NEXT, E_SINCE, EV_FREE,
-                            EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED, F_REC, F_WATCH, IDX, INF,
-                            layer_demand, LID, LOW_BITS, N_ACT, N_DEFER, N_STEP, N_WINDOW, NACT,
-                            NDIF, NL, NSEED, NSRC, PAUSE, pool_give, pool_take, REMOVED,
-                            SETTLED, SRC_KEEP, STATE_SLOTS, TOP, TST_SHIFT, walk_over, WORK)
+                            EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED, F_REC, F_WATCH, first_at,
+                            IDX, INF, layer_demand, LID, LOW_BITS, N_ACT, N_DEFER, N_STEP,
+                            N_WINDOW, NACT, NDIF, NL, NSEED, NSRC, PAUSE, pool_give, pool_take,
+                            REMOVED, SETTLED, SRC_KEEP, STATE_SLOTS, TOP, TST_SHIFT, walk_over,
+                            WORK)
 
 # Slots of its state vector beyond the two-objective kernel's: pool rows used, candidates of
 # the layer, rows of the diffs' runs.
@@ -160,13 +161,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                     mi[m, M_WSINCE] = f1
                     ml = flat[m]
                     lo, hi = (oo[ml], oo[ml + 1]) if ml >= 0 else (0, 0)
-                    b_lo, b_hi = lo, hi
-                    while b_lo < b_hi:
-                        mid = (b_lo + b_hi) >> 1
-                        if oc[0, mid] < f1:
-                            b_lo = mid + 1
-                        else:
-                            b_hi = mid
+                    b_lo = first_at(oc, lo, hi, f1)
                     mi[m, M_OCUR] = b_lo
                     mi[m, M_OHI] = hi
                     if b_lo < hi:
@@ -245,13 +240,7 @@ def multi_repair(st, g, qstep, qof, off, step, cost, rec, flat, oo, oc, mi, seed
                 # The new runs of m in the window: its old ones there, as its diffs replace
                 # them (phase 0), then the diffs at an f1 where it had no labels (phase 1).
                 mlo, mhi = oo[ml], oo[ml + 1]
-                j, b_hi = mlo, mhi
-                while j < b_hi:
-                    mid = (j + b_hi) >> 1
-                    if oc[0, mid] < f1 - s:
-                        j = mid + 1
-                    else:
-                        b_hi = mid
+                j = first_at(oc, mlo, mhi, f1 - s)
                 k2 = mi[m, M_LAST] - 1
                 phase = 0
                 while True:
