@@ -936,17 +936,24 @@ def bi_assemble(arena, hshift, chunk_next, brow, layer_f1, flat_of_padded, f0, f
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
+def first_at(columns, lo, hi, t):
+    """Return the first ``j`` in ``[lo, hi)`` with ``columns[0, j] >= t`` (``hi`` if none)."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if columns[0, mid] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
 def _find(columns, lo, hi, t1, tcost):
     """Return the index of label ``(t1, *tcost)`` in ``columns[:, lo:hi]``, or -1."""
     nobj = columns.shape[0]
     end = hi
     if nobj == 2:
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if columns[0, mid] < t1:
-                lo = mid + 1
-            else:
-                hi = mid
+        lo = first_at(columns, lo, hi, t1)
         if lo < end and columns[0, lo] == t1 and columns[1, lo] == tcost[0]:
             return lo
         return -1

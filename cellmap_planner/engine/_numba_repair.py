@@ -29,6 +29,8 @@ say how large each must be); nothing of that layer is done then.
 import numba
 import numpy as np
 
+from ._numba_kernels import first_at
+
 # Return codes.
 DONE, GROW, PAUSE = 0, 1, 3
 # Slots of the state vector: the f1 index of the next layer (f1 = index * g), layers
@@ -83,18 +85,6 @@ def pool_give(st, pool, e, head, nfree):
     pool[e, 0] = st[head]
     st[head] = e
     st[nfree] += 1
-
-
-@numba.njit(inline='always', nogil=True)
-def first_at(oc, lo, hi, t):
-    """Return the first index ``j`` in ``[lo, hi)`` with ``oc[0, j] >= t`` (``hi`` if none)."""
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if oc[0, mid] < t:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
 
 
 @numba.njit(cache=True, nogil=True)

@@ -19,13 +19,13 @@ kernel: it returns them.
 import numba
 import numpy as np
 
+from ._numba_kernels import first_at
 from ._numba_repair import (activation_list, ADDED, close_layer, copy_cells, D_CELL, D_NEXT,
                             DN_FREE, DN_NFREE, DN_USED, DONE, E_CELL, E_NEXT, E_SINCE, EV_FREE,
-                            EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED, F_REC, F_WATCH, first_at,
-                            IDX, INF, layer_demand, LID, LOW_BITS, N_ACT, N_DEFER, N_STEP,
-                            N_WINDOW, NACT, NDIF, NL, NSEED, NSRC, PAUSE, pool_give, pool_take,
-                            REMOVED, SETTLED, SRC_KEEP, STATE_SLOTS, TOP, TST_SHIFT, walk_over,
-                            WORK)
+                            EV_NFREE, EV_USED, F_ACT, F_CHG, F_LISTED, F_REC, F_WATCH, IDX, INF,
+                            layer_demand, LID, LOW_BITS, N_ACT, N_DEFER, N_STEP, N_WINDOW, NACT,
+                            NDIF, NL, NSEED, NSRC, PAUSE, pool_give, pool_take, REMOVED, SETTLED,
+                            SRC_KEEP, STATE_SLOTS, TOP, TST_SHIFT, walk_over, WORK)
 
 # Slots of its state vector beyond the two-objective kernel's: pool rows used, candidates of
 # the layer, rows of the diffs' runs.
