@@ -152,8 +152,9 @@ def precompile(num_costs):
     Compile (or load from numba's disk cache) what a node's builds and queries need.
 
     Only the kernels of ``num_costs`` cost layers with 32-bit label values
-    (what maps of 0..100 costs use) on a tiny grid, and with one cost layer the
-    repair's (the builder repairs two-objective databases only): a fraction of
+    (what maps of 0..100 costs use) on a tiny grid, exact and epsilon (the
+    epsilon hint of a refused build runs the latter), and with one cost layer
+    the repair's (the builder repairs two-objective databases only): a fraction of
     :func:`cellmap_planner.engine.compiled.warmup` and
     :func:`~cellmap_planner.engine.repair.warmup`, which compile every variant.
     Returns the seconds it took.
@@ -164,6 +165,9 @@ def precompile(num_costs):
     costs = np.stack([(base + k) % 3 for k in range(max(1, int(num_costs)))])
     db = build_database(free, costs, [(0, 4)], kernel='numba')
     db.query([(3, 0), (2, 0)])
+    # The epsilon build and its walks: the node's epsilon parameter, and the probes that
+    # find the least epsilon a refused build would fit with.
+    build_database(free, costs, [(0, 4)], kernel='numba', epsilon=0.05).query([(3, 0)])
     # The flood of the early estimate of a budgeted build (it runs when one is refused).
     get_engine('numba').reachable(GridGraph(validate_problem(free, costs, [(0, 4)])))
     if int(num_costs) == 1:

@@ -584,8 +584,11 @@ def test_a_build_over_the_budget_is_refused_early_and_the_node_gives_its_memory_
     Issue 18, case 1: max_database_mb bounds the node's peak; a refusal gives the memory back.
 
     A 1000 x 1000 Nav2-like warehouse costmap (its exact build needs about 360 MB) with
-    max_database_mb 64: refused early, the node's high-water mark within 1.5 times the
-    budget above its size with its inputs, and its resident size back.
+    max_database_mb 64, two goals one after the other: each refused early, the node's
+    high-water mark within 1.5 times the budget above its size before the build, and its
+    resident size back within 16 MB.  Measured with a cold numba cache: 1.6 MB, then 0;
+    before the node compiled the kernels of the epsilon hint's probes with the others (in
+    its compile child), the first refusal compiled them in the node and left 24.9 MB.
     """
     from cellmap_planner.io.robot_maps import warehouse_map
 
@@ -597,24 +600,28 @@ def test_a_build_over_the_budget_is_refused_early_and_the_node_gives_its_memory_
         with GraphClient(own_domain) as c:
             c.wait_for_planner(proc)
             kernels = ('numba', 'numpy (numba unavailable)')
-            c.wait_for_status(lambda s, v: v.get('kernel') in kernels, 0,
+            # A cold numba cache compiles for a minute or more on a loaded machine.
+            c.wait_for_status(lambda s, v: v.get('kernel') in kernels, 0, timeout=300,
                               what='the build kernels', process=proc)
             mark = c.status_mark()
             c.publish_grid('map', w.map_msg())
             c.publish_grid('cost_map', w.cost_msg())
             c.wait_map(w.geometry, mark, process=proc)
             c.spin_for(1.0)
-            rest = proc.resources().rss
-            assert memory.reset_peak(proc.proc.pid)
-            mark = c.status_mark()
-            c.publish_goal(*w.centre(m.goal))
-            status, values = c.wait_for_error('DatabaseTooLarge', mark, process=proc)
-            assert 'estimated after' in status.message and 'at its peak' in status.message
-            assert 'epsilon' in status.message
-            c.spin_for(1.0)
-            now = proc.resources()
-            assert now.peak - rest <= 1.5 * budget, (now.peak - rest) / 2 ** 20
-            assert now.rss - rest <= 24 * 2 ** 20, (now.rss - rest) / 2 ** 20
+            left = []
+            for goal in (m.goal, m.start):
+                rest = proc.resources().rss
+                assert memory.reset_peak(proc.proc.pid)
+                mark = c.status_mark()
+                c.publish_goal(*w.centre(goal))
+                status, values = c.wait_for_error('DatabaseTooLarge', mark, process=proc)
+                assert 'estimated after' in status.message and 'at its peak' in status.message
+                assert 'epsilon' in status.message
+                c.spin_for(1.0)
+                now = proc.resources()
+                left.append((now.rss - rest) / 2 ** 20)
+                assert now.peak - rest <= 1.5 * budget, (goal, (now.peak - rest) / 2 ** 20)
+                assert now.rss - rest <= 16 * 2 ** 20, (goal, left)
             assert c.last_values()['max_database_mb'] == '64'
     finally:
         code = proc.stop()
