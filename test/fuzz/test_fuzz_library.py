@@ -50,7 +50,7 @@ from cellmap_planner import (build_database, BuildCancelled, CorruptDatabase,
                              GoalOccupied, GoalOutsideMap, InvalidGoal, InvalidGrid,
                              InvalidParameter, InvalidStart, namoa_star, ParetoDatabase,
                              PlannerError, StaleDatabase, StartOccupied, StartOutsideMap)
-from cellmap_planner.engine import compiled
+from cellmap_planner.engine import approx, compiled
 from hypothesis import event, given, HealthCheck, settings
 from hypothesis import strategies as st
 import hypothesis.extra.numpy as hnp
@@ -74,7 +74,20 @@ settings.register_profile('cellmap-fuzz-ci', derandomize=True, database=None, **
 settings.register_profile('cellmap-fuzz-long', **_COMMON)
 
 # A hang is a failure: no single test may take this long (the whole file is far faster).
-pytestmark = pytest.mark.timeout(150 * _SCALE[PROFILE])
+# The test itself: numba's compiles are the fixture's (below), not counted.
+pytestmark = pytest.mark.timeout(150 * _SCALE[PROFILE], func_only=True)
+
+
+@pytest.fixture(scope='module', autouse=True)
+def kernels_compiled():
+    """
+    Compile the numba kernels before the properties run (a cold cache: minutes under load).
+
+    Otherwise the first example to need a kernel (a refused build's epsilon hint needs the
+    approximate build's) compiles it inside a test's timeout.
+    """
+    compiled.warmup()
+    approx.warmup()
 
 
 def fuzz(examples, long=None):
