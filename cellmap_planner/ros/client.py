@@ -26,7 +26,16 @@ microseconds for a thousand poses, where rclpy's message objects take tens
 of milliseconds), are gathered by their stamp.  A request is complete when
 its front and every one of its Paths came; an empty answer (a failure)
 raises :class:`EmptyAnswer` with the node's error code and reason; none in
-time raises :class:`AnswerTimeout`, which says what was missing.  The
+time raises :class:`AnswerTimeout`, which says what was missing.
+
+A request can be lost on its way: the client's publisher sees the node's
+subscription before the node's subscription has matched the publisher (DDS
+discovery is not symmetric, and a VOLATILE reader drops what came before it
+matched the writer), most often when a client asks right after it started.
+So while nothing of its answer has come, the client publishes the same
+request again every ``resend_period`` seconds (default
+:data:`RESEND_PERIOD`; 0: never); the node takes a request once per stamp
+and pose, so a resend never costs a second answer.  The
 subscriptions use the QoS the README states for whole answers: RELIABLE,
 ``pareto_paths`` with a history of :data:`PATHS_DEPTH` (at least the Paths
 of one answer), ``pareto_front`` of :data:`ANSWER_DEPTH`.
@@ -57,7 +66,7 @@ from ..answer import front_answer, parse_inputs, Stamp
 from ..errors import NAV2_UNKNOWN, PlannerError, PlannerTimedOut
 
 __all__ = ['ANSWER_DEPTH', 'AnswerTimeout', 'COVERAGE_WAIT', 'EmptyAnswer', 'PATHS_DEPTH',
-           'PlannerAnswer', 'PlannerClient']
+           'PlannerAnswer', 'PlannerClient', 'RESEND_PERIOD']
 
 #: History of the ``pareto_paths`` subscription: more Paths than any answer holds.
 PATHS_DEPTH = 1000
@@ -65,6 +74,8 @@ PATHS_DEPTH = 1000
 ANSWER_DEPTH = 50
 #: Seconds a ``coverage=True`` client waits for the coverage once the routes are in.
 COVERAGE_WAIT = 2.0
+#: Seconds between two sends of a request of which nothing has come back yet.
+RESEND_PERIOD = 1.0
 _RELIABLE = QoSProfile(depth=ANSWER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 _PATHS = QoSProfile(depth=PATHS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 _LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -148,10 +159,13 @@ class PlannerAnswer:
 class _Pending:
     """What has come for one request: the front, the Paths, the coverage."""
 
-    __slots__ = ('sent', 'front', 'paths', 'grid', 'routed', 'done')
+    __slots__ = ('sent', 'msg', 'sends', 'last_send', 'front', 'paths', 'grid', 'routed', 'done')
 
     def __init__(self):
         self.sent = time.monotonic()
+        self.msg = None         # the request, sent again while nothing of its answer came
+        self.sends = 0
+        self.last_send = self.sent
         self.front = None
         self.paths = []
         self.grid = None
@@ -168,13 +182,16 @@ class PlannerClient:
     it runs in a namespace).  :meth:`plan` spins an executor until the
     answer is complete: the one given, or one of the client's own for a node
     that nothing else spins.  A node spun elsewhere (another thread's
-    executor) uses :meth:`send` and :meth:`wait` instead.
+    executor) uses :meth:`send` and :meth:`wait` instead.  A request of
+    which nothing came back is sent again every ``resend_period`` seconds.
     """
 
-    def __init__(self, node, namespace='', coverage=False, coverage_wait=COVERAGE_WAIT):
+    def __init__(self, node, namespace='', coverage=False, coverage_wait=COVERAGE_WAIT,
+                 resend_period=RESEND_PERIOD):
         self.node = node
         self.coverage = bool(coverage)
         self.coverage_wait = float(coverage_wait)
+        self.resend_period = float(resend_period)
         prefix = namespace.rstrip('/') + '/' if namespace else ''
         self._lock = threading.Lock()
         self._pending = {}
@@ -261,15 +278,31 @@ class PlannerClient:
             ns = max(int(now), self._last_stamp + 1)
             self._last_stamp = ns
             stamp = Stamp(ns // 10 ** 9, ns % 10 ** 9)
-            self._pending[stamp] = _Pending()
+            pending = self._pending[stamp] = _Pending()
         msg = PoseStamped()
         msg.header.frame_id = frame_id
         msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation.z, msg.pose.orientation.w = float(np.sin(yaw / 2)), \
             float(np.cos(yaw / 2))
-        self._request.publish(msg)
+        pending.msg = msg
+        self._publish(pending)
         return stamp
+
+    def _publish(self, pending):
+        pending.sends += 1
+        pending.last_send = time.monotonic()
+        self._request.publish(pending.msg)
+
+    def _resend(self, pending):
+        """Send ``pending`` again if its period passed and nothing of its answer came."""
+        if self.resend_period <= 0:
+            return
+        with self._lock:
+            due = pending.front is None and not pending.paths and \
+                time.monotonic() - pending.last_send >= self.resend_period
+        if due:
+            self._publish(pending)
 
     def wait(self, stamp, timeout=30.0, executor=None):
         """
@@ -285,12 +318,15 @@ class PlannerClient:
         if pending is None:
             raise PlannerError(f'no pending request of stamp {stamp.text()}')
         try:
+            def settled():
+                self._resend(pending)
+                return self._settled(pending)
             if executor is False:
                 deadline = time.monotonic() + timeout
-                while not self._settled(pending) and time.monotonic() < deadline:
+                while not settled() and time.monotonic() < deadline:
                     pending.done.wait(min(0.05, max(0.0, deadline - time.monotonic())))
             else:
-                self._spin_until(lambda: self._settled(pending), timeout, executor)
+                self._spin_until(settled, timeout, executor)
             with self._lock:
                 if pending.routed is None:
                     raise AnswerTimeout(self._missing(pending, timeout))
@@ -333,7 +369,7 @@ class PlannerClient:
     def _missing(pending, timeout):
         front = pending.front
         if front is None:
-            got = 'no pareto_front for it'
+            got = f'no pareto_front for it (sent {pending.sends} times)'
         elif front.paths is None:
             got = 'a pareto_front that announces no Path count (a planner node older than ' \
                   'this client?)'

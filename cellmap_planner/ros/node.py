@@ -584,9 +584,16 @@ class PlannerNode(LifecycleNode):
         def start(geometry, free):
             return pose_to_cell(pose, frame_id, geometry, 'start', source, free)
         call = _Call(header.stamp, service)
+        stamp = _stamp(header.stamp)
+        # A topic request is taken once per stamp and pose: a client sends one again while
+        # nothing of its answer came (DDS may drop a request sent right after matching).
+        # Unstamped requests are all answered.
+        key = None
+        if not service and stamp != (0, 0):
+            p, q = pose.position, pose.orientation
+            key = (source, frame_id, stamp, p.x, p.y, p.z, q.x, q.y, q.z, q.w)
         # get_plan returns one route of the front: no counts nor coverage to compute.
-        return Request(start, source, _stamp(header.stamp), timeout, call,
-                       routes_only=service), call
+        return Request(start, source, stamp, timeout, call, routes_only=service, key=key), call
 
     def _on_path_request(self, msg):
         self._submit(msg.pose, msg.header, 'path_request')
@@ -975,6 +982,7 @@ class PlannerNode(LifecycleNode):
             'answered_requests': counters.get('answered', 0),
             'failed_requests': counters.get('failed_requests', 0),
             'answers_reused': counters.get('answers_reused', 0),
+            'repeated_requests': counters.get('repeated_requests', 0),
             'ignored_requests': self._counters['ignored_requests'],
             'errors': self._counters['errors'],
             'last_error': self._last_error,

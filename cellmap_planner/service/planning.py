@@ -71,6 +71,8 @@ _STALE = 'not composed since the inputs changed'
 # --------------------------------------------------------------------------- plain data
 
 _ZERO = Stamp(0, 0)
+#: Request keys remembered: a request resent after more requests than this is taken again.
+KEYS_KEPT = 1024
 #: Queries kept per served database, the most recent ones (see ``PlanningService._query``).
 _ANSWERS_KEPT = 16
 
@@ -146,20 +148,24 @@ class Request:
     a goal in :meth:`PlanningService.submit` is answered only from a
     database of that goal (and leaves the goal of the other requests alone).
     ``routes_only`` (get_plan: one route of the front) answers with a query
-    without counts and coverage (None).
+    without counts and coverage (None).  ``key`` (hashable, or None) names a
+    request that may come again (a client resends one of which no answer
+    came): of the requests of one key the service takes the first and
+    ignores the others, among the last :data:`KEYS_KEPT` keys it took.
     """
 
     __slots__ = ('start', 'source', 'stamp', 'timeout', 'payload', 'track', 'deadline',
-                 'outcome', 'routes_only')
+                 'outcome', 'routes_only', 'key')
 
     def __init__(self, start, source='path_request', stamp=_ZERO, timeout=None, payload=None,
-                 routes_only=False):
+                 routes_only=False, key=None):
         self.start = start
         self.source = source
         self.stamp = stamp
         self.timeout = timeout
         self.payload = payload
         self.routes_only = bool(routes_only)
+        self.key = key
         self.track = None       # the goal of its own (submit), else the service's goal
         self.deadline = None
         self.outcome = None     # the Outcome, once delivered
@@ -607,6 +613,7 @@ class PlanningService:
         self._waiting = collections.deque()
         self._ready = collections.deque()
         self._counters = collections.Counter()
+        self._keys = collections.OrderedDict()     # the keys of the requests taken, newest last
         self._answers_lock = threading.Lock()   # the kept answers of served databases
         self._stopped = False
 
@@ -969,9 +976,18 @@ class PlanningService:
 
         With ``goal`` (a :class:`Goal`), the request is answered only from a
         database of that goal, and the service's goal stays as it is; a goal
-        refused fails the request with the goal's error.
+        refused fails the request with the goal's error.  A request of a key
+        taken before is ignored (no answer: the first one's answer is on its
+        way), counted as ``repeated_requests``.
         """
         with self._cond:
+            if request.key is not None:
+                if request.key in self._keys:
+                    self._counters['repeated_requests'] += 1
+                    return
+                self._keys[request.key] = None
+                while len(self._keys) > KEYS_KEPT:
+                    self._keys.popitem(last=False)
             if self._stopped:
                 self._finish(Outcome(request, error=NotReady(
                     f'{request.source}: the planner is shutting down')))

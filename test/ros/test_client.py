@@ -157,14 +157,24 @@ def test_an_empty_answer_raises_the_nodes_error(nodes, planner):
     check(client.plan(*centre(starts(1)[0]), timeout=60.0), starts(1)[0])
 
 
-def test_no_planner_is_a_clear_timeout(own_domain):
+def test_no_planner_is_a_clear_timeout_and_the_request_went_out_again(own_domain):
+    from geometry_msgs.msg import PoseStamped
     n = Nodes(own_domain)
     try:
-        client = PlannerClient(n.node('lonely'))
+        node = n.node('lonely')
+        heard = []
+        node.create_subscription(PoseStamped, 'path_request', heard.append, 10)
+        client = PlannerClient(node, resend_period=0.1)
         with pytest.raises(AnswerTimeout, match='no planner node'):
             client.wait_for_planner(timeout=0.5)
-        with pytest.raises(AnswerTimeout, match='no pareto_front'):
-            client.plan(1.0, 1.0, timeout=0.5)
+        with pytest.raises(AnswerTimeout, match=r'no pareto_front for it \(sent \d+ times') \
+                as info:
+            client.plan(1.0, 1.0, timeout=1.0)
+        # Nothing came back: the same request went out again, every resend_period.
+        sends = int(str(info.value).split('(sent ')[1].split()[0])
+        assert sends >= 3
+        stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in heard}
+        assert len(heard) >= 2 and len(stamps) == 1
         client.destroy()
     finally:
         n.close()

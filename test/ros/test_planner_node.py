@@ -36,6 +36,7 @@ import subprocess
 import sys
 
 from cellmap_planner import memory
+from cellmap_planner.answer import front_answer
 from cellmap_planner.database import build_database, database_fingerprint
 from cellmap_planner.geometry import GridGeometry
 from cellmap_planner.ros.convert import path_to_cells
@@ -136,6 +137,28 @@ def test_answers_rewalk_to_the_library_front(client, planner, world):
         answer = client.request(*w.centre(start), process=planner)
         assert answer.routes == len(db.front(start)) > 0
         check_answer(w, goals, start, answer, db)
+
+
+@pytest.mark.slow
+def test_a_request_sent_again_is_answered_once(client, planner, world):
+    """A client resends a request of which nothing came: the node takes it once."""
+    w, goals, starts = world
+    publish_world(client, planner, w, goals[0])
+    before = int(client.last_values().get('repeated_requests', 0))
+    stamp = client.next_stamp()
+    mark = len(client.fronts)
+    msg = client.pose(*w.centre(starts[0]), 'map', stamp)
+    for _ in range(3):
+        client.pub['path_request'].publish(msg)
+    answer = client.wait_answer(stamp, mark, process=planner)
+    check_answer(w, goals, starts[0], answer, w.database(goals))
+    client.wait_for_status(lambda s, v: int(v.get('repeated_requests', 0)) >= before + 2,
+                           mark=0, what='repeated_requests counted', process=planner)
+    # Then a request of its own: still exactly one front named this stamp.
+    check_answer(w, goals, starts[1], client.request(*w.centre(starts[1]), process=planner))
+    named = [f for f in client.fronts[mark:]
+             if tuple(front_answer(f).request or ()) == tuple(stamp)]
+    assert len(named) == 1
 
 
 @pytest.mark.slow

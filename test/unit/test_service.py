@@ -391,6 +391,26 @@ def test_a_start_asked_again_of_a_database_reuses_its_query():
     assert service.status().counters['answers_reused'] == 2
 
 
+def test_a_request_of_a_key_taken_before_is_ignored():
+    """A client resends a request of which nothing came back: one answer per key."""
+    service, rec, _ = make_service()
+    set_world(service)
+    # Waiting for a database, then sent again: still one request in the queue.
+    service.submit(Request((2, 0), key='a'))
+    service.submit(Request((2, 0), key='a'))
+    assert service.status().queued == 1
+    build_all(service)
+    serve_all(service)
+    # Answered, then sent again; requests without a key are all taken.
+    for req in (Request((2, 0), key='a'), Request((0, 0), key='b'), Request((2, 0)),
+                Request((2, 0))):
+        service.submit(req)
+    serve_all(service)
+    assert [o.request.key for o in rec.outcomes] == ['a', 'b', None, None]
+    assert all(o.ok for o in rec.outcomes)
+    assert service.status().counters['repeated_requests'] == 2
+
+
 def test_requests_fail_with_typed_errors():
     service, rec, _ = make_service()
     set_world(service)
