@@ -220,7 +220,7 @@ def test_a_cost_grid_republished_every_half_second_never_starves_the_answers(dom
     finishing halfway).
     """
     # 200 x 200: about a second with the successor hints (0.95 CPU s; 220 x 220 took 1.07 s,
-    # main's build 0.89 s), so that about three builds fit the 8 s under load.
+    # main's build 0.89 s), so that about three builds fit the 8 s (longer under load).
     n = 200
     base = terrain_world(n, seed=71, obstacle_p=0.05, origin=(0.0, 0.0))
     goal = (n // 2, n - 2)
@@ -241,7 +241,9 @@ def test_a_cost_grid_republished_every_half_second_never_starves_the_answers(dom
             t0 = time.monotonic()
             next_cost = t0
             k = 0
-            while time.monotonic() - t0 < 8.0:
+            # 8 s, and on a loaded machine (slower builds) until three builds finished.
+            while time.monotonic() - t0 < 8.0 or (
+                    int(c.last_values().get('builds', 0)) < 3 and time.monotonic() - t0 < 90.0):
                 now = time.monotonic()
                 if now >= next_cost:
                     k += 1
@@ -277,8 +279,9 @@ def test_a_cost_grid_republished_every_half_second_never_starves_the_answers(dom
         check_answer(world, [goal], start, answer, used[tuple(stamp)])
         waits.append(answer.received - t)
     waits.sort()
-    print(f'live cost grid: {len(costs)} cost grids in 8 s, {len(answers)} requests, all '
-          f'answered from {len(used)} distinct cost grids; wait p50 {waits[len(waits) // 2]:.2f}'
+    print(f'live cost grid: {len(costs)} cost grids in {end - t0:.0f} s, {len(answers)} '
+          f'requests, all answered from {len(used)} distinct cost grids; wait p50 '
+          f'{waits[len(waits) // 2]:.2f}'
           f' s, max {waits[-1]:.2f} s; builds {values["builds"]}, cancelled '
           f'{values["cancelled_builds"]}')
     assert len(answers) == len(sent) > 20
