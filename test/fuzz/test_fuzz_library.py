@@ -84,10 +84,17 @@ def kernels_compiled():
     Compile the numba kernels before the properties run (a cold cache: minutes under load).
 
     Otherwise the first example to need a kernel (a refused build's epsilon hint needs the
-    approximate build's) compiles it inside a test's timeout.
+    approximate build's) compiles it inside a test's timeout.  One pytest-xdist worker
+    compiles (numba's disk cache); the others wait for it, then load the kernels.
     """
-    compiled.warmup()
-    approx.warmup()
+    import fcntl
+    import hashlib
+    where = hashlib.sha256(compiled.__file__.encode()).hexdigest()[:16]
+    with open(os.path.join(tempfile.gettempdir(), f'cellmap_planner-kernels-{where}.lock'),
+              'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        compiled.warmup()
+        approx.warmup()
 
 
 def fuzz(examples, long=None):
