@@ -778,12 +778,13 @@ def walk(offsets, columns, moves, cost, offset, step, flat_of_padded, ids, cells
 # Return codes of the stream build beyond DONE, GROW (the elements) and PAUSE.
 GROW_RING, GROW_LAYERS = 4, 5
 # Slots of its state vector: elements, the size a GROW return asks for, layers run, layers
-# recorded, the oldest ring entry still needed, exact labels swept; then, per step length,
+# recorded, the oldest ring entry still needed, labels swept; then, per step length,
 # the first recorded layer that step has not moved yet.
 SB_EL, SB_NEED, SB_LID, SB_NL, SB_OLD, SB_LABELS, SB_H0 = range(7)
-# Columns of a cell's row: cost, least f2 of its exact labels so far (-1 where it never
-# receives one), the layer that last touched it, f2 of its newest element.
-C_COST, C_G2, C_STAMP, C_EV2 = range(4)
+# Columns of a cell's row: cost, least (apex) f2 of its labels so far (-1 where it never
+# receives one), the layer that last touched it, f2 of its newest element, the layer of its
+# last label (merging sweeps only).
+C_COST, C_G2, C_STAMP, C_EV2, C_LF1 = range(5)
 # Columns of a cell's element row: f1 of its newest element, the layer (f1) it was made in.
 E_V1, E_MADE = range(2)
 
@@ -814,11 +815,11 @@ def _radix_sort(cells, n, spare, count, passes):
 
 
 @numba.njit(cache=True, nogil=True)
-def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm, layer_f1,
-               layer_end, r_cell, r_f2, touched, spare, el_cell, el_vec, el_par, el_mv,
-               el_older, el_vprev, el_vis, el_stop, lab_stop, passes):
+def stream_run(st, num, den, info, einf, ehead, lpos, offset, step, qstep, qmoves, nqm,
+               layer_f1, layer_end, r_cell, r_f2, touched, spare, el_cell, el_vec, el_par,
+               el_mv, el_older, el_vprev, el_vis, el_stop, lab_stop, passes, window):
     """
-    Sweep the exact two-objective layers; give every exact label that arrives uncovered a cover.
+    Sweep the two-objective layers; give every label that arrives uncovered a cover.
 
     Layers are settled in increasing f1 as in the exact build: the exact labels
     of layer ``F`` are the cells whose least ``f2`` over the moves from the
@@ -828,6 +829,12 @@ def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm
     element ``y + (step, cost(p))``: over the neighbours ``m``, the element
     ``y`` of ``m`` made before this layer with ``y1 + step <= (1 + e) F`` and
     the least ``(f2, f1, move)`` after the move.
+
+    With ``window > 0`` (the least step; 0: the exact sweep) a covered label
+    of layer ``F`` whose cell's last label (at ring index ``lpos[p]``, layer
+    ``info[p, C_LF1]``) is of a layer after ``F - window`` is merged into it:
+    that label, not read by any layer yet, takes the lower apex f2 and the
+    sweep goes on without this one (the apex sweep of the module docstring).
 
     The elements of a cell have strictly decreasing f2 in the order they are
     made; ``el_vprev`` links each to the previous one not dominated when it was
@@ -913,11 +920,18 @@ def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm
         for jt in range(nt):
             p = touched[jt]
             v2 = info[p, C_G2]
+            covered = info[p, C_EV2] * den <= v2 * (den + num)
+            if window > 0:
+                if covered and f1 - info[p, C_LF1] < window:
+                    r_f2[lpos[p] & rmask] = v2
+                    continue
+                lpos[p] = t
+                info[p, C_LF1] = f1
             x = t & rmask
             r_cell[x] = p
             r_f2[x] = v2
             t += 1
-            if info[p, C_EV2] * den <= v2 * (den + num):
+            if covered:
                 continue
             cp = info[p, C_COST]
             bu2 = -1
@@ -967,8 +981,8 @@ def stream_run(st, num, den, info, einf, ehead, offset, step, qstep, qmoves, nqm
             info[p, C_EV2] = bu2
             einf[p, E_V1] = bu1
             einf[p, E_MADE] = f1
-        st[SB_LABELS] += nt
-        if nt > 0:
+        st[SB_LABELS] += t - tail
+        if t > tail:
             layer_f1[nl] = f1
             layer_end[nl] = t
             st[SB_NL] = nl + 1

@@ -71,6 +71,43 @@ decreasing); each element links to the one before it in the staircase when
 it was made, and a new element drops from it those with ``f1`` at least its
 own.
 
+From :data:`MERGE_EPSILON` on: the apex sweep
+---------------------------------------------
+The sweep then merges labels, as A*pex merges candidates: a swept label
+``(F, a2)`` of ``n`` is an *apex*, a lower bound of the exact vectors it
+stands for, no longer an exact vector.  Layer ``F``'s candidates are formed
+and dropped as above (the least ``a2`` over the moves from the labels of
+layers ``F - step``, dropped unless below every ``a2`` of ``n`` so far).  A
+candidate ``(F, a2)`` of ``n`` that is covered (``y(n)[1] <= (1 + e) a2``)
+while the last label ``(F0, b2)`` of ``n`` has ``F - F0 < w``, ``w`` the
+least step, is *merged* into it: that label becomes ``(F0, a2)`` and the
+candidate is not swept.  The label of layer ``F0`` is read first by layer
+``F0 + w > F``, so its apex never changes once read, and layers stay in
+order.
+
+Proof of (G) with merges.  (I) Every exact Pareto vector ``v`` of ``n`` has
+a label of ``n`` with (final) apex ``a <= v``.  By induction on ``v1``; a
+goal's label is ``v``.  Otherwise ``v = v' + (s, cost(n))`` (Bellman) and
+by induction a label of the next cell ``m`` has apex ``a' <= v'``; the
+layer ``a'1 + s <= v1`` reads it (final) and gives ``n`` a candidate with
+``a2 <= a'2 + cost(n) <= v2``.  It is dropped for a label of ``n`` with
+apex ``<= `` its own, swept, or merged into a label of ``n`` of an earlier
+layer that takes its ``a2``; later merges only lower an apex.  (E) Every
+label ``(F, a2)`` of ``n`` has an element ``u`` of ``n`` with ``u <= (1 +
+e) (F, a2)`` (final apex), made before the layers that read the label: a
+swept one as in (2) above, with the apex of the label of ``m`` it came from
+in place of ``v'`` (every element is made with ``u1 <= (1 + e)`` the layer
+it is made for); a merged one keeps ``y(n)``, which covers the new apex:
+``y(n)[1] <= (1 + e) a2`` (the test) and ``y(n)[0] <= (1 + e) F0`` (made
+for a label of layer ``F0`` or before).  So ``u <= (1 + e) a <= (1 + e)
+v``: (G), with the whole epsilon, because the comparisons are against
+apexes, which are exact lower bounds, never against another approximation.
+The elements keep (1) and the routes stay simple (elements are made only
+for uncovered swept labels, as above).  Not proven with merges: that no
+cell stores more visible vectors than exact labels (the tests check it).
+Merges lower apexes, which then need more elements: below
+:data:`MERGE_EPSILON` that costs more than the sweep saves.
+
 Three or more objectives: the apex build
 ----------------------------------------
 A label at cell ``n`` is a pair (apex ``a``, representative ``r``): ``a`` is a
@@ -143,9 +180,9 @@ except Exception as exc:  # numba missing or broken in this environment
 else:
     IMPORT_ERROR = None
 
-__all__ = ['ApproxStore', 'GOAL_MOVE', 'MIN_EPSILON', 'PROBE_EPSILONS', 'PROBE_WORK', 'build',
-           'epsilon_ratio', 'find_vectors', 'front_ids', 'suggest_epsilon', 'thins',
-           'validate_epsilon', 'walk_routes', 'warmup']
+__all__ = ['ApproxStore', 'GOAL_MOVE', 'MERGE_EPSILON', 'MIN_EPSILON', 'PROBE_EPSILONS',
+           'PROBE_WORK', 'build', 'epsilon_ratio', 'find_vectors', 'front_ids', 'merge_window',
+           'suggest_epsilon', 'thins', 'validate_epsilon', 'walk_routes', 'warmup']
 
 # Exponent of the power-of-two denominator of the rational epsilon (at most).
 _DEN_BITS = 30
@@ -183,6 +220,21 @@ MIN_EPSILON = {2: 0.01, 3: 0.04}
 def thins(num_objectives, epsilon):
     """Return True when an approximate build runs for ``epsilon`` (else the exact one does)."""
     return epsilon >= MIN_EPSILON[min(int(num_objectives), 3)]
+
+
+#: Least epsilon from which the stream build (two objectives) merges labels in its sweep
+#: (the apex sweep of the module docstring).  Measured side by side with the plain stream
+#: build, one thread, one process (load 4-6), warehouse 1000 x 1000, CPU time / exact and
+#: labels / exact: 0.02 0.67 x (0.65 x plain) and 0.306 (0.079); 0.03 0.46 x (0.61 x) and
+#: 0.174 (0.061); 0.04 0.29 x (0.58 x) and 0.104 (0.046); 0.05 0.15 x (0.55 x) and 0.067
+#: (0.040); at 0.01 no window of merges pays (0.77-1.25 x the plain build's time, up to 4 x
+#: its labels).  Below it the sweep is exact.
+MERGE_EPSILON = 0.05
+
+
+def merge_window(graph, epsilon):
+    """Return the merge window of a two-objective stream build: the least step, 0 for none."""
+    return int(graph.step.min()) if epsilon >= MERGE_EPSILON else 0
 
 
 def epsilon_ratio(graph, epsilon):
@@ -309,9 +361,10 @@ def build(graph, watch, epsilon, kernel='numpy'):
         raise InvalidParameter(f'kernel: the compiled approximate build is not available '
                                f'({IMPORT_ERROR})')
     if graph.cost.shape[0] == 1:
+        window = merge_window(graph, epsilon)
         if kernel == 'numba':
-            return _numba_stream(graph, watch, num, den)
-        return _stream_numpy(graph, watch, num, den)
+            return _numba_stream(graph, watch, num, den, window)
+        return _stream_numpy(graph, watch, num, den, window)
     if kernel == 'numba':
         return _numba_multi(graph, watch, num, den)
     els = _multi_objective(graph, watch, num, den)
@@ -467,16 +520,17 @@ def _within(r, a, num, den):
     return (r * den <= a * (den + num)).all(axis=0)
 
 
-def _stream_numpy(graph, watch, num, den):
+def _stream_numpy(graph, watch, num, den, window):
     """Build two objectives with numpy (the stream build of :func:`_numba_stream`)."""
     top = np.iinfo(np.int64).max
     none = _stream_dtype(graph, num, den)[1]
-    # Per padded cell: the info rows (4), ev1, made, the newest element and a layer's
-    # least f2 (int64).
-    watch.hold('working arrays', 8 * 8 * graph.size)
+    # Per padded cell: the info rows (5), ev1, made, the newest element, a layer's least f2
+    # and the place of its last label in its layer (int64).
+    watch.hold('working arrays', 10 * 8 * graph.size)
     _StreamElements.plan(watch, graph)
     info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, none)
-    g2, cost, ev2 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2]
+    g2, cost, ev2, lf1 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2], info[:, _C_LF1]
+    lidx = np.zeros(graph.size, dtype=np.int64)
     ev1 = np.zeros(graph.size, dtype=np.int64)
     made = np.full(graph.size, top, dtype=np.int64)
     made[goals] = -1
@@ -518,6 +572,16 @@ def _stream_numpy(graph, watch, num, den):
             cells = np.unique(p)
             v2 = best[cells]
             g2[cells] = v2
+            if window > 0:
+                # Covered labels whose cell's last label is not read yet merge into it.
+                merge = (ev2[cells] * den <= v2 * (den + num)) & (f1 - lf1[cells] < window)
+                for f in np.unique(lf1[cells[merge]]).tolist():
+                    into = merge & (lf1[cells] == f)
+                    layers[f][1][lidx[cells[into]]] = v2[into]
+                cells, v2 = cells[~merge], v2[~merge]
+                lf1[cells] = f1
+                lidx[cells] = np.arange(len(cells))
+        if len(p) and len(cells):
             layers[f1] = (cells, v2)
             for q in range(len(qstep)):
                 pending.setdefault(f1 + int(qstep[q]), []).append(q)
@@ -529,7 +593,7 @@ def _stream_numpy(graph, watch, num, den):
             del layers[f]
         watch.check(els.n)
     watch.reached = None
-    del info, ev1, made, layers
+    del info, ev1, made, layers, lidx
     ehead = None
     return els.finish(graph)
 
@@ -1011,13 +1075,14 @@ def _stream_dtype(graph, num, den):
 
 def _stream_setup(graph, vt, none):
     """Return the per-cell rows, move tables and goal seeds shared by both stream builds."""
-    info = np.zeros((graph.size, 4), dtype=vt)
+    info = np.zeros((graph.size, 5), dtype=vt)
     info[:, _C_COST] = graph.cost[0]
     info[:, _C_G2] = np.where(graph.receives, np.iinfo(vt).max, -1)
     info[:, _C_STAMP] = -1
     info[:, _C_EV2] = none
     goals = graph.goals.astype(np.int64)
     info[goals, _C_EV2] = graph.cost[0, goals]
+    info[:, _C_LF1] = np.iinfo(vt).min // 2
     qstep = np.unique(graph.step).astype(np.int64)
     qmoves = np.zeros((len(qstep), 8), dtype=np.int64)
     nqm = np.zeros(len(qstep), dtype=np.int64)
@@ -1028,14 +1093,14 @@ def _stream_setup(graph, vt, none):
     return info, goals, qstep, qmoves, nqm
 
 
-_C_COST, _C_G2, _C_STAMP, _C_EV2 = range(4)
+_C_COST, _C_G2, _C_STAMP, _C_EV2, _C_LF1 = range(5)
 # Exact labels a compiled stream build sweeps between two returns to Python.
 _PAUSE_LABELS = 1 << 20
 # Cells (padded) from which a compiled stream build sorts the cells of each layer.
 _SORTED_CELLS = 1 << 19
 
 
-def _numba_stream(graph, watch, num, den):
+def _numba_stream(graph, watch, num, den, window):
     """Build two objectives with the compiled stream kernel; return the :class:`ApproxStore`."""
     vt, none = _stream_dtype(graph, num, den)
     it = index_dtype(graph)
@@ -1048,9 +1113,10 @@ def _numba_stream(graph, watch, num, den):
     et = np.int32 if most + n_free + g < np.iinfo(np.int32).max // 2 else np.int64
     vi, ii, ei = (np.dtype(t).itemsize for t in (vt, it, et))
     ring0 = 1 << max(12, (2 * g).bit_length())
-    # Per padded cell: the info and element rows (6 values) and the newest element; the
-    # touched cells twice; the ring of the exact layers, the layer table.
-    watch.hold('working arrays', graph.size * (6 * vi + ei) + 2 * (n_free + 1) * ii)
+    # Per padded cell: the info and element rows (7 values), the newest element and the
+    # ring index of the last label; the touched cells twice; the ring of the layers, the
+    # layer table.
+    watch.hold('working arrays', graph.size * (7 * vi + ei + 8) + 2 * (n_free + 1) * ii)
     watch.hold('ring', ring0 * (ii + vi))
     watch.hold('layer table', 4096 * 16)
     # An element: cell, vector, parent, move, older, previous visible and flag; the
@@ -1065,6 +1131,7 @@ def _numba_stream(graph, watch, num, den):
     einf[goals, _nk.E_MADE] = -1
     ehead = np.full(graph.size, -1, dtype=et)
     ehead[goals] = np.arange(g)
+    lpos = np.zeros(graph.size, dtype=np.int64)
     fields = {'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (et, None),
               'el_mv': (np.uint8, None), 'el_older': (et, None), 'el_vprev': (et, None),
               'el_vis': (np.bool_, None)}
@@ -1098,12 +1165,13 @@ def _numba_stream(graph, watch, num, den):
     watch.check(g)
     while True:
         n = int(st[_nk.SB_EL])
-        code = _nk.stream_run(st, num, den, info, einf, ehead, graph.offset, graph.step, qstep,
-                              qmoves, nqm, layer_f1, layer_end, ring_cell, ring_f2, touched, spare,
+        code = _nk.stream_run(st, num, den, info, einf, ehead, lpos, graph.offset, graph.step,
+                              qstep, qmoves, nqm, layer_f1, layer_end, ring_cell, ring_f2, touched,
+                              spare,
                               *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv',
                                                  'el_older', 'el_vprev', 'el_vis')),
                               min(n + _PAUSE, watch.max_labels + 1),
-                              int(st[_nk.SB_LABELS]) + _PAUSE_LABELS, passes)
+                              int(st[_nk.SB_LABELS]) + _PAUSE_LABELS, passes, window)
         if code == _nk.GROW:
             els.grow(int(st[_nk.SB_NEED]), int(st[_nk.SB_EL]), watch, 2)
         elif code == _nk.GROW_LAYERS:
@@ -1125,7 +1193,7 @@ def _numba_stream(graph, watch, num, den):
                 break
     n = int(st[_nk.SB_EL])
     watch.reached = None
-    del info, einf, ring_cell, ring_f2, touched, spare
+    del info, einf, lpos, ring_cell, ring_f2, touched, spare
     ehead = None
     vec = els['el_vec']
     dtype = storage_dtype(int(vec[:, :n].max()) if n else 0)

@@ -108,6 +108,12 @@ def thin_always(monkeypatch):
     monkeypatch.setattr(approx, 'MIN_EPSILON', {2: 0.0, 3: 0.0})
 
 
+@pytest.fixture
+def merge_always(monkeypatch):
+    """Make every two-objective stream build an apex sweep (labels merged at every epsilon)."""
+    monkeypatch.setattr(approx, 'MERGE_EPSILON', 0.0)
+
+
 # ---------------------------------------------------------------------------- checks
 
 def cell_sets(db, visible_only=True):
@@ -226,12 +232,66 @@ def test_numba_and_numpy_build_identical_databases(layers, thin_always):
             assert [r.tolist() for r in a.routes(start)] == [r.tolist() for r in b.routes(start)]
 
 
+@pytest.mark.parametrize('epsilon', EPSILONS)
+@pytest.mark.parametrize('kernel', KERNELS)
+def test_guarantee_with_merged_labels_at_every_epsilon(kernel, epsilon, thin_always,
+                                                       merge_always):
+    """The apex sweep keeps (G) on every cell, also at the epsilons where it does not pay."""
+    for name, free, costs, goals in instances(17, 12):
+        exact = build_database(free, costs, goals, kernel=kernel)
+        db = build_database(free, costs, goals, kernel=kernel, epsilon=epsilon)
+        assert_guarantee(db, exact, epsilon)
+        assert_all_stored_walk(db)
+        rng = np.random.default_rng(len(name) + 1)
+        for start in random_free_cells(rng, free, 2):
+            assert_queries(db, exact, start)
+
+
+@needs_numba
+def test_merges_prune_the_sweep_and_both_kernels_agree(thin_always, merge_always, monkeypatch):
+    """
+    Merged labels are not swept, and (G) still holds.
+
+    The sweep takes fewer labels than the exact one on the warehouse, at
+    most as many on the random maps.
+
+    On a Nav2-like warehouse (layer cells sorted by the compiled build) and
+    random maps, numba and numpy build the same database with merges.
+    """
+    from cellmap_planner.io.robot_maps import warehouse_map
+    world = warehouse_map((120, 140), seed=1)
+    maps = [('warehouse', world.free, world.cost[None], [world.goal])]
+    maps += list(instances(23, 4))
+    monkeypatch.setattr(approx, '_SORTED_CELLS', 0)
+    for name, free, costs, goals in maps:
+        exact = build_database(free, costs, goals, kernel='numpy')
+        graph = GridGraph(exact._problem)
+        for epsilon in (0.01, 0.05):
+            swept = {}
+            for window in (True, False):
+                with monkeypatch.context() as patch:
+                    if not window:
+                        patch.setattr(approx, 'merge_window', lambda graph, epsilon: 0)
+                    watch = Watch(10 ** 9)
+                    approx.build(graph, watch, epsilon, 'numpy')
+                    swept[window] = watch.work
+            # The plain sweep sweeps every exact label but the goals' own.
+            assert swept[False] + len(graph.goals) == exact.num_labels, name
+            fewer = swept[True] < swept[False]
+            assert fewer or (name != 'warehouse' and swept[True] == swept[False]), name
+            a = build_database(free, costs, goals, kernel='numpy', epsilon=epsilon)
+            b = build_database(free, costs, goals, kernel='numba', epsilon=epsilon)
+            assert a.same_labels(b) and b.same_labels(a), name
+            assert_guarantee(b, exact, epsilon)
+            assert_all_stored_walk(b)
+
+
 @needs_numba
 def test_sorting_the_layers_changes_nothing(thin_always, monkeypatch):
     """The compiled stream build sorts each layer's cells on large maps: the same database."""
     from cellmap_planner.io.robot_maps import warehouse_map
     world = warehouse_map((120, 140), seed=1)
-    for epsilon in (0.001, 0.02):
+    for epsilon in (0.001, 0.02, 0.05):
         plain = build_database(world.free, world.cost, [world.goal], kernel='numba',
                                epsilon=epsilon)
         with monkeypatch.context() as patch:
