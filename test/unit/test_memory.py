@@ -165,9 +165,11 @@ def test_a_hint_names_an_epsilon_that_fits_or_says_that_it_may(name, kernel, wor
                                                                monkeypatch):
     # With little work for the probes, and estimates as often as on a large map, the
     # probes stop before their end: the hint then says that an epsilon may fit, never
-    # that it fits.
+    # that it fits.  (Their sweeps stay exact: with merged labels the probes of a small
+    # map may end within the work.)
     if work is not None:
         monkeypatch.setattr(approx, 'PROBE_WORK', work)
+        monkeypatch.setattr(approx, 'MERGE_EPSILON', float('inf'))
     monkeypatch.setattr(approx, '_PAUSE_LABELS', 256)
     monkeypatch.setattr(approx, '_PAUSE', 128)
     monkeypatch.setattr(common, 'ESTIMATE_LABELS', 32)
