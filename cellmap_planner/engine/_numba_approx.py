@@ -6,8 +6,9 @@ falls back to numpy otherwise).  They compute exactly what the numpy builds
 of :mod:`.approx` compute; the tests require identical databases.
 
 Two objectives (:func:`stream_run`): the exact layers of the label-setting
-sweep stream by, and a label that arrives uncovered gets a cover made from a
-neighbour's element.  Three or more (:func:`multi_run`): apex /
+sweep stream by (from ``MERGE_EPSILON`` on, covered labels merge into their
+cell's last one: the apex sweep), and a label that arrives uncovered gets a
+cover made from a neighbour's element.  Three or more (:func:`multi_run`): apex /
 representative labels; pending candidates are *entries* of the slot of
 their f1: every pending f1 is in ``(F, F + max step]`` for the layer ``F``
 being settled, so ``R = max step / g + 1`` slots (``g`` the gcd of the step
@@ -782,9 +783,8 @@ GROW_RING, GROW_LAYERS = 4, 5
 # the first recorded layer that step has not moved yet.
 SB_EL, SB_NEED, SB_LID, SB_NL, SB_OLD, SB_LABELS, SB_H0 = range(7)
 # Columns of a cell's row: cost, least (apex) f2 of its labels so far (-1 where it never
-# receives one), the layer that last touched it, f2 of its newest element, the layer of its
-# last label (merging sweeps only).
-C_COST, C_G2, C_STAMP, C_EV2, C_LF1 = range(5)
+# receives one), the layer that last touched it, f2 of its newest element.
+C_COST, C_G2, C_STAMP, C_EV2 = range(4)
 # Columns of a cell's element row: f1 of its newest element, the layer (f1) it was made in.
 E_V1, E_MADE = range(2)
 
@@ -815,7 +815,7 @@ def _radix_sort(cells, n, spare, count, passes):
 
 
 @numba.njit(cache=True, nogil=True)
-def stream_run(st, num, den, info, einf, ehead, lpos, offset, step, qstep, qmoves, nqm,
+def stream_run(st, num, den, info, einf, ehead, lpos, lf1, offset, step, qstep, qmoves, nqm,
                layer_f1, layer_end, r_cell, r_f2, touched, spare, el_cell, el_vec, el_par,
                el_mv, el_older, el_vprev, el_vis, el_stop, lab_stop, passes, window):
     """
@@ -832,7 +832,7 @@ def stream_run(st, num, den, info, einf, ehead, lpos, offset, step, qstep, qmove
 
     With ``window > 0`` (the least step; 0: the exact sweep) a covered label
     of layer ``F`` whose cell's last label (at ring index ``lpos[p]``, layer
-    ``info[p, C_LF1]``) is of a layer after ``F - window`` is merged into it:
+    ``lf1[p]``) is of a layer after ``F - window`` is merged into it:
     that label, not read by any layer yet, takes the lower apex f2 and the
     sweep goes on without this one (the apex sweep of the module docstring).
 
@@ -922,11 +922,11 @@ def stream_run(st, num, den, info, einf, ehead, lpos, offset, step, qstep, qmove
             v2 = info[p, C_G2]
             covered = info[p, C_EV2] * den <= v2 * (den + num)
             if window > 0:
-                if covered and f1 - info[p, C_LF1] < window:
+                if covered and f1 - lf1[p] < window:
                     r_f2[lpos[p] & rmask] = v2
                     continue
                 lpos[p] = t
-                info[p, C_LF1] = f1
+                lf1[p] = f1
             x = t & rmask
             r_cell[x] = p
             r_f2[x] = v2

@@ -524,12 +524,14 @@ def _stream_numpy(graph, watch, num, den, window):
     """Build two objectives with numpy (the stream build of :func:`_numba_stream`)."""
     top = np.iinfo(np.int64).max
     none = _stream_dtype(graph, num, den)[1]
-    # Per padded cell: the info rows (5), ev1, made, the newest element, a layer's least f2
-    # and the place of its last label in its layer (int64).
+    # Per padded cell: the info rows (4), ev1, made, the newest element, a layer's least f2,
+    # the layer of its last label and its place there (int64).
     watch.hold('working arrays', 10 * 8 * graph.size)
     _StreamElements.plan(watch, graph)
     info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, none)
-    g2, cost, ev2, lf1 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2], info[:, _C_LF1]
+    g2, cost, ev2 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2]
+    # Merging sweeps: per cell the layer of its last label and its place in it.
+    lf1 = np.full(graph.size, -top - 1, dtype=np.int64) // 2
     lidx = np.zeros(graph.size, dtype=np.int64)
     ev1 = np.zeros(graph.size, dtype=np.int64)
     made = np.full(graph.size, top, dtype=np.int64)
@@ -593,7 +595,7 @@ def _stream_numpy(graph, watch, num, den, window):
             del layers[f]
         watch.check(els.n)
     watch.reached = None
-    del info, ev1, made, layers, lidx
+    del info, ev1, made, layers, lf1, lidx
     ehead = None
     return els.finish(graph)
 
@@ -1075,14 +1077,13 @@ def _stream_dtype(graph, num, den):
 
 def _stream_setup(graph, vt, none):
     """Return the per-cell rows, move tables and goal seeds shared by both stream builds."""
-    info = np.zeros((graph.size, 5), dtype=vt)
+    info = np.zeros((graph.size, 4), dtype=vt)
     info[:, _C_COST] = graph.cost[0]
     info[:, _C_G2] = np.where(graph.receives, np.iinfo(vt).max, -1)
     info[:, _C_STAMP] = -1
     info[:, _C_EV2] = none
     goals = graph.goals.astype(np.int64)
     info[goals, _C_EV2] = graph.cost[0, goals]
-    info[:, _C_LF1] = np.iinfo(vt).min // 2
     qstep = np.unique(graph.step).astype(np.int64)
     qmoves = np.zeros((len(qstep), 8), dtype=np.int64)
     nqm = np.zeros(len(qstep), dtype=np.int64)
@@ -1093,7 +1094,7 @@ def _stream_setup(graph, vt, none):
     return info, goals, qstep, qmoves, nqm
 
 
-_C_COST, _C_G2, _C_STAMP, _C_EV2, _C_LF1 = range(5)
+_C_COST, _C_G2, _C_STAMP, _C_EV2 = range(4)
 # Exact labels a compiled stream build sweeps between two returns to Python.
 _PAUSE_LABELS = 1 << 20
 # Cells (padded) from which a compiled stream build sorts the cells of each layer.
@@ -1113,9 +1114,9 @@ def _numba_stream(graph, watch, num, den, window):
     et = np.int32 if most + n_free + g < np.iinfo(np.int32).max // 2 else np.int64
     vi, ii, ei = (np.dtype(t).itemsize for t in (vt, it, et))
     ring0 = 1 << max(12, (2 * g).bit_length())
-    # Per padded cell: the info and element rows (7 values), the newest element and the
-    # ring index of the last label; the touched cells twice; the ring of the layers, the
-    # layer table.
+    # Per padded cell: the info and element rows (6 values), the newest element, the layer
+    # and ring index of its last label; the touched cells twice; the ring of the layers,
+    # the layer table.
     watch.hold('working arrays', graph.size * (7 * vi + ei + 8) + 2 * (n_free + 1) * ii)
     watch.hold('ring', ring0 * (ii + vi))
     watch.hold('layer table', 4096 * 16)
@@ -1132,6 +1133,7 @@ def _numba_stream(graph, watch, num, den, window):
     ehead = np.full(graph.size, -1, dtype=et)
     ehead[goals] = np.arange(g)
     lpos = np.zeros(graph.size, dtype=np.int64)
+    lf1 = np.full(graph.size, np.iinfo(vt).min // 2, dtype=vt)
     fields = {'el_cell': (it, None), 'el_vec': (vt, 2), 'el_par': (et, None),
               'el_mv': (np.uint8, None), 'el_older': (et, None), 'el_vprev': (et, None),
               'el_vis': (np.bool_, None)}
@@ -1165,9 +1167,9 @@ def _numba_stream(graph, watch, num, den, window):
     watch.check(g)
     while True:
         n = int(st[_nk.SB_EL])
-        code = _nk.stream_run(st, num, den, info, einf, ehead, lpos, graph.offset, graph.step,
-                              qstep, qmoves, nqm, layer_f1, layer_end, ring_cell, ring_f2, touched,
-                              spare,
+        code = _nk.stream_run(st, num, den, info, einf, ehead, lpos, lf1, graph.offset,
+                              graph.step, qstep, qmoves, nqm, layer_f1, layer_end, ring_cell,
+                              ring_f2, touched, spare,
                               *(els[k] for k in ('el_cell', 'el_vec', 'el_par', 'el_mv',
                                                  'el_older', 'el_vprev', 'el_vis')),
                               min(n + _PAUSE, watch.max_labels + 1),
@@ -1193,7 +1195,7 @@ def _numba_stream(graph, watch, num, den, window):
                 break
     n = int(st[_nk.SB_EL])
     watch.reached = None
-    del info, einf, lpos, ring_cell, ring_f2, touched, spare
+    del info, einf, lpos, lf1, ring_cell, ring_f2, touched, spare
     ehead = None
     vec = els['el_vec']
     dtype = storage_dtype(int(vec[:, :n].max()) if n else 0)
