@@ -214,14 +214,24 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         to pay (another goal set, size or step lengths, most of the map
         changed, the numpy kernel, an approximate database...) it is built
         from scratch by itself; :attr:`ParetoDatabase.repair` says which path
-        was taken and why.
+        was taken and why.  Its inputs also shorten the validation: int64
+        costs are checked on the cells that differ from them only, and the
+        fingerprint digests only the blocks of rows holding such a cell
+        (:func:`~cellmap_planner.grid.validate_problem`).
 
     Returns
     -------
     ParetoDatabase
 
     """
-    problem = validate_problem(free, costs, goals, straight, diagonal)
+    if previous is not None and not isinstance(previous, ParetoDatabase):
+        raise InvalidParameter(f'previous: expected a ParetoDatabase or None, got '
+                               f'{type(previous).__name__}')
+    if previous is not None:
+        previous.fingerprint    # its block digests, which the new fingerprint reuses
+    # A costmap update: the cells that changed are checked, the rest was (the same Problem).
+    problem = validate_problem(free, costs, goals, straight, diagonal,
+                               previous=None if previous is None else previous._problem)
     if not isinstance(method, str) or method not in METHODS:
         raise InvalidParameter(f'method: expected one of {sorted(METHODS)}, got {method!r}')
     if max_labels is None:
@@ -243,9 +253,6 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         if fn is not None and not callable(fn):
             raise InvalidParameter(f'{name}: expected a callable or None, got {fn!r}')
     epsilon = approx.validate_epsilon(epsilon, method)
-    if previous is not None and not isinstance(previous, ParetoDatabase):
-        raise InvalidParameter(f'previous: expected a ParetoDatabase or None, got '
-                               f'{type(previous).__name__}')
     engine = get_engine(kernel)
     t0 = time.perf_counter()
     watch = Watch(int(max_labels), cancel, progress,

@@ -6,7 +6,7 @@ receives has been through :func:`validate_problem` (or :func:`as_cells`),
 so kernels never check their arguments again.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import hashlib
 import math
 import numbers
@@ -22,6 +22,8 @@ __all__ = ['Problem', 'as_cells', 'as_costs', 'as_free', 'validate_problem', 'va
 # Every objective of every path must stay below this bound, so that sums and
 # differences of objective values can never overflow int64.
 _OBJECTIVE_LIMIT = 2 ** 62
+# Cells of a block of whole rows the fingerprint digests on its own (about; at least one row).
+_BLOCK_CELLS = 2 ** 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,6 +49,9 @@ class Problem:
     goals: np.ndarray
     straight: int
     diagonal: int
+    # What validation and the fingerprint know of these arrays: the block digests ('digests',
+    # a list, None where not computed) and the largest cost of each layer ('cost_max').
+    _memo: dict = field(default_factory=dict, repr=False)
 
     @property
     def shape(self):
@@ -67,17 +72,50 @@ class Problem:
         the exact one and ``epsilon``, which ``epsilon == 0`` keeps unchanged.
         The one home of the database fingerprint: the facade, the file
         format and the cache all take it from here.
+
+        It is the SHA-256 of the sizes, step lengths and goals followed by
+        the SHA-256 of each block of whole rows (about 65,536 cells) (the
+        free cells as bytes, then the int64 costs of every layer on those
+        rows).  So it is a function of the inputs alone (the blocks follow
+        from the shape), and inputs that differ anywhere differ in a block
+        or in the header, so their fingerprints differ unless SHA-256
+        collides.  A problem validated against a previous one
+        (``validate_problem(..., previous=)``) hashes only the blocks whose
+        cells changed and takes the others' digests from it: the same value.
         """
         h = hashlib.sha256()
+        rows = _fingerprint_rows(self.free.shape[1])
         h.update(np.array([*self.free.shape, self.costs.shape[0], self.straight,
-                           self.diagonal], dtype=np.int64).tobytes())
-        h.update(np.ascontiguousarray(self.free, dtype=np.uint8).tobytes())
-        h.update(np.ascontiguousarray(self.costs, dtype=np.int64).tobytes())
+                           self.diagonal, rows], dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(self.goals, dtype=np.int64).tobytes())
+        for digest in self._block_digests():
+            h.update(digest)
         exact = h.hexdigest()
         if epsilon == 0:
             return exact
         return hashlib.sha256(f'{exact};epsilon={float(epsilon)!r}'.encode()).hexdigest()
+
+    def _block_digests(self):
+        """Return the digest of every block of rows, computing those not known yet."""
+        rows = _fingerprint_rows(self.free.shape[1])
+        count = -(-self.free.shape[0] // rows)
+        digests = self._memo.get('digests')
+        if digests is None or len(digests) != count:
+            digests = [None] * count
+        for b, known in enumerate(digests):
+            if known is None:
+                r0, r1 = b * rows, (b + 1) * rows
+                h = hashlib.sha256(np.ascontiguousarray(self.free[r0:r1]).view(np.uint8))
+                h.update(np.ascontiguousarray(self.costs[:, r0:r1], dtype=np.int64))
+                digests[b] = h.digest()
+        # Threads may fill it at once: each writes the same values, the list is never shared.
+        self._memo['digests'] = digests
+        return digests
+
+
+def _fingerprint_rows(width):
+    """Return the rows of a block the fingerprint of a grid ``width`` cells wide digests."""
+    return max(1, _BLOCK_CELLS // int(width))
 
 
 # numpy dtype kinds accepted as numbers: bool, signed and unsigned integers, floats.
@@ -145,6 +183,11 @@ def as_costs(costs, free, name='costs'):
     floats and booleans are accepted); values on obstacles are ignored and
     stored as 0.
     """
+    return _as_costs(costs, free, name)[0]
+
+
+def _as_costs(costs, free, name='costs'):
+    """Return :func:`as_costs` and the largest cost of each layer (Python ints)."""
     arr = _as_array(costs, InvalidGrid, name)
     if arr.ndim == 2:
         arr = arr[None]
@@ -187,11 +230,47 @@ def as_costs(costs, free, name='costs'):
         raise InvalidGrid(f'{name}: cost of free cell ({r}, {c}) in layer {k} is '
                           f'{arr[k, r, c]}; costs must be non-negative')
     # A path visits each free cell at most once, so this bounds every objective.
-    worst = arr.reshape(arr.shape[0], -1).max(axis=1).astype(object) * int(free.sum())
-    if any(w >= _OBJECTIVE_LIMIT for w in worst):
+    top = tuple(int(v) for v in arr.reshape(arr.shape[0], -1).max(axis=1))
+    if any(t * int(free.sum()) >= _OBJECTIVE_LIMIT for t in top):
         raise InvalidGrid(f'{name}: costs up to {int(arr.max())} on {int(free.sum())} free cells '
                           'could overflow 64-bit path sums')
-    return _readonly(np.ascontiguousarray(arr, dtype=np.int64))
+    return _readonly(np.ascontiguousarray(arr, dtype=np.int64)), top
+
+
+def _changed_costs(costs, free, previous):
+    """
+    Return :func:`_as_costs` of ``costs`` computed from ``previous``, the changed cells, or None.
+
+    The fast path of a costmap update: ``costs`` int64 of the previous
+    problem's shape.  Only the cells whose obstacle state or cost differs
+    from ``previous`` (a valid :class:`Problem`) are checked and written into
+    a copy of its costs; cells unchanged hold values already checked.  The
+    overflow bound uses the larger of the previous largest cost and the
+    changed cells' ones (at least the true largest).  None when it does not
+    apply or any check fails: the caller then validates everything (and
+    raises the same error a full validation does).
+    """
+    top = previous._memo.get('cost_max')
+    if top is None or not isinstance(costs, np.ndarray) or costs.dtype != np.int64 \
+            or np.ma.isMaskedArray(costs):
+        return None
+    arr = costs[None] if costs.ndim == 2 else costs
+    if arr.shape != previous.costs.shape or free.shape != previous.free.shape:
+        return None
+    differs = arr != previous.costs
+    cells = (differs.any(axis=0) if arr.shape[0] > 1 else differs[0]) & free
+    cells |= free != previous.free
+    flat = np.flatnonzero(cells)
+    values = arr.reshape(arr.shape[0], -1)[:, flat] * free.ravel()[flat]
+    if values.size and values.min() < 0:
+        return None
+    if values.size:
+        top = tuple(max(t, int(v)) for t, v in zip(top, values.max(axis=1)))
+    if any(t * int(free.sum()) >= _OBJECTIVE_LIMIT for t in top):
+        return None
+    out = previous.costs.copy()
+    out.reshape(out.shape[0], -1)[:, flat] = values
+    return (_readonly(out), top), flat
 
 
 def validate_steps(straight, diagonal):
@@ -291,10 +370,42 @@ def _num(value):
     return int(value) if float(value).is_integer() else value
 
 
-def validate_problem(free, costs, goals, straight=DEFAULT_STRAIGHT, diagonal=DEFAULT_DIAGONAL):
-    """Validate the inputs of a build and return them as a :class:`Problem`."""
+def validate_problem(free, costs, goals, straight=DEFAULT_STRAIGHT, diagonal=DEFAULT_DIAGONAL,
+                     previous=None):
+    """
+    Validate the inputs of a build and return them as a :class:`Problem`.
+
+    ``previous``: a :class:`Problem` these inputs may differ little from (the
+    one of the database a costmap update repairs).  Int64 costs of its shape
+    are then checked on the cells that differ from it only, and the
+    fingerprint's digests of the blocks of rows without a changed cell are
+    taken from it.  The result, and every error, is the one without it.
+    """
     free = as_free(free)
-    costs = as_costs(costs, free)
+    fast = None
+    if isinstance(previous, Problem):
+        fast = _changed_costs(costs, free, previous)
+    if fast is None:
+        costs, top = _as_costs(costs, free)
+        digests = None
+    else:
+        (costs, top), flat = fast
+        digests = _inherited_digests(previous, flat)
     straight, diagonal = validate_steps(straight, diagonal)
     goals = _readonly(as_cells(goals, free, 'goal', 'goals'))
-    return Problem(free, costs, goals, straight, diagonal)
+    memo = {'cost_max': top}
+    if digests is not None:
+        memo['digests'] = digests
+    return Problem(free, costs, goals, straight, diagonal, memo)
+
+
+def _inherited_digests(previous, flat):
+    """Return ``previous``'s block digests, None on the blocks holding a cell of ``flat``."""
+    known = previous._memo.get('digests')
+    if known is None:
+        return None
+    digests = list(known)
+    rows = _fingerprint_rows(previous.free.shape[1])
+    for b in np.unique(flat // (rows * previous.free.shape[1])):
+        digests[int(b)] = None
+    return digests

@@ -26,7 +26,7 @@ repair rely on it):
   every cell the lowest set bit, :data:`FIRST_MOVE` ``[succ[i]]``: the first
   move in motion order to a successor, exactly the first edge of the DAG.
 - **Storage.**  One uint8 per label, in label order, beside ``columns``:
-  ``ParetoDatabase.successors``; database files of format 2 hold it as
+  ``ParetoDatabase.successors``; database files since format 2 hold it as
   ``successors`` (format 1 files, without it, are refused as stale).
   Approximate databases (``epsilon > 0``) have none: their ``moves`` say
   the first move of each stored route instead.

@@ -11,7 +11,7 @@ unless its labels are the exact ones (an epsilon too small to pay: then its
 successor hints); its fingerprint includes ``epsilon``; a file without
 ``epsilon`` is an exact database (epsilon 0).  :func:`read_database` refuses
 what no build produces: a stale file (another fingerprint than asked for, or
-format 1, written before the successor hints) with
+an earlier format: 1, before the successor hints, or 2, before the fingerprint by blocks) with
 :class:`~cellmap_planner.errors.StaleDatabase`, a truncated, damaged or
 foreign one with :class:`~cellmap_planner.errors.CorruptDatabase`.
 :meth:`cellmap_planner.ParetoDatabase.save` and
@@ -35,8 +35,9 @@ from ..grid import Problem, validate_problem
 __all__ = ['FORMAT_VERSION', 'StoredDatabase', 'TEMP_PREFIX', 'TEMP_SUFFIX', 'file_digest',
            'is_temp_name', 'read_database', 'write_database']
 
-#: Version of the file layout this module writes and reads (2: with the successor hints).
-FORMAT_VERSION = 2
+#: Version of the file layout this module writes and reads (2: with the successor hints;
+#: 3: the fingerprint digests blocks of rows, :meth:`cellmap_planner.grid.Problem.fingerprint`).
+FORMAT_VERSION = 3
 _FILE_KEYS = ('format', 'fingerprint', 'free', 'costs', 'goals', 'steps', 'offsets',
               'columns', 'method', 'build_seconds')
 # The extra keys of an approximate database.
@@ -146,7 +147,8 @@ def read_database(path, fingerprint=None):
     if data['format'].shape == () and data['format'].dtype.kind in 'iu' \
             and 0 < int(data['format']) < FORMAT_VERSION:
         raise StaleDatabase(f'{path}: database format {int(data["format"])}, written before '
-                            f'the successor hints of format {FORMAT_VERSION}; rebuild it')
+                            f'format {FORMAT_VERSION} (successor hints since 2, the fingerprint '
+                            'by blocks of rows since 3); rebuild it')
     if data['format'].shape != () or int(data['format']) != FORMAT_VERSION:
         raise CorruptDatabase(f'{path}: database format {data["format"]!r}, '
                               f'this version reads format {FORMAT_VERSION}')
