@@ -265,7 +265,7 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
         watch.hold('inputs', _inputs_bytes(problem) + GridGraph.footprint(problem))
         watch.hold('index', 8 * (problem.shape[0] * problem.shape[1] + 1))
         watch.check(len(problem.goals))
-        graph = GridGraph(problem)
+        graph = _graph_of(problem, previous)
         if max_bytes is not None:
             watch.estimator = LabelEstimate(graph, engine.reachable)
         if previous is not None:
@@ -322,6 +322,17 @@ def build_database(free, costs, goals, *, straight=10, diagonal=14, method='labe
                           build_seconds=time.perf_counter() - t0, kernel=engine.name,
                           build_bytes=watch.peak, epsilon=epsilon, successors=successors,
                           repair=report, graph=graph)
+
+
+def _graph_of(problem, previous):
+    """Return the graph of ``problem``: with ``previous``'s flat index table when it fits."""
+    graph = GridGraph(problem)
+    old = previous._graph if previous is not None else None
+    # The table depends on the shape only, and nothing writes it: a costmap update shares it.
+    if old is not None and old._flat_of_padded is not None \
+            and (old.height, old.width) == (graph.height, graph.width):
+        graph._flat_of_padded = old._flat_of_padded
+    return graph
 
 
 def _inputs_bytes(problem):
