@@ -31,7 +31,9 @@ domain of its own and prints its figures:
   ``repair_updates`` on and once off (``--costmap-repair``): the node's CPU
   per wall second, builds and repairs, latencies, how many costmaps behind
   the latest an answer's was, a sample of the answers checked against the
-  library database of the costmap each names;
+  library database of the costmap each names; with ``--baseline COMMIT``
+  the node of that commit and this checkout's in turn, ``--costmap-rounds``
+  times each, and their CPU per wall second run by run;
 * ``delivery``: whole answers on an N x N Nav2-like warehouse costmap (800
   by default) with and without an RViz-like ``pareto_set`` subscriber (a
   process of its own that takes the grids with RViz's map QoS and decodes
@@ -558,22 +560,45 @@ def bench_costmap(args, domain, work):
         return library[v]
 
     lat = []
-    for mode in args.costmap_repair:
-        lat += _costmap_run(args, domain, work, mode, static, variants, goal, starts,
-                            library_of)
+    nodes = nodes_to_run(args, work)
+    cpu = {}                            # (mode, node label) -> CPU per wall second of each run
+    for r in range(args.costmap_rounds):
+        for mode in args.costmap_repair:
+            # With a baseline, the two nodes in turn: the machine's load falls on both.
+            for label, env in nodes:
+                if len(nodes) > 1 or args.costmap_rounds > 1:
+                    print(f'  == round {r + 1}, {label}, repair_updates {mode} (load '
+                          + ', '.join(f'{v:.2f}' for v in os.getloadavg()) + ')')
+                run_lat, share = _costmap_run(args, domain, work, mode, static, variants,
+                                              goal, starts, library_of, env,
+                                              f'{label.split()[0]}-{r}')
+                lat += run_lat
+                cpu.setdefault((mode, label), []).append(share)
+    if len(nodes) > 1 or args.costmap_rounds > 1:
+        print('  node CPU per wall second, run by run (alternating):')
+        for (mode, label), shares in cpu.items():
+            print(f'    repair_updates {mode}, {label}: '
+                  + ', '.join(f'{v:.3f}' for v in shares)
+                  + f' (mean {sum(shares) / len(shares):.3f})')
     return lat
 
 
-def _costmap_run(args, domain, work, mode, static, variants, goal, starts, library_of):
-    """Run the node on the costmap world once (``repair_updates`` on, off, static)."""
-    from cellmap_planner import database_fingerprint
+def _costmap_run(args, domain, work, mode, static, variants, goal, starts, library_of,
+                 env=None, tag=''):
+    """
+    Run a node on the costmap world once (``repair_updates`` on, off, static).
 
+    ``env``: the node's environment (:func:`nodes_to_run`).  Returns the
+    answers' latencies [ms] and the node's CPU per wall second.
+    """
     res = static.resolution
+    env = env or {}
     free0, cost0 = planner_view(variants[0])
-    proc = PlannerProcess(domain, work / f'costmap-{mode}', parameters=dict(
+    ready_fingerprint = fingerprint_by(env, free0, cost0, goal, work)
+    proc = PlannerProcess(domain, work / f'costmap-{mode}{tag}', parameters=dict(
         BASE, cost_format='nav2_costmap', max_queued_requests=1000,
         request_timeout=120.0, get_plan_timeout=120.0,
-        repair_updates=mode != 'off')).start()
+        repair_updates=mode != 'off'), env=env).start()
     fronts = []
     plans = []                          # (latency [s], start, number of poses)
     published = {}                      # cost_map stamp (sec) -> variant index
@@ -595,8 +620,7 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
             c.publish_grid('cost_map', costmap_msg(0))
             c.publish_grid('map', static.map_msg())
             c.publish_goal(*static.centre(goal))
-            _, values = c.wait_ready(database_fingerprint(free0, cost0, [goal]), mark, LONG,
-                                     proc)
+            _, values = c.wait_ready(ready_fingerprint, mark, LONG, proc)
             first_ready = time.monotonic() - t_first
             first_labels = values.get('labels', '?')
             rss_ready = proc.resources()
@@ -679,7 +703,7 @@ def _costmap_run(args, domain, work, mode, static, variants, goal, starts, libra
         f'{t:.0f} s ({n}): {r / 2 ** 20:.0f}' for t, n, r in samples))
     print(f'  SIGINT during builds and answers: exit {code} after {stop_seconds:.2f} s')
     print(f'  crashes: {0 if code == 0 else 1}')
-    return lat
+    return lat, cpu / wall
 
 
 # --------------------------------------------------------------------------- delivery
@@ -804,6 +828,47 @@ def run_delivery(node_env, label, static, costmap, goal, starts, db, args, domai
     return phases
 
 
+def nodes_to_run(args, work):
+    """
+    Return ``[(label, env)]``: the node of this checkout and, with ``--baseline``, that commit's.
+
+    The baseline's package is exported with ``git archive`` into ``work``;
+    both then run from their sources, each with a numba cache of its own.
+    """
+    nodes = [('this checkout', {'NUMBA_CACHE_DIR': str(work / 'numba-after')})]
+    if args.baseline:
+        before = work / 'before'
+        if not before.exists():
+            before.mkdir()
+            archive = subprocess.run(['git', '-C', str(Path(TOOLS).parent), 'archive',
+                                      args.baseline, 'cellmap_planner'], capture_output=True,
+                                     check=True).stdout
+            subprocess.run(['tar', '-x', '-C', str(before)], input=archive, check=True)
+        nodes.insert(0, (f'baseline {args.baseline}', {'PYTHONPATH': str(before),
+                                                       'NUMBA_CACHE_DIR': str(work / 'numba-b')}))
+        os.environ['CELLMAP_PLANNER_FROM_SOURCE'] = '1'     # both from their sources
+    return nodes
+
+
+def fingerprint_by(env, free, cost, goal, work):
+    """Return the database fingerprint of these inputs as the package of node ``env`` has it."""
+    from cellmap_planner import database_fingerprint
+    if 'PYTHONPATH' not in env:
+        return database_fingerprint(free, cost, [goal])
+    # Another commit's package may compute it otherwise: ask it, in a process of its own.
+    path = work / 'fingerprint-inputs.npz'
+    np.savez(path, free=free, cost=cost, goal=np.asarray(goal))
+    code = ('import sys, numpy as np; from cellmap_planner import database_fingerprint; '
+            'd = np.load(sys.argv[1]); '
+            'print(database_fingerprint(d["free"], d["cost"], [tuple(d["goal"].tolist())]))')
+    child = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (env['PYTHONPATH'], os.environ.get('PYTHONPATH', '')) if p))
+    # Run in ``work``: ``-c`` puts the current folder (maybe a checkout) first on its path.
+    out = subprocess.run([sys.executable, '-c', code, str(path)], capture_output=True,
+                         text=True, check=True, env=child, cwd=str(work)).stdout
+    return out.strip().splitlines()[-1]
+
+
 def bench_delivery(args, domain, work):
     """Whole answers with and without an RViz-like pareto_set subscriber, old and new node."""
     n = args.delivery_size
@@ -814,15 +879,7 @@ def bench_delivery(args, domain, work):
     sizes = [len(db.front(s)) for s in starts]
     print(f'  {db.num_labels} labels; {len(starts)} starts, {min(sizes)} to {max(sizes)} routes '
           f'per answer; the pareto_set grid is {n * n / 1e3:.0f} KB')
-    nodes = [('this checkout', {'NUMBA_CACHE_DIR': str(work / 'numba-after')})]
-    if args.baseline:
-        before = work / 'before'
-        before.mkdir(exist_ok=True)
-        archive = subprocess.run(['git', '-C', str(Path(TOOLS).parent), 'archive', args.baseline,
-                                  'cellmap_planner'], capture_output=True, check=True).stdout
-        subprocess.run(['tar', '-x', '-C', str(before)], input=archive, check=True)
-        nodes.insert(0, (f'baseline {args.baseline}', {'PYTHONPATH': str(before),
-                                                       'NUMBA_CACHE_DIR': str(work / 'numba-b')}))
+    nodes = nodes_to_run(args, work)
     rows = {}
     for label, env in nodes:
         os.environ['CELLMAP_PLANNER_FROM_SOURCE'] = '1'     # both from their sources
@@ -1165,6 +1222,9 @@ def main(argv=None):
                     help='costmap: repair_updates of the node, one run each, in this order '
                     '(static: on, and the box does not move: the cost of all but the '
                     'repairs)')
+    ap.add_argument('--costmap-rounds', type=int, default=1,
+                    help='costmap: runs of each --costmap-repair mode (with --baseline: of '
+                    'each node, the two in turn)')
     ap.add_argument('--delivery-size', type=int, default=800,
                     help='delivery: warehouse side [cells of 0.05 m]')
     ap.add_argument('--delivery-rate', type=float, default=2.0,
@@ -1174,7 +1234,8 @@ def main(argv=None):
     ap.add_argument('--delivery-deadline', type=float, default=10.0,
                     help='delivery: seconds within which an answer counts as whole')
     ap.add_argument('--baseline', default=None, metavar='COMMIT',
-                    help='delivery: also run the node of this commit, in the same run')
+                    help='delivery, costmap: also run the node of this commit, in the same '
+                    'run (costmap: the two nodes in turn)')
     ap.add_argument('--json', default=None, metavar='FILE',
                     help='delivery: also save the table (the answers section of the suite '
                          'renders docs/figures/delivery.json)')
