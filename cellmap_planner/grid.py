@@ -50,7 +50,8 @@ class Problem:
     straight: int
     diagonal: int
     # What validation and the fingerprint know of these arrays: the block digests ('digests',
-    # a list, None where not computed) and the largest cost of each layer ('cost_max').
+    # a list, None where not computed) and a bound of each layer's costs ('cost_bound': at
+    # least its largest cost; exactly that after a full validation).
     _memo: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -245,14 +246,16 @@ def _changed_costs(costs, free, previous):
     problem's shape.  Only the cells whose obstacle state or cost differs
     from ``previous`` (a valid :class:`Problem`) are checked and written into
     a copy of its costs; cells unchanged hold values already checked.  The
-    overflow bound uses the larger of the previous largest cost and the
-    changed cells' ones (at least the true largest).  None when it does not
+    overflow check uses a bound of each layer's costs: the larger of the
+    previous bound and the changed cells' costs (at least the true largest;
+    a bound that fails it sends the inputs to the full validation, which
+    computes the exact one again).  None when it does not
     apply or any check fails: the caller then validates everything (and
     raises the same error a full validation does).
     """
-    top = previous._memo.get('cost_max')
-    if top is None or not isinstance(costs, np.ndarray) or costs.dtype != np.int64 \
-            or np.ma.isMaskedArray(costs):
+    top = previous._memo.get('cost_bound')
+    # A plain array only: a subclass (masked, matrix) takes the full path, which handles it.
+    if top is None or type(costs) is not np.ndarray or costs.dtype != np.int64:
         return None
     arr = costs[None] if costs.ndim == 2 else costs
     if arr.shape != previous.costs.shape or free.shape != previous.free.shape:
@@ -393,7 +396,7 @@ def validate_problem(free, costs, goals, straight=DEFAULT_STRAIGHT, diagonal=DEF
         digests = _inherited_digests(previous, flat)
     straight, diagonal = validate_steps(straight, diagonal)
     goals = _readonly(as_cells(goals, free, 'goal', 'goals'))
-    memo = {'cost_max': top}
+    memo = {'cost_bound': top}
     if digests is not None:
         memo['digests'] = digests
     return Problem(free, costs, goals, straight, diagonal, memo)

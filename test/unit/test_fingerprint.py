@@ -50,7 +50,9 @@ def _change(rng, free, costs):
 def _same_problem(a, b):
     assert np.array_equal(a.free, b.free) and np.array_equal(a.costs, b.costs)
     assert a.costs.dtype == b.costs.dtype == np.int64 and not a.costs.flags.writeable
-    assert np.array_equal(a.goals, b.goals) and a._memo['cost_max'] == b._memo['cost_max']
+    assert np.array_equal(a.goals, b.goals)
+    # The overflow check's bound of each layer's costs: at least its largest cost.
+    assert all(x >= int(c.max()) for x, c in zip(a._memo['cost_bound'], a.costs))
 
 
 @pytest.mark.parametrize('layers', [1, 3])
@@ -135,8 +137,13 @@ def test_costs_on_obstacles_do_not_count_and_other_dtypes_validate_fully():
     inc = validate_problem(free, noisy, [(0, 0)], previous=base)
     _same_problem(inc, base)
     assert inc.fingerprint() == base.fingerprint()
-    for other in (costs.astype(np.int32), costs.astype(float), costs[0].tolist()):
+    for other in (costs.astype(np.int32), costs.astype(float), costs[0].tolist(),
+                  np.ma.masked_array(costs, mask=False)):
         _same_problem(validate_problem(free, other, [(0, 0)], previous=base), base)
+    masked = np.ma.masked_array(costs, mask=np.zeros(costs.shape, bool))
+    masked.mask[0, 1, 1] = True
+    with pytest.raises(InvalidGrid, match='masked'):
+        validate_problem(free, masked, [(0, 0)], previous=base)
 
 
 def test_a_bad_changed_cell_raises_what_a_full_validation_raises():
@@ -161,8 +168,17 @@ def test_a_bad_changed_cell_raises_what_a_full_validation_raises():
         validate_problem(free, huge, [(0, 0)], previous=base)
     assert str(inc.value) == str(full.value)
     huge[(0, *cell)] -= 1
-    _same_problem(validate_problem(free, huge, [(0, 0)], previous=base),
-                  validate_problem(free, huge, [(0, 0)]))
+    fits = validate_problem(free, huge, [(0, 0)], previous=base)
+    _same_problem(fits, validate_problem(free, huge, [(0, 0)]))
+    # The huge cost goes again: the bound stays (it may exceed the largest cost) ...
+    back = validate_problem(free, costs, [(0, 0)], previous=fits)
+    assert back._memo['cost_bound'][0] == huge[(0, *cell)] > int(costs.max())
+    # ... until it fails the check (one more free cell): the full validation takes it, exactly.
+    wider = free.copy()
+    wider[tuple(np.argwhere(~free)[0])] = True
+    again = validate_problem(wider, costs, [(0, 0)], previous=back)
+    _same_problem(again, validate_problem(wider, costs, [(0, 0)]))
+    assert again._memo['cost_bound'] == (int(np.where(wider, costs[0], 0).max()),)
     # The previous problem is unchanged by all of it.
     _same_problem(base, validate_problem(free, costs, [(0, 0)]))
 
