@@ -531,7 +531,7 @@ def _stream_numpy(graph, watch, num, den, window):
     info, goals, qstep, qmoves, nqm = _stream_setup(graph, np.int64, none)
     g2, cost, ev2 = info[:, _C_G2], info[:, _C_COST], info[:, _C_EV2]
     # Merging sweeps: per cell the layer of its last label and its place in it.
-    lf1 = np.full(graph.size, -top - 1, dtype=np.int64) // 2
+    lf1 = np.full(graph.size, (-top - 1) // 2, dtype=np.int64)
     lidx = np.zeros(graph.size, dtype=np.int64)
     ev1 = np.zeros(graph.size, dtype=np.int64)
     made = np.full(graph.size, top, dtype=np.int64)
@@ -583,13 +583,13 @@ def _stream_numpy(graph, watch, num, den, window):
                 cells, v2 = cells[~merge], v2[~merge]
                 lf1[cells] = f1
                 lidx[cells] = np.arange(len(cells))
-        if len(p) and len(cells):
-            layers[f1] = (cells, v2)
-            for q in range(len(qstep)):
-                pending.setdefault(f1 + int(qstep[q]), []).append(q)
-            _stream_covers(f1, cells, v2, num, den, offset, step, cost, ev1, ev2, made, ehead,
-                           els)
-            watch.work += len(cells)
+            if len(cells):
+                layers[f1] = (cells, v2)
+                for q in range(len(qstep)):
+                    pending.setdefault(f1 + int(qstep[q]), []).append(q)
+                _stream_covers(f1, cells, v2, num, den, offset, step, cost, ev1, ev2, made,
+                               ehead, els)
+                watch.work += len(cells)
         # Layers no step can reach again.
         for f in [f for f in layers if f < f1 + 1 - int(qstep.max())]:
             del layers[f]
